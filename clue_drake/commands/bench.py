@@ -1,0 +1,36 @@
+"""``clue-drake bench render|stages|perception``: print measured figures as JSON."""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+BENCHMARKS = {
+    "render": "median render time per 640x480 frame in a generated house",
+    "stages": "median time per tick of each mapping stage beside the render time",
+    "perception": "per-frame time of each perception backend, simulated detector error rates",
+}
+
+
+def register(sub):
+    p = sub.add_parser("bench", help="micro-benchmarks that print their figures")
+    bsub = p.add_subparsers(dest="bench", metavar="BENCH", required=True)
+    for name, help_text in BENCHMARKS.items():
+        bp = bsub.add_parser(name, help=help_text)
+        bp.add_argument("--json", action="store_true", help="print only the JSON figures")
+        module = importlib.import_module(f"clue_drake.bench.{name}")
+        module.add_arguments(bp)
+        bp.set_defaults(func=_runner(module))
+
+
+def _runner(module):
+    def run(args):
+        figures = module.run(args)
+        if args.json:
+            print(json.dumps(figures, indent=1))
+        else:
+            for k, v in figures.items():
+                print(f"{k}: {v}")
+        return 0
+
+    return run

@@ -1,0 +1,1 @@
+"""Pure algorithms, one module per paper section. Nothing here imports pydrake."""
