@@ -1,0 +1,1 @@
+"""Habitat-style ObjectNav evaluation: episodes, metrics, benchmark runs, reports."""

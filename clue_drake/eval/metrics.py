@@ -1,0 +1,74 @@
+"""ObjectNav metrics exactly as Habitat defines them (Anderson et al. 2018; DESIGN.md §4).
+
+- success S: the agent called STOP while its geodesic distance to the nearest goal
+  view point was at most the success distance;
+- SPL = S * d0 / max(d0, L), d0 the geodesic start-to-goal distance, L the path driven;
+- SoftSPL = max(0, 1 - d_T / d0) * d0 / max(d0, L): progress instead of success;
+- DTG = d_T, the geodesic distance to the goal when the episode ends.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class EpisodeMetrics:
+    success: float
+    spl: float
+    soft_spl: float
+    distance_to_goal: float
+    path_length: float
+    start_distance: float
+    steps: int
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+def episode_metrics(*, called_stop: bool, start_distance: float, final_distance: float,
+                    path_length: float, steps: int, success_distance: float) -> EpisodeMetrics:
+    """Metrics of one finished episode. Distances in metres (geodesic); an unreachable
+    final position (inf) counts as no progress."""
+    for name, v in (("start_distance", start_distance), ("path_length", path_length)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ValueError(f"episode_metrics: {name} must be finite and >= 0, got {v}")
+    success = 1.0 if (called_stop and final_distance <= success_distance) else 0.0
+    denom = max(start_distance, path_length)
+    efficiency = 1.0 if denom == 0 else start_distance / denom
+    if start_distance > 0 and math.isfinite(final_distance):
+        progress = max(0.0, 1.0 - final_distance / start_distance)
+    else:
+        progress = 1.0 if final_distance <= success_distance else 0.0
+    return EpisodeMetrics(success=success, spl=success * efficiency,
+                          soft_spl=progress * efficiency, distance_to_goal=float(final_distance),
+                          path_length=float(path_length), start_distance=float(start_distance),
+                          steps=int(steps))
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95% Wilson score interval of a success rate (sound at small n and at 0 or 1)."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def bootstrap_mean_interval(values, *, seed: int = 0, resamples: int = 2000) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of a mean (for SPL, bounded and skewed)."""
+    from scipy.stats import bootstrap
+
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return (float("nan"), float("nan"))
+    if v.size == 1 or np.all(v == v[0]):
+        return (float(v[0]), float(v[0]))
+    res = bootstrap((v,), np.mean, n_resamples=resamples, confidence_level=0.95,
+                    method="percentile", random_state=np.random.default_rng(seed))
+    return (float(res.confidence_interval.low), float(res.confidence_interval.high))
