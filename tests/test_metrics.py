@@ -1,0 +1,59 @@
+"""Habitat ObjectNav metrics against hand-computed values."""
+
+import math
+
+import pytest
+
+from clue_drake.eval.metrics import bootstrap_mean_interval, episode_metrics, wilson_interval
+
+
+def test_success_spl_softspl_by_hand():
+    # d0 = 4 m, drove L = 5 m, stopped 0.1 m from a view point (d_s = 0.2): success.
+    m = episode_metrics(called_stop=True, start_distance=4.0, final_distance=0.1,
+                        path_length=5.0, steps=80, success_distance=0.2)
+    assert m.success == 1.0
+    assert m.spl == pytest.approx(4.0 / 5.0)
+    assert m.soft_spl == pytest.approx((1 - 0.1 / 4.0) * 4.0 / 5.0)
+    assert m.distance_to_goal == 0.1
+
+
+def test_stop_too_far_fails_but_keeps_soft_progress():
+    m = episode_metrics(called_stop=True, start_distance=4.0, final_distance=1.0,
+                        path_length=3.0, steps=60, success_distance=0.2)
+    assert m.success == 0.0 and m.spl == 0.0
+    # L < d0: efficiency is d0 / max(d0, L) = 1.
+    assert m.soft_spl == pytest.approx(0.75)
+
+
+def test_no_stop_is_failure_even_at_goal():
+    m = episode_metrics(called_stop=False, start_distance=2.0, final_distance=0.0,
+                        path_length=2.0, steps=500, success_distance=0.2)
+    assert m.success == 0.0 and m.spl == 0.0 and m.soft_spl == pytest.approx(1.0)
+
+
+def test_unreachable_end_counts_no_progress():
+    m = episode_metrics(called_stop=False, start_distance=2.0, final_distance=math.inf,
+                        path_length=1.0, steps=500, success_distance=0.2)
+    assert m.soft_spl == 0.0
+
+
+def test_bad_distances_raise():
+    with pytest.raises(ValueError, match="start_distance"):
+        episode_metrics(called_stop=True, start_distance=float("nan"), final_distance=0.0,
+                        path_length=1.0, steps=1, success_distance=0.2)
+
+
+def test_wilson_interval_by_hand():
+    # 6 of 10, z = 1.96: centre = (0.6 + 0.19208)/1.38415 = 0.57225,
+    # half = 1.96*sqrt(0.024 + 0.0096040)/1.38415 = 0.25956.
+    lo, hi = wilson_interval(6, 10)
+    assert lo == pytest.approx(0.3127, abs=1e-3)
+    assert hi == pytest.approx(0.8318, abs=1e-3)
+    assert wilson_interval(0, 5)[0] == 0.0
+
+
+def test_bootstrap_interval_brackets_mean_and_is_seeded():
+    values = [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+    a = bootstrap_mean_interval(values, seed=3)
+    assert a == bootstrap_mean_interval(values, seed=3)
+    assert a[0] < 0.5 < a[1]
