@@ -1,0 +1,363 @@
+"""Simulated perception backends: the paper's BLIP-2 scorer (§III-B, v_target and
+§III-C, v_room) and its object detector (§III-E, contextual objects; §III-F, target
+candidates), imitated from the rendered label image alone.
+
+Both backends read only what the current frame shows: the label image, mapped through
+a :class:`~clue_drake.world.labels.LabelLookup` to instance, category and room. They
+never see the house file or anything out of view.
+
+Scorer. Each prompt names one object category or one room type (see
+:func:`resolve_prompt`). Its similarity is a saturating function of the
+centre-weighted share ``f`` of the view that shows that category (object pixels) or
+that room type (floor, wall and object pixels of rooms of that type)::
+
+    w(u, v) = exp(-(du² + dv²) / (2 σ_c²)),  du, dv = pixel offset from the image
+              centre in half-widths / half-heights (a VLM attends to the middle)
+    f       = Σ w·[pixel shows the prompt] / Σ w
+    s       = s_bg + (s_max - s_bg) · (1 - exp(-f / f_sat)) + N(0, σ_s²),
+              clipped to [0, 0.5]
+
+With the defaults a view with nothing of the prompt scores s_bg = 0.12, a toilet filling
+a tenth of the (weighted) view about 0.31 and a view filled with it about 0.42: VLFM's
+BLIP-2 ITC cosines sit in 0.0-0.45 with a background near 0.10-0.15.
+
+Detector. Each visible instance with at least ``min_pixels`` pixels is detected with
+probability::
+
+    p = (1 - p_miss) · (1 - exp(-a / a_s)) · exp(-κ t)
+
+``a`` its visible area in pixels, ``t`` its truncation: the share of
+its bounding-box perimeter lying on the image border (0 when fully inside). A
+detected instance is reported as a look-alike category with the configured confusion
+rates (chair/couch, tv/picture, plant/vase, bed/couch), and each queried class gets a
+Poisson number of false positives per frame (a rectangle somewhere in the view).
+
+Randomness. Every draw comes from a numpy Generator seeded by (seed, stream, a hash
+of the label image, the instance / prompt / class name): the same frame always gives
+the same answer (a real model is deterministic on one image too), different frames
+give independent errors, and an instance's fate does not depend on which other
+classes were asked for. ``Detection.extras`` carries the simulator's ground truth
+(``instance_id`` and ``true_category``; both "" for a false positive) for benchmarks
+and tests only; the navigation stack must not read it.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import zlib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Sequence
+
+import numpy as np
+
+from clue_drake.knowledge.rooms import ROOM_TYPES
+from clue_drake.perception.types import Detection, Frame
+from clue_drake.world.categories import CATEGORIES
+from clue_drake.world.labels import LabelLookup
+
+# Look-alike categories a real open-vocabulary detector mixes up, true -> {reported: rate}.
+DEFAULT_CONFUSIONS: dict[str, dict[str, float]] = {
+    "chair": {"couch": 0.08},
+    "couch": {"chair": 0.05, "bed": 0.05},
+    "bed": {"couch": 0.05},
+    "tv": {"picture": 0.10},
+    "picture": {"tv": 0.05},
+    "potted plant": {"vase": 0.08},
+    "vase": {"potted plant": 0.08},
+}
+
+# Other words prompts use for our categories.
+PROMPT_ALIASES: dict[str, str] = {
+    "television": "tv",
+    "sofa": "couch",
+    "plant": "potted plant",
+    "houseplant": "potted plant",
+    "painting": "picture",
+    "fridge": "refrigerator",
+}
+
+# Independent random streams of one frame.
+_SCORE_STREAM, _DETECT_STREAM, _FALSE_POSITIVE_STREAM = 1, 2, 3
+
+
+@dataclass
+class SimulatedPerceptionParams:
+    """Error model of the simulated scorer and detector (module docstring has the
+    equations; every default is a rate a real BLIP-2 / GroundingDINO pair shows)."""
+
+    # --- scorer ---
+    background_score: float = 0.12
+    """s_bg: ITC cosine of a view that shows nothing of the prompt."""
+    max_score: float = 0.42
+    """s_max: cosine approached as the view fills with the prompt."""
+    object_saturation: float = 0.10
+    """f_sat for object prompts: weighted view share reaching 63 % of s_max - s_bg."""
+    room_saturation: float = 0.40
+    """f_sat for room prompts (rooms fill much more of a view than objects)."""
+    center_sigma: float = 0.5
+    """σ_c: width of the Gaussian centre weight, in half-image units."""
+    score_noise: float = 0.01
+    """σ_s: standard deviation of the noise added to each score."""
+    # --- detector ---
+    miss_rate: float = 0.10
+    """p_miss: chance a large, fully visible instance is missed."""
+    size_scale_px: float = 300.0
+    """a_s: visible pixel area where the size factor is 1 - 1/e (a 17x17 px object);
+    in pixels, not image share, because detectors lose objects by their pixel size."""
+    min_pixels: int = 20
+    """Instances with fewer visible pixels are never detected."""
+    truncation_penalty: float = 2.0
+    """κ: an instance cut along one side of a square box (t = 0.25) is found 61 % as often."""
+    confusions: dict[str, dict[str, float]] = field(
+        default_factory=lambda: {k: dict(v) for k, v in DEFAULT_CONFUSIONS.items()})
+    """true category -> {reported look-alike category: rate}."""
+    false_positive_rate: float = 0.02
+    """λ_fp: mean number of false positives per frame and queried class."""
+    false_positive_min_area: float = 0.002
+    """Smallest false-positive box, as a fraction of the image area."""
+    false_positive_max_area: float = 0.05
+    """Largest false-positive box (areas are drawn log-uniformly in between)."""
+    confidence_true: float = 0.55
+    """Mean confidence of a correct detection."""
+    confidence_confused: float = 0.42
+    """Mean confidence of a detection reported as a look-alike category."""
+    confidence_false: float = 0.38
+    """Mean confidence of a false positive."""
+    confidence_std: float = 0.12
+    """Standard deviation of every confidence (clipped to [0.01, 0.99])."""
+
+    def __post_init__(self):
+        def check(name, ok):
+            if not ok:
+                raise ValueError(f"SimulatedPerceptionParams.{name}: invalid value "
+                                 f"{getattr(self, name)!r}")
+
+        check("background_score", 0.0 <= self.background_score <= self.max_score)
+        check("max_score", self.max_score <= 0.5)
+        for name in ("object_saturation", "room_saturation", "center_sigma", "size_scale_px",
+                     "false_positive_min_area"):
+            check(name, getattr(self, name) > 0)
+        for name in ("score_noise", "truncation_penalty", "false_positive_rate",
+                     "confidence_std", "min_pixels"):
+            check(name, getattr(self, name) >= 0)
+        for name in ("miss_rate", "confidence_true", "confidence_confused", "confidence_false"):
+            check(name, 0.0 <= getattr(self, name) <= 1.0)
+        check("false_positive_max_area",
+              self.false_positive_min_area <= self.false_positive_max_area <= 1.0)
+        for true, row in self.confusions.items():
+            if any(r < 0 for r in row.values()) or sum(row.values()) > 1.0:
+                raise ValueError(f"SimulatedPerceptionParams.confusions[{true!r}]: rates must be "
+                                 f">= 0 and sum to <= 1, got {row!r}")
+
+
+def _frame_hash(label: np.ndarray) -> int:
+    return zlib.crc32(np.ascontiguousarray(label).tobytes())
+
+
+def _rng(seed: int, stream: int, frame_hash: int, name: str) -> np.random.Generator:
+    return np.random.default_rng([seed, stream, frame_hash, zlib.crc32(name.encode())])
+
+
+def _require_label(frame: Frame, who: str) -> np.ndarray:
+    if frame.label is None:
+        raise ValueError(f"{who}: the frame has no label image; the simulated backend needs "
+                         "the rendered label image (connect the camera's label port)")
+    return frame.label
+
+
+def _label_weights(label: np.ndarray, weights: np.ndarray) -> dict[int, float]:
+    """Sum of ``weights`` per label value (one pass over the image)."""
+    values, inverse = np.unique(label.ravel(), return_inverse=True)
+    sums = np.bincount(inverse, weights=weights.ravel(), minlength=len(values))
+    return dict(zip(values.tolist(), sums.tolist()))
+
+
+@lru_cache(maxsize=8)
+def center_weights(height: int, width: int, sigma: float) -> np.ndarray:
+    """w(u, v) of the module docstring: a Gaussian in half-image units, 1 at the centre."""
+    dv = (np.arange(height) - (height - 1) / 2) / (height / 2)
+    du = (np.arange(width) - (width - 1) / 2) / (width / 2)
+    w = np.exp(-(dv[:, None] ** 2 + du[None, :] ** 2) / (2 * sigma**2))
+    w.setflags(write=False)
+    return w
+
+
+def resolve_prompt(prompt: str, lookup: LabelLookup) -> tuple[str, str] | None:
+    """What a prompt asks about: ("object", category), ("room", room type) or None.
+
+    Accepts the bare name ("toilet", "living room") or a sentence that contains it
+    (VLFM's "Seems like there is a toilet ahead."). Names are matched as whole words,
+    case-insensitively, plurals allowed, with :data:`PROMPT_ALIASES` ("sofa" ->
+    couch); where several names occur the longest wins, so "tv stand" is not "tv".
+    """
+    text = prompt.lower()
+    objects = set(CATEGORIES) | {i.category for i in lookup if i.kind == "object"}
+    rooms = set(ROOM_TYPES) | {i.room_type for i in lookup if i.room_type}
+    names = {n: ("object", n) for n in objects}
+    names.update({a: ("object", c) for a, c in PROMPT_ALIASES.items()})
+    names.update({r: ("room", r) for r in rooms})
+    best = None
+    for name, meaning in names.items():
+        m = re.search(rf"\b{re.escape(name)}(?:e?s)?\b", text)
+        if m and (best is None or (len(name), -m.start()) > best[0]):
+            best = ((len(name), -m.start()), meaning)
+    return None if best is None else best[1]
+
+
+class SimulatedScorer:
+    """:class:`~clue_drake.perception.types.ImageTextScorer` from the label image."""
+
+    def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
+                 *, seed: int = 0):
+        self.lookup = lookup
+        self.params = params or SimulatedPerceptionParams()
+        self.seed = int(seed)
+        self._resolved: dict[str, tuple[np.ndarray, float]] = {}
+
+    def _resolve(self, prompt: str) -> tuple[np.ndarray, float]:
+        """(label values whose pixels show what ``prompt`` names, its f_sat)."""
+        if prompt not in self._resolved:
+            meaning = resolve_prompt(prompt, self.lookup)
+            if meaning is None:  # names nothing we know: no pixel can show it
+                labels = np.zeros(0, np.int32)
+            elif meaning[0] == "object":
+                labels = self.lookup.labels_where(kind="object", category=meaning[1])
+            else:
+                labels = self.lookup.labels_where(room_type=meaning[1])
+            room = meaning is not None and meaning[0] == "room"
+            self._resolved[prompt] = (
+                labels, self.params.room_saturation if room else self.params.object_saturation)
+        return self._resolved[prompt]
+
+    def view_shares(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
+        """f of the module docstring per prompt: centre-weighted share of the view."""
+        label = _require_label(frame, "SimulatedScorer")
+        w = center_weights(*label.shape[:2], self.params.center_sigma)
+        per_label = _label_weights(label, w)
+        total = float(w.sum())
+        return np.array([sum(per_label.get(int(v), 0.0) for v in self._resolve(q)[0]) / total
+                         for q in prompts])
+
+    def score(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
+        p = self.params
+        shares = self.view_shares(frame, prompts)
+        frame_hash = _frame_hash(frame.label)
+        out = np.empty(len(prompts))
+        for k, (prompt, f) in enumerate(zip(prompts, shares)):
+            f_sat = self._resolve(prompt)[1]
+            s = p.background_score + (p.max_score - p.background_score) * (1 - math.exp(-f / f_sat))
+            if p.score_noise > 0:
+                s += p.score_noise * _rng(self.seed, _SCORE_STREAM, frame_hash, prompt).standard_normal()
+            out[k] = min(max(s, 0.0), 0.5)
+        return out
+
+
+@dataclass(frozen=True)
+class VisibleInstance:
+    """One object instance as the frame shows it."""
+
+    instance_id: str
+    category: str
+    mask: np.ndarray
+    box: tuple[float, float, float, float]  # (x0, y0, x1, y1), x1/y1 exclusive pixel edges
+    area_px: int
+    truncation: float  # share of the box perimeter on the image border
+
+
+def visible_instances(label: np.ndarray, lookup: LabelLookup, min_pixels: int = 1
+                      ) -> list[VisibleInstance]:
+    """Object instances in ``label`` with at least ``min_pixels`` pixels, sorted by id."""
+    values, counts = np.unique(label, return_counts=True)
+    by_instance: dict[str, list[int]] = {}
+    area: dict[str, int] = {}
+    category: dict[str, str] = {}
+    for v, n in zip(values.tolist(), counts.tolist()):
+        info = lookup.get(v)
+        if info is not None and info.kind == "object":
+            by_instance.setdefault(info.instance_id, []).append(v)
+            area[info.instance_id] = area.get(info.instance_id, 0) + n
+            category[info.instance_id] = info.category
+    out = []
+    for iid in sorted(by_instance):
+        if area[iid] < min_pixels:
+            continue
+        mask = np.isin(label, by_instance[iid])
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        on_border = (mask[0].sum() + mask[-1].sum() + mask[:, 0].sum() + mask[:, -1].sum())
+        truncation = min(1.0, on_border / (2.0 * ((x1 - x0) + (y1 - y0))))
+        out.append(VisibleInstance(iid, category[iid], mask,
+                                   (float(x0), float(y0), float(x1), float(y1)),
+                                   area[iid], float(truncation)))
+    return out
+
+
+class SimulatedDetector:
+    """:class:`~clue_drake.perception.types.ObjectDetector` from the label image, with
+    the misses, confusions and false positives of :class:`SimulatedPerceptionParams`."""
+
+    def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
+                 *, seed: int = 0):
+        self.lookup = lookup
+        self.params = params or SimulatedPerceptionParams()
+        self.seed = int(seed)
+
+    def detection_probability(self, inst: VisibleInstance) -> float:
+        """p of the module docstring for one visible instance."""
+        p = self.params
+        return ((1 - p.miss_rate) * (1 - math.exp(-inst.area_px / p.size_scale_px))
+                * math.exp(-p.truncation_penalty * inst.truncation))
+
+    def _confidence(self, rng: np.random.Generator, mean: float) -> float:
+        return float(np.clip(rng.normal(mean, self.params.confidence_std), 0.01, 0.99))
+
+    def detect(self, frame: Frame, classes: Sequence[str]) -> list[Detection]:
+        label = _require_label(frame, "SimulatedDetector")
+        p = self.params
+        wanted = set(classes)
+        frame_hash = _frame_hash(label)
+        detections = []
+        for inst in visible_instances(label, self.lookup, p.min_pixels):
+            rng = _rng(self.seed, _DETECT_STREAM, frame_hash, inst.instance_id)
+            # Draw all numbers every time so an instance's fate is independent of `classes`.
+            u_detect, u_confuse = rng.random(2)
+            if u_detect >= self.detection_probability(inst):
+                continue
+            reported, mean = inst.category, p.confidence_true
+            edge = 0.0
+            for other, rate in p.confusions.get(inst.category, {}).items():
+                edge += rate
+                if u_confuse < edge:
+                    reported, mean = other, p.confidence_confused
+                    break
+            confidence = self._confidence(rng, mean)
+            if reported in wanted:
+                detections.append(Detection(
+                    reported, confidence, inst.box, inst.mask.copy(),
+                    extras={"instance_id": inst.instance_id, "true_category": inst.category}))
+        for cls in classes:
+            detections.extend(self._false_positives(label.shape[:2], frame_hash, cls))
+        return detections
+
+    def _false_positives(self, shape, frame_hash: int, cls: str) -> list[Detection]:
+        p = self.params
+        rng = _rng(self.seed, _FALSE_POSITIVE_STREAM, frame_hash, cls)
+        h, w = shape
+        out = []
+        for _ in range(rng.poisson(p.false_positive_rate)):
+            area = h * w * math.exp(rng.uniform(math.log(p.false_positive_min_area),
+                                                math.log(p.false_positive_max_area)))
+            aspect = math.exp(rng.uniform(math.log(0.5), math.log(2.0)))  # width / height
+            bw = int(np.clip(round(math.sqrt(area * aspect)), 2, w - 2))
+            bh = int(np.clip(round(area / bw), 2, h - 2))
+            # Inside the image with a one-pixel margin: hallucinations are not edge-cut.
+            x0 = int(rng.integers(1, w - bw))
+            y0 = int(rng.integers(1, h - bh))
+            mask = np.zeros((h, w), bool)
+            mask[y0:y0 + bh, x0:x0 + bw] = True
+            out.append(Detection(cls, self._confidence(rng, p.confidence_false),
+                                 (float(x0), float(y0), float(x0 + bw), float(y0 + bh)), mask,
+                                 extras={"instance_id": "", "true_category": ""}))
+        return out
