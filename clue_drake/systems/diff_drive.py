@@ -1,0 +1,197 @@
+"""The Jackal's kinematic differential-drive base (the plant of the paper's §III-E
+"navigation" stage): commanded (v, ω) in, planar pose out, limited like the real robot
+and kept out of obstacles by a navigable-cell mask.
+
+The base is not simulated dynamically. Each period it integrates the unicycle model
+``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` exactly over short sub-steps, with v and ω
+slewed towards the clamped command at the acceleration limits.
+
+Contact rule (SLIDE): the robot centre may only lie in cells that are True in
+``collision_free`` (a navigable mask already inflated by the robot radius). A sub-step
+whose straight path leaves those cells is replaced by its x-only, else its y-only
+component, else no translation; heading always turns (the inflated robot is a disc).
+A slide keeps the wheel speed v; a full stop stalls it to 0. A period with any blocked
+sub-step counts as one contact, as Habitat counts a collided step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, DiagramBuilder, InputPort, LeafSystem
+
+from clue_drake.core.grid import GridLayer
+
+
+@dataclass
+class DiffDriveBaseParams:
+    """Limits of the base. Speed limits are the Jackal's (Clearpath: 2.0 m/s, 4.0 rad/s,
+    DESIGN.md §5). The acceleration limits are our choice of a smooth indoor motion
+    for a robot carrying a camera mast, not Clearpath figures."""
+
+    max_speed: float = 2.0  # m/s, |v| bound
+    max_yaw_rate: float = 4.0  # rad/s, |ω| bound
+    max_accel: float = 1.0  # m/s², |dv/dt| bound
+    max_yaw_accel: float = 3.0  # rad/s², |dω/dt| bound
+    substep: float = 0.05  # s, longest integration step inside one update period
+
+    def __post_init__(self):
+        for name in ("max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "substep"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"DiffDriveBaseParams.{name} must be a positive number, got {value!r}")
+
+
+def integrate_unicycle(pose, v: float, omega: float, dt: float) -> np.ndarray:
+    """Exact pose after ``dt`` at constant (v, ω) from ``pose`` (x, y, θ): an arc of
+    radius v/ω, or a straight line when ω is ~0. θ is wrapped to [-π, π)."""
+    x, y, th = pose
+    if abs(omega) < 1e-9:
+        x += v * dt * math.cos(th)
+        y += v * dt * math.sin(th)
+    else:
+        th1 = th + omega * dt
+        x += v / omega * (math.sin(th1) - math.sin(th))
+        y -= v / omega * (math.cos(th1) - math.cos(th))
+    th = (th + omega * dt + math.pi) % (2 * math.pi) - math.pi
+    return np.array([x, y, th])
+
+
+class FreeSpace:
+    """Point and segment queries on a navigable mask: True cells are allowed, cells
+    outside the grid are not."""
+
+    def __init__(self, collision_free: GridLayer):
+        data = np.asarray(collision_free.data)
+        if data.ndim != 2:
+            raise ValueError(f"collision_free must be a 2D mask, got shape {data.shape}")
+        self.spec = collision_free.spec
+        self.mask = data.astype(bool)
+
+    def point(self, xy) -> bool:
+        row, col = self.spec.world_to_cell(np.asarray(xy, dtype=float))
+        return bool(self.spec.contains(row, col) and self.mask[row, col])
+
+    def segment(self, a, b) -> bool:
+        """Every point of segment a-b is free (sampled at half a cell, so no mask cell
+        the segment crosses is skipped)."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        n = max(1, math.ceil(np.linalg.norm(b - a) / (0.5 * self.spec.resolution)))
+        pts = a + np.linspace(0.0, 1.0, n + 1)[1:, None] * (b - a)
+        row, col = self.spec.world_to_cell(pts)
+        inside = self.spec.contains(row, col)
+        return bool(inside.all() and self.mask[row, col].all())
+
+
+# Layout of the single discrete state vector.
+X, Y, THETA, V, OMEGA, PATH, CONTACTS = range(7)
+
+
+class DiffDriveBase(LeafSystem):
+    """Kinematic differential-drive base with speed, acceleration and contact limits.
+
+    Ports:
+
+    - ``command`` (2): desired [v (m/s), ω (rad/s)]; read only at updates, so no output
+      depends on it directly (no algebraic loop through a controller).
+    - ``state`` (3): pose [x, y, θ] in the world (m, rad); feed this to
+      ``AddJackalWithCamera``'s ``pose_input`` to move the robot's geometry.
+    - ``velocity`` (2): current [v, ω] after the speed, acceleration and stall limits.
+    - ``odometry`` (1): path length driven so far (m), the L of SPL.
+    - ``contact_count`` (1): number of update periods in which some sub-step was blocked.
+
+    State: one discrete vector [x, y, θ, v, ω, path_length, contacts] updated every
+    ``period`` seconds starting at t = 0 (``Simulator.AdvanceTo(T)`` does not apply the
+    update at exactly T).
+    """
+
+    def __init__(self, params: DiffDriveBaseParams | None = None, period: float = 0.4,
+                 collision_free: GridLayer | None = None, initial_pose=(0.0, 0.0, 0.0)):
+        super().__init__()
+        self.params = params or DiffDriveBaseParams()
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"DiffDriveBase: period must be > 0, got {period!r}")
+        self.period = float(period)
+        self._n_sub = max(1, math.ceil(self.period / self.params.substep - 1e-9))
+        self._free = FreeSpace(collision_free) if collision_free is not None else None
+        self._initial = self._checked_pose(initial_pose)
+
+        self.command_input = self.DeclareVectorInputPort("command", 2)
+        x0 = np.zeros(7)
+        x0[[X, Y, THETA]] = self._initial
+        self._state_index = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        deps = {self.xd_ticket()}
+        self.state_output = self.DeclareVectorOutputPort(
+            "state", 3, self._slice_out([X, Y, THETA]), prerequisites_of_calc=deps)
+        self.velocity_output = self.DeclareVectorOutputPort(
+            "velocity", 2, self._slice_out([V, OMEGA]), prerequisites_of_calc=deps)
+        self.odometry_output = self.DeclareVectorOutputPort(
+            "odometry", 1, self._slice_out([PATH]), prerequisites_of_calc=deps)
+        self.contact_count_output = self.DeclareVectorOutputPort(
+            "contact_count", 1, self._slice_out([CONTACTS]), prerequisites_of_calc=deps)
+
+    def _checked_pose(self, pose) -> np.ndarray:
+        pose = np.asarray(pose, dtype=float).reshape(-1)
+        if pose.shape != (3,) or not np.isfinite(pose).all():
+            raise ValueError(f"DiffDriveBase: pose must be finite [x, y, theta], got {pose.tolist()}")
+        if self._free is not None and not self._free.point(pose[:2]):
+            raise ValueError(f"DiffDriveBase: pose {pose.tolist()} is not in a collision-free cell")
+        return pose
+
+    def set_pose(self, context, pose) -> None:
+        """Places the base at ``pose`` [x, y, θ] at rest, keeping odometry and contacts."""
+        values = context.get_discrete_state(self._state_index).get_value().copy()
+        values[[X, Y, THETA]] = self._checked_pose(pose)
+        values[[V, OMEGA]] = 0.0
+        context.SetDiscreteState(self._state_index, values)
+
+    def _slice_out(self, indices):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[indices])
+        return calc
+
+    def _update(self, context, discrete_state):
+        s = context.get_discrete_state(self._state_index).get_value().copy()
+        p = self.params
+        v_cmd, w_cmd = self.command_input.Eval(context)
+        v_cmd = float(np.clip(v_cmd, -p.max_speed, p.max_speed))
+        w_cmd = float(np.clip(w_cmd, -p.max_yaw_rate, p.max_yaw_rate))
+        dt = self.period / self._n_sub
+        pose, v, w = s[[X, Y, THETA]], s[V], s[OMEGA]
+        blocked = False
+        for _ in range(self._n_sub):
+            v += float(np.clip(v_cmd - v, -p.max_accel * dt, p.max_accel * dt))
+            w += float(np.clip(w_cmd - w, -p.max_yaw_accel * dt, p.max_yaw_accel * dt))
+            new = integrate_unicycle(pose, v, w, dt)
+            if self._free is not None and not self._free.segment(pose[:2], new[:2]):
+                blocked = True
+                new[:2] = self._slide(pose[:2], new[:2])
+                if np.array_equal(new[:2], pose[:2]):
+                    v = 0.0  # stalled against the obstacle; a slide keeps its wheel speed
+            s[PATH] += float(np.hypot(*(new[:2] - pose[:2])))
+            pose = new
+        s[[X, Y, THETA]] = pose
+        s[V], s[OMEGA] = v, w
+        s[CONTACTS] += blocked
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(s)
+
+    def _slide(self, a, b) -> np.ndarray:
+        for candidate in ((b[0], a[1]), (a[0], b[1])):
+            if self._free.segment(a, candidate):
+                return np.array(candidate)
+        return a.copy()
+
+
+def AddDiffDriveBase(*, builder: DiagramBuilder, params: DiffDriveBaseParams | None = None,
+                     period: float = 0.4, collision_free: GridLayer | None = None,
+                     initial_pose=(0.0, 0.0, 0.0), pose_input: InputPort | None = None,
+                     name: str = "diff_drive_base") -> DiffDriveBase:
+    """Adds a named :class:`DiffDriveBase`; connects its "state" to ``pose_input``
+    (e.g. ``JackalHandles.pose_input``) when given."""
+    base = builder.AddNamedSystem(name, DiffDriveBase(params, period, collision_free, initial_pose))
+    if pose_input is not None:
+        builder.Connect(base.state_output, pose_input)
+    return base

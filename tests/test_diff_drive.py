@@ -1,0 +1,131 @@
+"""DiffDriveBase through its ports: limits, straight lines, turning, walls."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from clue_drake.core.grid import GridLayer, GridSpec
+from clue_drake.systems.diff_drive import (
+    DiffDriveBase,
+    DiffDriveBaseParams,
+    FreeSpace,
+    integrate_unicycle,
+)
+
+
+def _sim(base, command):
+    sim = Simulator(base)
+    base.command_input.FixValue(sim.get_mutable_context(), np.asarray(command, dtype=float))
+    return sim
+
+
+def _out(base, sim, port):
+    return port.Eval(base.GetMyContextFromRoot(sim.get_context()))
+
+
+def _wall_mask():
+    """5 m x 2 m of free floor with a wall filling x in [3.0, 3.5)."""
+    spec = GridSpec((0.0, 0.0), 0.05, (40, 100))
+    free = np.ones(spec.shape, dtype=bool)
+    free[:, 60:70] = False
+    return GridLayer(spec, free)
+
+
+def test_straight_line_of_commanded_length():
+    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, initial_pose=(1.0, 2.0, 0.0))
+    sim = _sim(base, [0.5, 0.0])
+    sim.AdvanceTo(4.0)  # updates at t = 0, 0.4, ..., 3.6: 4.0 s of driving
+    # 0.05 s sub-steps: v ramps 0.05, 0.10, ..., 0.50 (1 m/s²) over 10 sub-steps
+    # (0.05 * 2.75 = 0.1375 m), then 70 sub-steps at 0.5 m/s (1.75 m).
+    x, y, th = _out(base, sim, base.state_output)
+    assert x == pytest.approx(1.0 + 1.8875, abs=1e-9)
+    assert y == pytest.approx(2.0, abs=1e-12) and th == pytest.approx(0.0, abs=1e-12)
+    assert _out(base, sim, base.odometry_output)[0] == pytest.approx(1.8875, abs=1e-9)
+    np.testing.assert_allclose(_out(base, sim, base.velocity_output), [0.5, 0.0], atol=1e-12)
+    assert _out(base, sim, base.contact_count_output)[0] == 0
+
+
+def test_speed_and_acceleration_limits():
+    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4)
+    sim = _sim(base, [5.0, 10.0])  # far above the Jackal's 2.0 m/s and 4.0 rad/s
+    sim.AdvanceTo(0.4)  # one update of 0.4 s
+    v, w = _out(base, sim, base.velocity_output)
+    assert v == pytest.approx(1.0 * 0.4) and w == pytest.approx(3.0 * 0.4)
+    sim.AdvanceTo(4.0)
+    np.testing.assert_allclose(_out(base, sim, base.velocity_output), [2.0, 4.0])
+    # At full speed a circle of radius v/ω = 0.5 m: the pose stays within 1 m of its centre.
+    sim.AdvanceTo(8.0)
+    x, y, _ = _out(base, sim, base.state_output)
+    assert math.hypot(x, y) <= 1.0 + 1e-9
+
+
+def test_turns_in_place():
+    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, initial_pose=(1.0, 1.0, 0.0))
+    sim = _sim(base, [0.0, 1.0])
+    sim.AdvanceTo(4.0)
+    # ω ramps 0.15, 0.30, ..., 0.90 (3 rad/s², 6 sub-steps, 0.1575 rad) then 1.0 rad/s
+    # for 74 sub-steps (3.7 rad): θ = 3.8575 rad, wrapped to [-π, π).
+    x, y, th = _out(base, sim, base.state_output)
+    assert (x, y) == (1.0, 1.0)
+    assert th == pytest.approx(3.8575 - 2 * math.pi, abs=1e-9)
+    assert _out(base, sim, base.odometry_output)[0] == 0.0
+
+
+def test_cannot_pass_a_wall():
+    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, collision_free=_wall_mask(),
+                         initial_pose=(1.0, 1.0, 0.0))
+    sim = _sim(base, [1.0, 0.0])
+    xs = []
+    for k in range(1, 26):  # 10 s, looking at every update
+        sim.AdvanceTo(0.4 * k)
+        xs.append(_out(base, sim, base.state_output)[0])
+    assert max(xs) < 3.0
+    assert xs[-1] > 3.0 - 0.05  # it got to the wall (sub-steps of at most 0.05 m)
+    assert _out(base, sim, base.state_output)[1] == 1.0
+    # It reached the wall after ~2.5 s and was blocked in every later period.
+    assert 15 <= _out(base, sim, base.contact_count_output)[0] <= 20
+    assert _out(base, sim, base.velocity_output)[0] < 1.0  # stalled, not at full speed
+
+
+def test_slides_along_a_wall():
+    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, collision_free=_wall_mask(),
+                         initial_pose=(2.5, 0.2, math.pi / 4))
+    sim = _sim(base, [0.5, 0.0])
+    sim.AdvanceTo(4.0)
+    x, y, th = _out(base, sim, base.state_output)
+    assert x < 3.0
+    assert th == pytest.approx(math.pi / 4)
+    # The slide drops only the x part of each blocked sub-step and keeps the wheel
+    # speed, so y climbs exactly as if unblocked: 0.2 + 1.8875 sin 45° (see the
+    # straight-line test for 1.8875 m).
+    assert y == pytest.approx(0.2 + 1.8875 * math.sin(math.pi / 4), abs=1e-9)
+    assert x > 3.0 - 0.05
+    assert _out(base, sim, base.contact_count_output)[0] > 0
+
+
+def test_rejects_blocked_or_bad_poses():
+    with pytest.raises(ValueError, match="collision-free"):
+        DiffDriveBase(collision_free=_wall_mask(), initial_pose=(3.2, 1.0, 0.0))
+    with pytest.raises(ValueError, match="period"):
+        DiffDriveBase(period=0.0)
+    with pytest.raises(ValueError, match="max_speed"):
+        DiffDriveBaseParams(max_speed=-1.0)
+    base = DiffDriveBase(collision_free=_wall_mask(), initial_pose=(1.0, 1.0, 0.0))
+    context = base.CreateDefaultContext()
+    with pytest.raises(ValueError, match="collision-free"):
+        base.set_pose(context, (10.0, 1.0, 0.0))  # off the grid
+    base.set_pose(context, (2.0, 1.5, 1.0))
+    np.testing.assert_allclose(base.state_output.Eval(context), [2.0, 1.5, 1.0])
+
+
+def test_unicycle_arc_and_free_space():
+    # A quarter circle of radius 1 from the origin heading +x ends at (1, 1) heading +y.
+    np.testing.assert_allclose(integrate_unicycle((0, 0, 0), 1.0, 1.0, math.pi / 2),
+                               [1.0, 1.0, math.pi / 2], atol=1e-12)
+    free = FreeSpace(_wall_mask())
+    assert free.point((2.99, 1.0)) and not free.point((3.0, 1.0))
+    assert not free.segment((2.0, 1.0), (4.0, 1.0))  # both ends free, crosses the wall
+    assert free.segment((2.0, 1.0), (2.9, 1.9))
+    assert not free.point((-0.01, 1.0))  # outside the grid
