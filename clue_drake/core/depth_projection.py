@@ -1,0 +1,224 @@
+"""Depth image -> world points -> what one frame shows on the top-down grid (paper
+§III-B, the input of M_geo and of the value maps of §III-C/D).
+
+One depth frame gives, on a window of the map grid:
+
+- obstacle cells: cells holding a depth point whose world height lies in the obstacle
+  height band;
+- visible cells: what the camera actually saw, i.e. inside the horizontal FoV, up to the
+  first obstacle along each image column and never past the farthest valid return of
+  that column (so never past ``max_depth``). Built as the 2D polygon camera -> end of
+  each column's ray and filled with ``cv2.fillPoly``;
+- each cell's angle theta from the optical axis in the ground plane, the theta of the
+  confidence of eq. (1).
+
+Depth values of 0 (too close), NaN, inf (too far) or outside [min_depth, max_depth]
+are no returns: not obstacles and not seen. A column with no valid return sees nothing.
+
+Heights are world z with the floor at z = 0. The columns-are-vertical-planes reading
+assumes a camera with no roll (true for the Jackal's level camera and for Habitat's).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from clue_drake.core.grid import GridSpec
+from clue_drake.perception.types import CameraIntrinsics
+
+_SHIFT = 4  # fillPoly sub-cell precision: vertices in 1/16 of a cell
+
+
+@dataclass
+class MappingParams:
+    """Geometry of the maps and of the depth projection (paper §III-B).
+
+    ``obstacle_height_band`` [m, world z]: 0.15-1.5 m for the Jackal with its camera at
+    0.88 m. The lower bound sits above door sills, rugs and depth noise on the floor
+    yet below the Jackal's bumper; the upper bound is well above the camera mast so a
+    table top or shelf the mast would hit is an obstacle, and ceiling lamps are not.
+    (VLFM's real robot: 0.1-1.5 m; its Habitat run 0.61-0.88 m.)
+    """
+
+    resolution: float = 0.05  # map cell size [m] (VLFM, ApexNav)
+    size_m: float = 30.0  # side of the square map [m]
+    center_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])  # map centre [m]
+    obstacle_height_band: list[float] = field(default_factory=lambda: [0.15, 1.5])
+    agent_radius: float = 0.18  # robot radius [m] for obstacle inflation (VLFM, Habitat)
+    min_depth: float = 0.5  # valid depth range [m] (Habitat ObjectNav: 0.5-5.0)
+    max_depth: float = 5.0
+    # Shortest frontier segment kept, as arc length [m]: drops the few-cell slivers a
+    # cone edge leaves, keeps the ~0.44 m of a 0.8 m door less two agent radii.
+    min_frontier_size: float = 0.3
+
+    def __post_init__(self):
+        if len(self.obstacle_height_band) != 2 or not (
+                self.obstacle_height_band[0] < self.obstacle_height_band[1]):
+            raise ValueError(
+                f"MappingParams.obstacle_height_band must be [low, high] with low < high, "
+                f"got {self.obstacle_height_band}")
+        if len(self.center_xy) != 2:
+            raise ValueError(f"MappingParams.center_xy must be [x, y], got {self.center_xy}")
+        if not 0 <= self.min_depth < self.max_depth:
+            raise ValueError(f"MappingParams: need 0 <= min_depth < max_depth, got "
+                             f"{self.min_depth}, {self.max_depth}")
+        for name in ("resolution", "size_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"MappingParams.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("agent_radius", "min_frontier_size"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"MappingParams.{name} must be >= 0, got {getattr(self, name)}")
+
+    def grid_spec(self) -> GridSpec:
+        return GridSpec.centered(self.center_xy, self.size_m, self.resolution)
+
+
+@dataclass(frozen=True)
+class FrameProjection:
+    """What one depth frame shows, on the window ``rows x cols`` of ``spec`` whose
+    lower-left cell is ``(row0, col0)``; every array below has the window's shape.
+
+    ``visible``: cells seen this frame; ``theta``: each cell's angle [rad] between its
+    ray from the camera and the optical axis, in the ground plane; ``obstacles``: cells
+    holding a depth point in the height band; ``hfov``: the camera's horizontal FoV.
+    """
+
+    spec: GridSpec
+    row0: int
+    col0: int
+    visible: np.ndarray
+    theta: np.ndarray
+    obstacles: np.ndarray
+    camera_xy: np.ndarray
+    yaw: float
+    hfov: float
+
+    @property
+    def window(self) -> tuple[slice, slice]:
+        """Slices of the full grid covered by the arrays."""
+        rows, cols = self.visible.shape
+        return (slice(self.row0, self.row0 + rows), slice(self.col0, self.col0 + cols))
+
+    def full(self, window_array: np.ndarray, fill=0) -> np.ndarray:
+        """``window_array`` pasted into a full-grid array (for tests and drawing)."""
+        out = np.full(self.spec.shape, fill, dtype=window_array.dtype)
+        out[self.window] = window_array
+        return out
+
+
+def valid_depth(depth: np.ndarray, min_depth: float, max_depth: float) -> np.ndarray:
+    """True where ``depth`` is a real return: finite and in [min_depth, max_depth].
+    (NaN and inf compare False, so 0, NaN and +-inf all come out invalid.)"""
+    return (depth >= min_depth) & (depth <= max_depth)
+
+
+def depth_to_world(depth: np.ndarray, X_WC: np.ndarray,
+                   intrinsics: CameraIntrinsics) -> np.ndarray:
+    """World points (H, W, 3) float32 of a depth image (metres along the optical axis,
+    Drake's depth convention) seen from camera pose ``X_WC`` (4x4, optical frame x right,
+    y down, z forward). Pixels without a valid depth give non-finite or meaningless
+    points: mask them with :func:`valid_depth`."""
+    depth = _check_depth(depth, intrinsics)
+    X_WC = _check_pose(X_WC)
+    comps = _world_components(np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0),
+                              X_WC, intrinsics)
+    return np.stack(comps, axis=-1)
+
+
+def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrinsics,
+                  spec: GridSpec, params: MappingParams) -> FrameProjection:
+    """Obstacle cells, visible cells and theta of one depth frame on ``spec``.
+
+    The window is the bounding box of the camera, the visible polygon and the obstacle
+    cells, clipped to the grid, so later stages update only those cells.
+    """
+    depth = _check_depth(depth, intrinsics)
+    X_WC = _check_pose(X_WC)
+    R, cam = X_WC[:3, :3], X_WC[:3, 3]
+    axis_xy = R[:2, 2]
+    if np.hypot(*axis_xy) < 1e-6:
+        raise ValueError("project_depth: the optical axis is vertical; a top-down map "
+                         "needs a camera that looks sideways")
+    yaw = float(np.arctan2(axis_xy[1], axis_xy[0]))
+
+    valid = valid_depth(depth, params.min_depth, params.max_depth)
+    X, Y, Z = _world_components(np.where(valid, depth, 0).astype(np.float32), X_WC, intrinsics)
+    dist = np.hypot(X - np.float32(cam[0]), Y - np.float32(cam[1]))
+    lo, hi = params.obstacle_height_band
+    band = valid & (Z >= lo) & (Z <= hi)
+
+    # Each column's ray ends at its nearest obstacle point, else at its farthest return.
+    d_obs = np.where(band, dist, np.inf).min(axis=0)
+    d_far = np.where(valid, dist, 0).max(axis=0)
+    reach = np.minimum(d_obs, d_far)
+    xn = (np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx
+    ray_W = R @ np.stack([xn, np.zeros_like(xn), np.ones_like(xn)])  # (3, W) column rays
+    bearing = np.arctan2(ray_W[1], ray_W[0])
+    ends = cam[:2] + reach[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+    polygon = np.vstack([cam[:2], ends])  # world xy, camera first
+
+    ob_r, ob_c = spec.world_to_cell(np.stack([X[band], Y[band]], axis=-1))
+    inside = spec.contains(ob_r, ob_c)
+    ob_r, ob_c = ob_r[inside], ob_c[inside]
+
+    # Window: bounding box of the polygon and obstacle cells, clipped to the grid.
+    pr, pc = spec.world_to_cell(polygon)
+    all_r = np.concatenate([pr, ob_r])
+    all_c = np.concatenate([pc, ob_c])
+    r0, r1 = max(int(all_r.min()), 0), min(int(all_r.max()) + 1, spec.rows)
+    c0, c1 = max(int(all_c.min()), 0), min(int(all_c.max()) + 1, spec.cols)
+    h, w = max(r1 - r0, 0), max(c1 - c0, 0)
+
+    visible = np.zeros((h, w), dtype=np.uint8)
+    if h and w and np.any(reach > 0):
+        # Cell (r, c) has its centre at pixel (c, r) of the window image.
+        px = (polygon - spec.origin) / spec.resolution - 0.5 - (c0, r0)
+        pts = np.round(px * (1 << _SHIFT)).astype(np.int32)
+        cv2.fillPoly(visible, [pts], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    obstacles = np.zeros((h, w), dtype=bool)
+    obstacles[ob_r - r0, ob_c - c0] = True
+
+    xs = spec.origin[0] + (np.arange(c0, c1) + 0.5) * spec.resolution - cam[0]
+    ys = spec.origin[1] + (np.arange(r0, r1) + 0.5) * spec.resolution - cam[1]
+    ang = np.arctan2(ys[:, None], xs[None, :]) - yaw
+    theta = np.abs((ang + np.pi) % (2 * np.pi) - np.pi).astype(np.float32)
+
+    return FrameProjection(spec=spec, row0=r0, col0=c0, visible=visible.astype(bool),
+                           theta=theta, obstacles=obstacles,
+                           camera_xy=np.array(cam[:2], dtype=float), yaw=yaw,
+                           hfov=intrinsics.hfov)
+
+
+def _world_components(z: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrinsics):
+    """World X, Y, Z (each (H, W) float32) of depth ``z`` (already cleaned of NaN/inf):
+    p_W = R (xn z, yn z, z) + t = z (R0 xn + R1 yn + R2) + t, done per component so no
+    (H, W, 3) temporaries are built."""
+    xn = ((np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+    yn = ((np.arange(intrinsics.height) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+    R = X_WC[:3, :3].astype(np.float32)
+    t = X_WC[:3, 3].astype(np.float32)
+    out = []
+    for k in range(3):
+        ray = (R[k, 0] * xn)[None, :] + (R[k, 1] * yn + R[k, 2])[:, None]
+        out.append(z * ray + t[k])
+    return out
+
+
+def _check_depth(depth, intrinsics: CameraIntrinsics) -> np.ndarray:
+    depth = np.asarray(depth)
+    if depth.ndim == 3 and depth.shape[2] == 1:
+        depth = depth[..., 0]
+    if depth.shape != (intrinsics.height, intrinsics.width):
+        raise ValueError(f"depth image has shape {depth.shape}, the camera intrinsics say "
+                         f"{(intrinsics.height, intrinsics.width)}")
+    return depth.astype(np.float32, copy=False)
+
+
+def _check_pose(X_WC) -> np.ndarray:
+    X_WC = np.asarray(X_WC, dtype=float)
+    if X_WC.shape != (4, 4) or not np.all(np.isfinite(X_WC)):
+        raise ValueError(f"X_WC must be a finite 4x4 pose matrix, got shape {X_WC.shape}")
+    return X_WC

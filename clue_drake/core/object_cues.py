@@ -1,0 +1,132 @@
+"""Contextual-object cues v_object (paper §III-E, eqs. 4-6).
+
+Each detection with a 3D position becomes an object node: image pose, cluster centre,
+class, detector confidence. A detection joins the nearest existing node of the same
+class within ``association_radius`` (horizontal distance), so one physical object seen
+from many frames is one node; its centre is the mean of the centres it was seen at and
+its confidence the highest seen.
+
+Each node j of a class with correlation cor = cor(target, O_j) adds a Gaussian bump
+``A exp(-d^2 / (2 sigma^2))`` with ``A = A0 cor`` (eq. 5) and ``sigma = sigma0 + cor``
+(eq. 6, metres). Several nodes combine by the **maximum** over nodes: the cue says "the
+target is likely near some related object", which two chairs side by side do not make
+twice as likely, and the max keeps v_object within [0, A0] like the other value maps.
+Classes with no correlation to the target add nothing (their nodes are still kept).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from clue_drake.core.grid import GridSpec
+from clue_drake.perception.types import Detection
+
+
+@dataclass
+class ObjectCueParams:
+    """``A0`` is of the order of the BLIP-2 ITC similarities that v_target and v_room
+    hold (~0.1-0.4), so no cue dominates v_sem by scale alone; the paper gives no value."""
+
+    A0: float = 0.3  # base amplitude A_0 (eq. 5)
+    sigma0: float = 0.5  # base spread sigma_0 [m] (eq. 6)
+    association_radius: float = 0.5  # same-class detections closer than this [m] are one node
+    cutoff_sigmas: float = 4.0  # bump evaluated within this many sigma (exp(-8) beyond)
+
+    def __post_init__(self):
+        for name in ("A0", "sigma0", "association_radius", "cutoff_sigmas"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ObjectCueParams.{name} must be > 0, got {getattr(self, name)}")
+
+
+@dataclass
+class ObjectNode:
+    """One physical object: its class, centre in the world (mean of the cluster centres
+    it was seen at), highest detector confidence, and the camera pose X_WC of each image
+    that saw it (None where the pose was not given)."""
+
+    category: str
+    position_W: np.ndarray
+    confidence: float
+    image_poses: list = field(default_factory=list)
+
+    @property
+    def n_observations(self) -> int:
+        return len(self.image_poses)
+
+
+def amplitude_and_sigma(cor: float, params: ObjectCueParams) -> tuple[float, float]:
+    """Eqs. (5)-(6): A = A0 cor, sigma = sigma0 + cor."""
+    return params.A0 * cor, params.sigma0 + cor
+
+
+def check_correlations(correlations: dict[str, float]) -> None:
+    for name, cor in correlations.items():
+        if not (np.isfinite(cor) and 0 < cor <= 1):
+            raise ValueError(f"contextual object {name!r}: cor must be in (0, 1], got {cor}")
+
+
+class ObjectCueMap:
+    """Object nodes on ``spec``: ``reset()``, ``update(detections, X_WC)``,
+    ``value_map(correlations)`` -> v_object (rows, cols) float32."""
+
+    def __init__(self, spec: GridSpec, params: ObjectCueParams | None = None):
+        self.spec = spec
+        self.params = params or ObjectCueParams()
+        self.nodes: list[ObjectNode] = []
+
+    def reset(self) -> None:
+        self.nodes = []
+
+    def update(self, detections: list[Detection], X_WC: np.ndarray | None = None) -> bool:
+        """Associate this frame's localised detections (``position_W`` set and finite;
+        the others are ignored), most confident first. Returns whether any node changed."""
+        usable = [d for d in detections
+                  if d.position_W is not None and np.all(np.isfinite(d.position_W))]
+        for det in sorted(usable, key=lambda d: -d.confidence):
+            p = np.asarray(det.position_W, dtype=float).reshape(3)
+            node = self._nearest(det.category, p)
+            if node is None:
+                self.nodes.append(ObjectNode(det.category, p, float(det.confidence), [X_WC]))
+                continue
+            n = node.n_observations
+            node.position_W = (n * node.position_W + p) / (n + 1)
+            node.confidence = max(node.confidence, float(det.confidence))
+            node.image_poses.append(X_WC)
+        return bool(usable)
+
+    def _nearest(self, category: str, p: np.ndarray) -> ObjectNode | None:
+        best, best_d = None, self.params.association_radius
+        for node in self.nodes:
+            if node.category != category:
+                continue
+            d = float(np.hypot(*(node.position_W[:2] - p[:2])))
+            if d <= best_d:
+                best, best_d = node, d
+        return best
+
+    def value_map(self, correlations: dict[str, float]) -> np.ndarray:
+        """v_object on the grid: max over nodes of eq. (4), each node's class looked up
+        in ``correlations`` (contextual object -> cor); unlisted classes add nothing."""
+        check_correlations(correlations)
+        out = self.spec.zeros(np.float32)
+        res, (x0, y0) = self.spec.resolution, self.spec.origin
+        for node in self.nodes:
+            cor = correlations.get(node.category)
+            if cor is None:
+                continue
+            A, sigma = amplitude_and_sigma(cor, self.params)
+            reach = self.params.cutoff_sigmas * sigma
+            x, y = node.position_W[:2]
+            c0 = max(int(np.floor((x - reach - x0) / res)), 0)
+            c1 = min(int(np.ceil((x + reach - x0) / res)) + 1, self.spec.cols)
+            r0 = max(int(np.floor((y - reach - y0) / res)), 0)
+            r1 = min(int(np.ceil((y + reach - y0) / res)) + 1, self.spec.rows)
+            if c0 >= c1 or r0 >= r1:
+                continue
+            dx2 = (x0 + (np.arange(c0, c1) + 0.5) * res - x) ** 2
+            dy2 = (y0 + (np.arange(r0, r1) + 0.5) * res - y) ** 2
+            bump = (A * np.exp(-(dy2[:, None] + dx2[None, :]) / (2 * sigma ** 2))).astype(np.float32)
+            np.maximum(out[r0:r1, c0:c1], bump, out=out[r0:r1, c0:c1])
+        return out
