@@ -1,0 +1,394 @@
+"""Mapping stages of CLUE as Drake LeafSystems (paper §III-B to §III-F): depth
+projection + geometric map, value maps (eqs. 1-3), contextual-object cues (eqs. 4-6) and
+the fused semantic value map (eqs. 7-9). Each is a thin adapter over ``clue_drake.core``.
+
+Every map lives in abstract state, updated by one periodic unrestricted-update event
+(the perception/decision tick, 0.4 s by default, first tick at t = 0); map read-outs are
+output ports whose only prerequisite is that state, so they are computed once per tick
+and there is no algebraic loop.
+
+Camera pose: Drake's ``RgbdSensor.body_pose_in_world`` gives X_WB of the sensor body B.
+By default ``RgbdSensor``'s color and depth frames C and D coincide with B (its docs:
+"By default, frames B, C, and D are coincident and aligned"), so X_WD = X_WB; a sensor
+built with other ``camera_poses`` passes its X_BD to :class:`DepthProjection`.
+
+Knowledge (TargetKnowledge) is an abstract *input port* rather than a constructor
+argument, so one diagram runs episodes of different targets: fix or feed a new value,
+no rebuild.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import (DiagramBuilder, LeafSystem, OutputPort,
+                                       ValueProducer)
+from pydrake.systems.primitives import ConstantValueSource
+from pydrake.systems.sensors import ImageDepth32F
+
+from clue_drake.core.depth_projection import FrameProjection, MappingParams, project_depth
+from clue_drake.core.fusion import FusionParams, fuse, fusion_weights
+from clue_drake.core.geometric_map import Frontiers, GeometricMap
+from clue_drake.core.grid import UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams
+from clue_drake.core.value_map import ValueMap, ValueMapParams
+from clue_drake.knowledge.schema import TargetKnowledge
+from clue_drake.perception.types import CameraIntrinsics
+
+TICK_PERIOD = 0.4  # s; at 0.5 m/s one tick is the paper's 0.2 m step
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    """A view consumers cannot write through (state must change only in events)."""
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+def _empty_layer(spec: GridSpec, dtype) -> AbstractValue:
+    return AbstractValue.Make(GridLayer(spec, np.zeros(spec.shape, dtype=dtype)))
+
+
+def _empty_knowledge() -> TargetKnowledge:
+    return TargetKnowledge(name="", p_room={}, contextual_room="", contextual_objects={})
+
+
+class DepthProjection(LeafSystem):
+    """Depth image + camera pose -> this frame's projection, and the accumulated
+    geometric map M_geo with its frontiers.
+
+    .. pydrake_system::
+
+        name: DepthProjection
+        input_ports:
+        - depth_image
+        - camera_pose
+        output_ports:
+        - projection
+        - geometric_map
+        - explored
+        - frontiers
+        - frontier_sizes
+
+    - depth_image: ImageDepth32F, metres (0 / NaN / inf = no return).
+    - camera_pose: RigidTransform X_WB of the sensor body; X_WD = X_WB X_BD.
+    - projection: :class:`FrameProjection` of the *current* inputs (direct feedthrough;
+      the value-map integrator reads it at the same tick, so scores and visible cells
+      come from the same frame; evaluated once per tick thanks to caching).
+    - geometric_map: GridLayer of uint8 codes UNKNOWN/FREE/OCCUPIED.
+    - explored: GridLayer of bool, cells any frame saw.
+    - frontiers: np.ndarray (N, 2) world xy of frontier centres, longest segment first.
+    - frontier_sizes: np.ndarray (N,) arc length [m] of each frontier segment.
+    """
+
+    def __init__(self, *, intrinsics: CameraIntrinsics, params: MappingParams | None = None,
+                 tick_period: float = TICK_PERIOD, X_BD: RigidTransform | None = None):
+        super().__init__()
+        self._intrinsics = intrinsics
+        self._params = params or MappingParams()
+        self._spec = self._params.grid_spec()
+        self._X_BD = (X_BD or RigidTransform()).GetAsMatrix4()
+
+        self._depth = self.DeclareAbstractInputPort(
+            "depth_image", AbstractValue.Make(ImageDepth32F()))
+        self._pose = self.DeclareAbstractInputPort(
+            "camera_pose", AbstractValue.Make(RigidTransform()))
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(GeometricMap(self._spec, self._params)))
+        state_ticket = {self.abstract_state_ticket(self._state)}
+
+        self._projection = self.DeclareAbstractOutputPort(
+            "projection", self._allocate_projection, self._calc_projection,
+            prerequisites_of_calc={self.input_port_ticket(self._depth.get_index()),
+                                   self.input_port_ticket(self._pose.get_index())})
+        self.DeclareAbstractOutputPort(
+            "geometric_map", lambda: _empty_layer(self._spec, np.uint8),
+            lambda c, out: out.set_value(GridLayer(self._spec, _readonly(self._map(c).codes))),
+            prerequisites_of_calc=state_ticket)
+        self.DeclareAbstractOutputPort(
+            "explored", lambda: _empty_layer(self._spec, bool),
+            lambda c, out: out.set_value(GridLayer(self._spec, self._map(c).codes != UNKNOWN)),
+            prerequisites_of_calc=state_ticket)
+        self._frontier_cache = self.DeclareCacheEntry(
+            "frontiers", ValueProducer(
+                allocate=lambda: AbstractValue.Make(Frontiers(np.zeros((0, 2)), np.zeros(0))),
+                calc=lambda c, out: out.set_value(self._map(c).frontiers())),
+            prerequisites_of_calc=state_ticket)
+        frontier_ticket = {self._frontier_cache.ticket()}
+        self.DeclareAbstractOutputPort(
+            "frontiers", lambda: AbstractValue.Make(np.zeros((0, 2))),
+            lambda c, out: out.set_value(self._frontier_cache.Eval(c).points),
+            prerequisites_of_calc=frontier_ticket)
+        self.DeclareAbstractOutputPort(
+            "frontier_sizes", lambda: AbstractValue.Make(np.zeros(0)),
+            lambda c, out: out.set_value(self._frontier_cache.Eval(c).sizes),
+            prerequisites_of_calc=frontier_ticket)
+
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 0.0, self._tick)
+
+    @property
+    def spec(self) -> GridSpec:
+        return self._spec
+
+    def _map(self, context) -> GeometricMap:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _allocate_projection(self) -> AbstractValue:
+        empty = np.zeros((0, 0), dtype=bool)
+        return AbstractValue.Make(FrameProjection(
+            spec=self._spec, row0=0, col0=0, visible=empty, theta=empty.astype(np.float32),
+            obstacles=empty, camera_xy=np.zeros(2), yaw=0.0, hfov=self._intrinsics.hfov))
+
+    def _calc_projection(self, context, output) -> None:
+        image = self._depth.Eval(context)
+        X_WD = self._pose.Eval(context).GetAsMatrix4() @ self._X_BD
+        output.set_value(project_depth(image.data[..., 0], X_WD, self._intrinsics,
+                                       self._spec, self._params))
+
+    def _tick(self, context, state) -> None:
+        projection: FrameProjection = self._projection.Eval(context)
+        state.get_mutable_abstract_state(self._state).get_mutable_value().update(projection)
+
+
+class ValueMapIntegrator(LeafSystem):
+    """Per-channel image-text scores -> value maps (eqs. 1-3), one channel per prompt.
+
+    .. pydrake_system::
+
+        name: ValueMapIntegrator
+        input_ports:
+        - projection
+        - scores
+        output_ports:
+        - value_maps
+        - v_target
+        - v_room
+        - confidence
+
+    - projection: :class:`FrameProjection` (from :class:`DepthProjection`).
+    - scores: BasicVector, one image-text score per channel for the current frame
+      (channel 0 = target prompt, 1 = contextual room prompt, more allowed).
+    - value_maps: GridLayer, data (rows, cols, n) float32, every channel.
+    - v_target / v_room: GridLayer of channel 0 / 1.
+    - confidence: GridLayer of the shared confidence map (float32).
+    """
+
+    def __init__(self, *, spec: GridSpec, n_channels: int = 2,
+                 params: ValueMapParams | None = None, tick_period: float = TICK_PERIOD):
+        super().__init__()
+        if n_channels < 2:
+            raise ValueError(f"ValueMapIntegrator: n_channels must be >= 2 (target, "
+                             f"contextual room), got {n_channels}")
+        self._spec = spec
+        self._projection = self.DeclareAbstractInputPort(
+            "projection", AbstractValue.Make(None))
+        self._scores = self.DeclareVectorInputPort("scores", n_channels)
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(ValueMap(spec, n_channels, params)))
+        ticket = {self.abstract_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort(
+            "value_maps", lambda: _empty_layer(spec, np.float32),
+            lambda c, out: out.set_value(GridLayer(spec, _readonly(self._map(c).values))),
+            prerequisites_of_calc=ticket)
+        for name, channel in (("v_target", 0), ("v_room", 1)):
+            self.DeclareAbstractOutputPort(
+                name, lambda: _empty_layer(spec, np.float32),
+                lambda c, out, k=channel: out.set_value(
+                    GridLayer(spec, _readonly(self._map(c).values[..., k]))),
+                prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "confidence", lambda: _empty_layer(spec, np.float32),
+            lambda c, out: out.set_value(GridLayer(spec, _readonly(self._map(c).confidence))),
+            prerequisites_of_calc=ticket)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 0.0, self._tick)
+
+    def _map(self, context) -> ValueMap:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _tick(self, context, state) -> None:
+        projection = self._projection.Eval(context)
+        scores = self._scores.Eval(context)
+        state.get_mutable_abstract_state(self._state).get_mutable_value().update(
+            projection, scores)
+
+
+class ObjectCueLayer(LeafSystem):
+    """Localised detections -> object nodes -> v_object (eqs. 4-6, max over nodes).
+
+    .. pydrake_system::
+
+        name: ObjectCueLayer
+        input_ports:
+        - detections
+        - camera_pose
+        - knowledge
+        output_ports:
+        - v_object
+        - object_nodes
+
+    - detections: list[Detection] of the current frame; those without ``position_W``
+      are ignored.
+    - camera_pose: RigidTransform X_WC of the image, recorded on each node (optional:
+      unconnected, nodes record None).
+    - knowledge: TargetKnowledge; ``contextual_objects`` gives cor per class.
+    - v_object: GridLayer float32.
+    - object_nodes: list[ObjectNode] (for the verifier and for drawing).
+    """
+
+    def __init__(self, *, spec: GridSpec, params: ObjectCueParams | None = None,
+                 tick_period: float = TICK_PERIOD):
+        super().__init__()
+        self._spec = spec
+        self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
+        self._pose = self.DeclareAbstractInputPort(
+            "camera_pose", AbstractValue.Make(RigidTransform()))
+        self._knowledge = self.DeclareAbstractInputPort(
+            "knowledge", AbstractValue.Make(_empty_knowledge()))
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(ObjectCueMap(spec, params)))
+        state_ticket = self.abstract_state_ticket(self._state)
+        self.DeclareAbstractOutputPort(
+            "v_object", lambda: _empty_layer(spec, np.float32), self._calc_v_object,
+            prerequisites_of_calc={state_ticket,
+                                   self.input_port_ticket(self._knowledge.get_index())})
+        self.DeclareAbstractOutputPort(
+            "object_nodes", lambda: AbstractValue.Make([]),
+            lambda c, out: out.set_value(list(self._cues(c).nodes)),
+            prerequisites_of_calc={state_ticket})
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 0.0, self._tick)
+
+    def _cues(self, context) -> ObjectCueMap:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _calc_v_object(self, context, output) -> None:
+        knowledge: TargetKnowledge = self._knowledge.Eval(context)
+        output.set_value(GridLayer(self._spec,
+                                   self._cues(context).value_map(knowledge.contextual_objects)))
+
+    def _tick(self, context, state) -> None:
+        detections = self._detections.Eval(context)
+        X_WC = (self._pose.Eval(context).GetAsMatrix4() if self._pose.HasValue(context)
+                else None)
+        state.get_mutable_abstract_state(self._state).get_mutable_value().update(
+            detections, X_WC)
+
+
+class SemanticFusion(LeafSystem):
+    """v_target, v_room, v_object + knowledge -> v_sem (eq. 8) with weights from eq. (9)
+    or an ablation mode. Stateless: v_sem is a function of its inputs, which are
+    state read-outs upstream, so caching recomputes it once per tick.
+
+    .. pydrake_system::
+
+        name: SemanticFusion
+        input_ports:
+        - v_target
+        - v_room
+        - v_object
+        - knowledge
+        output_ports:
+        - v_sem
+        - weights
+
+    - v_target, v_room, v_object: GridLayer float32 on the same grid.
+    - knowledge: TargetKnowledge; ``p_room`` gives H (eq. 7).
+    - v_sem: GridLayer float32.
+    - weights: BasicVector (w_room, w_object).
+    """
+
+    def __init__(self, *, spec: GridSpec, params: FusionParams | None = None):
+        super().__init__()
+        self._spec = spec
+        self._params = params or FusionParams()
+        self._maps = [self.DeclareAbstractInputPort(name, _empty_layer(spec, np.float32))
+                      for name in ("v_target", "v_room", "v_object")]
+        self._knowledge = self.DeclareAbstractInputPort(
+            "knowledge", AbstractValue.Make(_empty_knowledge()))
+        knowledge_ticket = self.input_port_ticket(self._knowledge.get_index())
+        self.DeclareAbstractOutputPort(
+            "v_sem", lambda: _empty_layer(spec, np.float32), self._calc_v_sem,
+            prerequisites_of_calc={knowledge_ticket} | {
+                self.input_port_ticket(p.get_index()) for p in self._maps})
+        self.DeclareVectorOutputPort(
+            "weights", 2, lambda c, out: out.SetFromVector(self._weights(c)),
+            prerequisites_of_calc={knowledge_ticket})
+
+    def _weights(self, context) -> tuple[float, float]:
+        return fusion_weights(self._params, self._knowledge.Eval(context).p_room)
+
+    def _calc_v_sem(self, context, output) -> None:
+        layers = [p.Eval(context) for p in self._maps]
+        for name, layer in zip(("v_target", "v_room", "v_object"), layers):
+            if layer.spec != self._spec:
+                raise ValueError(f"SemanticFusion: input {name} is on grid {layer.spec}, "
+                                 f"expected {self._spec}")
+        w_room, w_object = self._weights(context)
+        output.set_value(GridLayer(self._spec, fuse(*(l.data for l in layers), w_room, w_object)))
+
+
+@dataclass
+class MappingSystems:
+    """Handles of the systems :func:`AddMappingSystems` added."""
+
+    depth_projection: DepthProjection
+    value_maps: ValueMapIntegrator
+    object_cues: ObjectCueLayer
+    fusion: SemanticFusion
+    knowledge_source: ConstantValueSource | None
+    spec: GridSpec
+
+
+def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
+                      mapping_params: MappingParams | None = None,
+                      value_map_params: ValueMapParams | None = None,
+                      object_cue_params: ObjectCueParams | None = None,
+                      fusion_params: FusionParams | None = None,
+                      n_channels: int = 2, tick_period: float = TICK_PERIOD,
+                      X_BD: RigidTransform | None = None,
+                      depth_image: OutputPort | None = None,
+                      camera_pose: OutputPort | None = None,
+                      scores: OutputPort | None = None,
+                      detections: OutputPort | None = None,
+                      knowledge: TargetKnowledge | OutputPort | None = None,
+                      prefix: str = "") -> MappingSystems:
+    """Adds the four mapping systems, named ``{prefix}depth_projection``,
+    ``{prefix}value_map_integrator``, ``{prefix}object_cue_layer`` and
+    ``{prefix}semantic_fusion``, wires them to each other, and connects whichever source
+    ports are given (the rest are left for the caller to connect or export).
+    ``knowledge`` may be a TargetKnowledge (fed by a ConstantValueSource named
+    ``{prefix}target_knowledge``) or an output port."""
+    mapping_params = mapping_params or MappingParams()
+    spec = mapping_params.grid_spec()
+    dp = builder.AddNamedSystem(f"{prefix}depth_projection", DepthProjection(
+        intrinsics=intrinsics, params=mapping_params, tick_period=tick_period, X_BD=X_BD))
+    vm = builder.AddNamedSystem(f"{prefix}value_map_integrator", ValueMapIntegrator(
+        spec=spec, n_channels=n_channels, params=value_map_params, tick_period=tick_period))
+    oc = builder.AddNamedSystem(f"{prefix}object_cue_layer", ObjectCueLayer(
+        spec=spec, params=object_cue_params, tick_period=tick_period))
+    fu = builder.AddNamedSystem(f"{prefix}semantic_fusion", SemanticFusion(
+        spec=spec, params=fusion_params))
+
+    builder.Connect(dp.GetOutputPort("projection"), vm.GetInputPort("projection"))
+    for name, src in (("v_target", vm), ("v_room", vm), ("v_object", oc)):
+        builder.Connect(src.GetOutputPort(name), fu.GetInputPort(name))
+    for port, sinks in ((depth_image, [dp.GetInputPort("depth_image")]),
+                        (camera_pose, [dp.GetInputPort("camera_pose"),
+                                       oc.GetInputPort("camera_pose")]),
+                        (scores, [vm.GetInputPort("scores")]),
+                        (detections, [oc.GetInputPort("detections")])):
+        if port is not None:
+            for sink in sinks:
+                builder.Connect(port, sink)
+
+    source = None
+    if isinstance(knowledge, TargetKnowledge):
+        source = builder.AddNamedSystem(f"{prefix}target_knowledge",
+                                        ConstantValueSource(AbstractValue.Make(knowledge)))
+        knowledge = source.get_output_port()
+    if knowledge is not None:
+        builder.Connect(knowledge, oc.GetInputPort("knowledge"))
+        builder.Connect(knowledge, fu.GetInputPort("knowledge"))
+    return MappingSystems(dp, vm, oc, fu, source, spec)
