@@ -74,15 +74,16 @@ class GeometricMap:
 
 
 def navigable_mask(codes: np.ndarray, resolution: float, agent_radius: float) -> np.ndarray:
-    """FREE cells whose centre is more than ``agent_radius`` from every OCCUPIED cell
-    (a disk dilation of the obstacles)."""
+    """FREE cells whose centre is more than ``agent_radius`` from the centre of every
+    OCCUPIED cell (exact Euclidean distance transform, so the radius need not be a
+    whole number of cells)."""
     free = codes == FREE
-    r = int(np.ceil(agent_radius / resolution - 1e-9))
-    if r == 0:
+    occupied = codes == OCCUPIED
+    if agent_radius <= 0 or not occupied.any():
         return free
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    inflated = cv2.dilate((codes == OCCUPIED).astype(np.uint8), kernel)
-    return free & (inflated == 0)
+    dist = cv2.distanceTransform((~occupied).astype(np.uint8), cv2.DIST_L2,
+                                 cv2.DIST_MASK_PRECISE)
+    return free & (dist * resolution > agent_radius)
 
 
 def extract_frontiers(codes: np.ndarray, spec: GridSpec, *, agent_radius: float,
@@ -117,12 +118,13 @@ def extract_frontiers(codes: np.ndarray, spec: GridSpec, *, agent_radius: float,
 
 def _circular_runs(flags: np.ndarray) -> list[np.ndarray]:
     """Index arrays of the maximal runs of True in the circular sequence ``flags``
-    (a closed contour), each in sequence order."""
+    (a closed contour), each in sequence order; an all-True loop comes back closed
+    (its first index repeated at the end) so its arc length is the whole perimeter."""
     n = len(flags)
     if n == 0 or not flags.any():
         return []
     if flags.all():
-        return [np.arange(n)]
+        return [np.arange(n + 1) % n]
     start = int(np.argmin(flags))  # a False element: no run wraps past it
     idx = (np.arange(n) + start) % n
     f = flags[idx].astype(np.int8)

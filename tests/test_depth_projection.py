@@ -1,0 +1,140 @@
+"""Depth -> world points, obstacle band, visible region (clue_drake.core.depth_projection)."""
+
+import numpy as np
+import pytest
+
+from clue_drake.core.depth_projection import (MappingParams, depth_to_world, project_depth,
+                                              valid_depth)
+from clue_drake.core.grid import GridSpec
+from clue_drake.perception.types import CameraIntrinsics
+
+# 64x48, HFOV 90 deg: f = 32 px, so column u looks along xn = (u - 31.5) / 32.
+INTR = CameraIntrinsics.from_hfov(64, 48, np.pi / 2)
+SPEC = GridSpec((-5.0, -5.0), 0.05, (200, 200))
+PARAMS = MappingParams()
+H = 0.88  # camera height
+
+
+def level_camera(x, y, yaw, height=H):
+    """X_WC of a level camera looking along ``yaw`` (optical x right, y down, z forward)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    X = np.eye(4)
+    X[:3, 0] = (s, -c, 0)
+    X[:3, 1] = (0, 0, -1)
+    X[:3, 2] = (c, s, 0)
+    X[:3, 3] = (x, y, height)
+    return X
+
+
+def wall_scene(column_depth):
+    """Depth of a level camera over a floor, in front of tall walls perpendicular to the
+    optical axis at ``column_depth[u]`` metres (inf: no wall): each pixel takes the
+    nearer of the floor (depth H / yn below the horizon) and its column's wall."""
+    yn = (np.arange(INTR.height) - INTR.cy) / INTR.fy
+    floor = np.where(yn > 0, H / np.where(yn > 0, yn, 1), np.inf)
+    return np.minimum(floor[:, None], np.asarray(column_depth, dtype=float)[None, :]).astype(np.float32)
+
+
+def cell(xy):
+    r, c = SPEC.world_to_cell(np.asarray(xy))
+    return int(r), int(c)
+
+
+def full(proj, which):
+    return proj.full(getattr(proj, which))
+
+
+def test_depth_to_world_hand_point():
+    # Camera at (1, 2, 0.88) looking along +y: right = +x, down = -z.
+    depth = np.full((48, 64), np.nan, np.float32)
+    depth[0, 63] = 2.0  # xn = 31.5/32 = 0.984375, yn = -23.5/32 = -0.734375
+    P = depth_to_world(depth, level_camera(1.0, 2.0, np.pi / 2), INTR)
+    np.testing.assert_allclose(P[0, 63], [1 + 2 * 0.984375, 2 + 2.0, 0.88 + 2 * 0.734375], atol=1e-5)
+
+
+def test_valid_depth_rejects_zero_nan_inf_and_out_of_range():
+    d = np.array([0.0, np.nan, np.inf, -np.inf, -1.0, 0.49, 0.5, 3.0, 5.0, 5.01], np.float32)
+    assert valid_depth(d, 0.5, 5.0).tolist() == [False] * 6 + [True] * 3 + [False]
+
+
+@pytest.mark.parametrize("bad", [0.0, np.nan, np.inf, 7.0, 0.2])
+def test_no_valid_return_is_neither_obstacle_nor_seen(bad):
+    proj = project_depth(np.full((48, 64), bad, np.float32), level_camera(0, 0, 0), INTR, SPEC,
+                         PARAMS)
+    assert not proj.visible.any() and not proj.obstacles.any()
+
+
+def test_wall_ahead_obstacles_visible_cone_and_theta():
+    proj = project_depth(wall_scene(np.full(64, 3.0)), level_camera(0, 0, 0), INTR, SPEC, PARAMS)
+    obs = full(proj, "obstacles")
+    rows, cols = np.nonzero(obs)
+    # Wall points lie at x = 3.0 (col 160); heights 0.15-1.5 of a tall wall, |y| <= 3*0.984.
+    assert set(cols.tolist()) == {cell((3.0, 0))[1]}
+    assert SPEC.cell_to_world(rows.min(), 0)[1] == pytest.approx(-2.975, abs=0.05)
+    assert SPEC.cell_to_world(rows.max(), 0)[1] == pytest.approx(2.975, abs=0.05)
+    vis = full(proj, "visible")
+    assert vis[cell((2.0, 0.0))] and vis[cell((2.0, 1.5))]  # inside the 90 deg cone
+    assert not vis[cell((2.0, 2.5))]  # outside the FoV (|y| > x)
+    assert not vis[cell((3.5, 0.0))]  # behind the wall
+    assert not vis[cell((-0.5, 0.0))]  # behind the camera
+    # theta of the cell centred at (2.025, 1.025): atan(1.025 / 2.025).
+    assert full(proj, "theta")[cell((2.0, 1.0))] == pytest.approx(np.arctan2(1.025, 2.025), abs=1e-5)
+    assert proj.hfov == pytest.approx(np.pi / 2)
+
+
+def test_wall_occludes_cells_behind_it():
+    # A 1 m wide panel 1.5 m ahead (|y| <= 0.5) in front of a back wall at 4 m.
+    xn = (np.arange(64) - INTR.cx) / INTR.fx
+    proj = project_depth(wall_scene(np.where(np.abs(xn * 1.5) <= 0.5, 1.5, 4.0)),
+                         level_camera(0, 0, 0), INTR, SPEC, PARAMS)
+    vis, obs = full(proj, "visible"), full(proj, "obstacles")
+    assert vis[cell((1.0, 0.0))]  # in front of the panel
+    # Column u = 48 (xn = 16.5/32) meets the back wall at y = -4 xn = -2.0625.
+    assert obs[cell((1.5, 0.0))] and obs[cell((4.0, -2.0625))]
+    for xy in [(2.5, 0.0), (3.5, 0.2), (3.5, -0.2)]:  # in the panel's shadow
+        assert not vis[cell(xy)] and not obs[cell(xy)]
+    assert vis[cell((2.5, 1.2))] and vis[cell((3.5, -1.6))]  # beside the shadow, up to the back wall
+
+
+def test_height_band_and_farthest_return_bound_the_view():
+    # A band nothing reaches: no obstacles, and each ray ends at its farthest return (the wall).
+    params = MappingParams(obstacle_height_band=[3.5, 4.0])
+    proj = project_depth(wall_scene(np.full(64, 3.0)), level_camera(0, 0, 0), INTR, SPEC, params)
+    vis = full(proj, "visible")
+    assert not proj.obstacles.any()
+    assert vis[cell((2.9, 0.0))] and not vis[cell((3.1, 0.0))]
+
+
+def test_max_depth_limits_the_view_and_far_walls_are_not_obstacles():
+    # Wall at 6 m is beyond max_depth 5: only floor returns count. The farthest valid
+    # floor row is v = 30 (yn = 6.5/32, depth 0.88/yn = 4.332 m; v = 29 gives 5.12 m).
+    proj = project_depth(wall_scene(np.full(64, 6.0)), level_camera(0, 0, 0), INTR, SPEC, PARAMS)
+    vis = full(proj, "visible")
+    assert not proj.obstacles.any()
+    assert vis[cell((4.25, 0.0))] and not vis[cell((4.4, 0.0))]
+
+
+def test_half_invalid_image_sees_only_the_valid_half():
+    depth = wall_scene(np.full(64, 3.0))
+    depth[:, 32:] = np.nan  # right half of the image (world -y when looking along +x)
+    vis = full(project_depth(depth, level_camera(0, 0, 0), INTR, SPEC, PARAMS), "visible")
+    assert vis[cell((2.0, 1.0))] and not vis[cell((2.0, -1.0))]
+
+
+def test_window_is_clipped_to_the_grid():
+    # Camera near the grid edge looking out of the map: no crash, window inside the grid.
+    proj = project_depth(wall_scene(np.full(64, 3.0)), level_camera(4.8, 0, 0), INTR, SPEC, PARAMS)
+    r, c = proj.window
+    assert 0 <= r.start <= r.stop <= 200 and 0 <= c.start <= c.stop <= 200
+    assert proj.visible.shape == proj.theta.shape == proj.obstacles.shape
+
+
+def test_bad_inputs_raise():
+    with pytest.raises(ValueError, match="intrinsics"):
+        project_depth(np.zeros((10, 10), np.float32), level_camera(0, 0, 0), INTR, SPEC, PARAMS)
+    down = np.eye(4)
+    down[:3, :3] = np.diag([1.0, -1.0, -1.0])  # optical axis -z
+    with pytest.raises(ValueError, match="vertical"):
+        project_depth(np.ones((48, 64), np.float32), down, INTR, SPEC, PARAMS)
+    with pytest.raises(ValueError, match="obstacle_height_band"):
+        MappingParams(obstacle_height_band=[1.5, 0.15])
