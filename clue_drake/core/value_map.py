@@ -47,7 +47,7 @@ def confidence(theta, hfov: float, floor: float = 0.0) -> np.ndarray:
     """Eq. (1): cos^2((theta / (hfov/2)) * pi/2), 1 on the optical axis and 0 at the FoV
     edge, remapped onto [floor, 1]; theta beyond the edge counts as the edge."""
     x = np.minimum(np.abs(np.asarray(theta, dtype=np.float32)) / np.float32(hfov / 2), 1.0)
-    c = np.cos(x * np.float32(np.pi / 2)) ** 2
+    c = 0.5 * (1 + np.cos(x * np.float32(np.pi)))  # = cos^2(x pi/2), exactly 0 at the edge
     return (floor + (1 - floor) * c).astype(np.float32)
 
 

@@ -1,0 +1,77 @@
+"""Object nodes and v_object, eqs. (4)-(6) (clue_drake.core.object_cues)."""
+
+import numpy as np
+import pytest
+
+from clue_drake.core.grid import GridLayer, GridSpec
+from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams, amplitude_and_sigma
+from clue_drake.perception.types import Detection
+
+SPEC = GridSpec((0.0, 0.0), 0.05, (80, 80))  # 4 m x 4 m
+PARAMS = ObjectCueParams(A0=1.0, sigma0=0.2, association_radius=0.5)
+COR = {"sink": 0.3, "bathtub": 0.8}
+
+
+def det(category, xy, confidence=0.9, z=0.5):
+    return Detection(category, confidence, (0, 0, 1, 1), position_W=np.array([*xy, z]))
+
+
+def test_amplitude_and_sigma_eqs_5_6():
+    assert amplitude_and_sigma(0.8, ObjectCueParams(A0=0.3, sigma0=0.5)) == pytest.approx((0.24, 1.3))
+
+
+def test_gaussian_peak_and_one_sigma():
+    cues = ObjectCueMap(SPEC, PARAMS)
+    cues.update([det("sink", (1.025, 1.025))])  # a cell centre
+    v = GridLayer(SPEC, cues.value_map(COR))
+    # A = 1.0 * 0.3, sigma = 0.2 + 0.3 = 0.5 m.
+    assert v.value_at([1.025, 1.025]) == pytest.approx(0.3, rel=1e-6)
+    assert v.value_at([1.525, 1.025]) == pytest.approx(0.3 * np.exp(-0.5), rel=1e-6)
+    assert v.value_at([1.025, 2.025]) == pytest.approx(0.3 * np.exp(-2.0), rel=1e-5)  # 2 sigma
+
+
+def test_several_nodes_combine_by_max():
+    cues = ObjectCueMap(SPEC, PARAMS)
+    cues.update([det("sink", (1.025, 1.025)), det("bathtub", (2.025, 1.025))])
+    v = GridLayer(SPEC, cues.value_map(COR))
+    # Midpoint (1.525, 1.025): sink gives 0.3 e^-0.5 = 0.182; bathtub A = 0.8, sigma = 1.0,
+    # d = 0.5: 0.8 e^-0.125 = 0.706. Max, not the sum 0.888.
+    assert v.value_at([1.525, 1.025]) == pytest.approx(0.8 * np.exp(-0.125), rel=1e-6)
+    assert v.data.max() == pytest.approx(0.8, rel=1e-6)
+
+
+def test_uncorrelated_classes_add_nothing():
+    cues = ObjectCueMap(SPEC, PARAMS)
+    cues.update([det("floor lamp", (2.0, 2.0))])
+    assert len(cues.nodes) == 1
+    assert not cues.value_map(COR).any()
+
+
+def test_association_one_node_per_object():
+    cues = ObjectCueMap(SPEC, PARAMS)
+    pose1, pose2 = np.eye(4), 2 * np.eye(4)
+    cues.update([det("sink", (1.0, 1.0), 0.6)], pose1)
+    cues.update([det("sink", (1.3, 1.0), 0.9),  # 0.3 m away: same sink
+                 det("sink", (2.5, 1.0), 0.7),  # 1.2 m away: another sink
+                 det("bathtub", (1.0, 1.0), 0.8)], pose2)  # same place, other class
+    assert len(cues.nodes) == 3
+    sink = cues.nodes[0]
+    np.testing.assert_allclose(sink.position_W, [1.15, 1.0, 0.5])  # mean of the two centres
+    assert sink.confidence == 0.9 and sink.n_observations == 2
+    assert sink.image_poses[0] is pose1 and sink.image_poses[1] is pose2
+    assert sorted(n.category for n in cues.nodes) == ["bathtub", "sink", "sink"]
+
+
+def test_unlocalised_detections_are_ignored():
+    cues = ObjectCueMap(SPEC, PARAMS)
+    changed = cues.update([Detection("sink", 0.9, (0, 0, 1, 1)),
+                           Detection("sink", 0.9, (0, 0, 1, 1), position_W=np.array([np.nan, 0, 0]))])
+    assert not changed and cues.nodes == []
+    assert not cues.value_map(COR).any()
+
+
+def test_bad_parameters_and_correlations_raise():
+    with pytest.raises(ValueError, match="sigma0"):
+        ObjectCueParams(sigma0=0.0)
+    with pytest.raises(ValueError, match="'sink'"):
+        ObjectCueMap(SPEC, PARAMS).value_map({"sink": 1.5})
