@@ -127,13 +127,13 @@ def parse_answer(name: str, content: str, *, source: str = "LLM answer") -> Targ
     if not isinstance(raw.get("contextual_objects"), dict):
         raise InvalidAnswer("field 'contextual_objects' must be an object mapping object names to correlations")
     p_room = {normalize(str(r)): v for r, v in raw["p_room"].items()}
-    values = [v for v in p_room.values() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    if len(values) == len(p_room) and all(math.isfinite(v) and v >= 0 for v in values):
-        total = math.fsum(values)
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+           for v in p_room.values()):
+        total = math.fsum(p_room.values())
         if abs(total - 1.0) > ANSWER_SUM_TOL:
             raise InvalidAnswer(f"field 'p_room': probabilities sum to {total:.4f}, not 1")
-        p_room = {r: p_room.get(r, 0.0) / total for r in ROOM_TYPES} | {
-            r: v / total for r, v in p_room.items() if r not in ROOM_TYPES}
+        # Rooms left out are 0; unknown rooms stay for the schema check to name.
+        p_room = {**dict.fromkeys(ROOM_TYPES, 0.0), **{r: v / total for r, v in p_room.items()}}
     answer = {**{f: raw[f] for f in raw if f not in ("p_room", "contextual_objects")},
               "p_room": p_room,
               "contextual_objects": {normalize(str(o)): c for o, c in raw["contextual_objects"].items()}}
@@ -271,7 +271,7 @@ def build(objects, *, config: BuildConfig, out, cache=None, log=None) -> Knowled
             knowledge, reply = ask(client, name, prompt, attempts=config.attempts,
                                    retry_delay_s=config.retry_delay_s, log=log)
         except KnowledgeBuildError as e:
-            raise KnowledgeBuildError(f"{e}. The {len(entries)} answers so far are cached in {cache.path}; "
+            raise KnowledgeBuildError(f"{e}. Answers so far ({len(entries)}) are cached in {cache.path}; "
                                       f"run the same command again to resume") from None
         cache.append(name, config.model, knowledge, reply)
         entries[name] = knowledge
