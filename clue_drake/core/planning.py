@@ -1,0 +1,295 @@
+"""Shortest paths on the geometric map M_geo (paper §IV-B and §IV-C: driving to the
+chosen frontier, to the verification viewpoints and to the accepted target).
+
+The agent is a disc of radius r_a: occupied cells are grown by r_a (a morphological
+dilation with OpenCV) and the agent's centre then moves on the remaining cells.
+Unknown cells are blocked by default, so paths stay on seen floor as ApexNav's A* does;
+``unknown_traversable`` makes them free (optimistic planning through unseen space).
+
+Path lengths come from one fast-marching distance field (scikit-fmm) from the agent,
+which gives the geodesic length to every cell at once (so one field prices every
+frontier). A path is read off by descending that field from the goal to the agent,
+then pruned to the waypoints that keep a straight line of sight over the free cells.
+A goal that is itself blocked (a frontier in unknown space, an object's occupied
+footprint) is replaced by the nearest reachable cell within a snap radius.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import scipy.ndimage
+import skfmm
+
+from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
+
+
+@dataclass
+class PlanningParams:
+    """Planning on the inflated geometric map."""
+
+    agent_radius: float = 0.18
+    """r_a (m): occupied cells are grown by this (Habitat's agent radius; VLFM inflates
+    by the same 0.18 m)."""
+    unknown_traversable: bool = False
+    """Whether never-seen cells may be crossed (False: paths stay on seen floor)."""
+    start_clearance: float = 0.25
+    """Radius (m) around the agent always treated as traversable: the agent stands
+    there, even where the camera's minimum range left the floor unseen or inflation
+    of a nearby wall covers its own cell."""
+    goal_snap_radius: float = 1.0
+    """A blocked goal is replaced by the nearest reachable cell within this (m)."""
+    virtual_obstacle_radius: float = 0.1
+    """Radius (m) of each point obstacle learnt from a stuck event (before inflation)."""
+
+    def __post_init__(self):
+        for name in ("agent_radius", "start_clearance", "goal_snap_radius",
+                     "virtual_obstacle_radius"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"PlanningParams.{name} must be finite and >= 0, got {value}")
+
+
+def cells_within(spec: GridSpec, xy, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of the grid cells whose centres lie within ``radius`` of the world
+    point ``xy``, clipped to the grid (empty when the disc misses it)."""
+    x, y = float(xy[0]), float(xy[1])
+    res = spec.resolution
+    r0, c0 = spec.world_to_cell([x - radius, y - radius])
+    r1, c1 = spec.world_to_cell([x + radius, y + radius])
+    r0, c0 = max(int(r0), 0), max(int(c0), 0)
+    r1, c1 = min(int(r1), spec.rows - 1), min(int(c1), spec.cols - 1)
+    if r1 < r0 or c1 < c0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    rows, cols = np.mgrid[r0:r1 + 1, c0:c1 + 1]
+    cx = spec.origin[0] + (cols + 0.5) * res
+    cy = spec.origin[1] + (rows + 0.5) * res
+    inside = (cx - x) ** 2 + (cy - y) ** 2 <= radius ** 2 + 1e-12
+    return rows[inside], cols[inside]
+
+
+def _disc_kernel(radius_cells: float) -> np.ndarray:
+    r = int(np.floor(radius_cells + 1e-9))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (xx ** 2 + yy ** 2 <= radius_cells ** 2 + 1e-9).astype(np.uint8)
+
+
+def _check_geometric_map(geo: GridLayer) -> np.ndarray:
+    codes = np.asarray(geo.data)
+    if codes.ndim != 2:
+        raise ValueError(f"geometric map: expected a 2-D code grid, got shape {codes.shape}")
+    bad = ~np.isin(codes, (UNKNOWN, FREE, OCCUPIED))
+    if bad.any():
+        raise ValueError(
+            f"geometric map: cell codes must be UNKNOWN=0, FREE=1 or OCCUPIED=2; found "
+            f"{np.unique(codes[bad])[:5].tolist()}")
+    return codes
+
+
+def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
+                     virtual_obstacles_xy=None) -> np.ndarray:
+    """Cells where the agent's centre may be: not within r_a of an occupied cell (or of
+    a learnt ``virtual_obstacles_xy`` point), not unknown unless allowed, and always the
+    disc of ``start_clearance`` around ``agent_xy``. Returns bool (rows, cols)."""
+    codes = _check_geometric_map(geo)
+    spec = geo.spec
+    obstacles = (codes == OCCUPIED).astype(np.uint8)
+    if virtual_obstacles_xy is not None:
+        for p in np.asarray(virtual_obstacles_xy, dtype=float).reshape(-1, 2):
+            obstacles[cells_within(spec, p, params.virtual_obstacle_radius)] = 1
+    kernel = _disc_kernel(params.agent_radius / spec.resolution)
+    blocked = cv2.dilate(obstacles, kernel) > 0
+    if not params.unknown_traversable:
+        blocked |= codes == UNKNOWN
+    traversable = ~blocked
+    if agent_xy is not None:
+        traversable[cells_within(spec, agent_xy, params.start_clearance)] = True
+    return traversable
+
+
+@dataclass
+class PlannedPath:
+    """A path from the agent to a goal: ``waypoints`` (K, 2) world xy, first the agent's
+    cell, last ``goal`` (the goal actually reached: the requested one or its snapped
+    stand-in); ``length`` the geodesic length in metres. ``label`` says what the goal
+    is (e.g. "frontier", "viewpoint", "approach"). K = 0 means no path."""
+
+    waypoints: np.ndarray
+    goal: np.ndarray | None
+    length: float
+    label: str = ""
+
+    @staticmethod
+    def empty(label: str = "") -> "PlannedPath":
+        return PlannedPath(np.zeros((0, 2)), None, float("inf"), label)
+
+    @property
+    def is_empty(self) -> bool:
+        return len(self.waypoints) == 0
+
+
+@dataclass
+class DistanceField:
+    """Geodesic distance (m) from a source over a window of the map's grid.
+
+    ``spec`` is the window (a crop of the map's grid covering every traversable cell,
+    so fields stay cheap on a large, mostly unexplored map); ``distance`` is float64
+    with ``inf`` where the cell is blocked or cut off from the source; ``source`` is
+    the (row, col) of the source in the window.
+    """
+
+    spec: GridSpec
+    traversable: np.ndarray
+    distance: np.ndarray
+    source: tuple[int, int]
+    _nearest: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def reachable(self) -> np.ndarray:
+        return np.isfinite(self.distance)
+
+    def is_reachable(self, xy) -> np.ndarray:
+        """Whether the cell under each world point (N, 2) is reachable from the source."""
+        rows, cols = self.spec.world_to_cell(np.asarray(xy, dtype=float).reshape(-1, 2))
+        inside = self.spec.contains(rows, cols)
+        out = np.zeros(len(rows), dtype=bool)
+        out[inside] = self.reachable[rows[inside], cols[inside]]
+        return out
+
+    def snap(self, xy, max_distance: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For world points ``xy`` (N, 2): (rows, cols, ok) of the nearest reachable cell
+        to each; ``ok`` is False where none lies within ``max_distance`` (m)."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if self._nearest is None:
+            # One Euclidean distance transform gives every cell's nearest reachable cell.
+            self._nearest = scipy.ndimage.distance_transform_edt(
+                ~self.reachable, return_distances=False, return_indices=True)
+        rows, cols = self.spec.world_to_cell(xy)
+        rows = np.clip(rows, 0, self.spec.rows - 1)
+        cols = np.clip(cols, 0, self.spec.cols - 1)
+        nr = self._nearest[0][rows, cols]
+        nc = self._nearest[1][rows, cols]
+        gap = np.linalg.norm(self.spec.cell_to_world(nr, nc) - xy, axis=-1)
+        ok = self.reachable[nr, nc] & (gap <= max_distance + 1e-9)
+        return nr, nc, ok
+
+    def cost_to(self, xy, max_snap: float) -> np.ndarray:
+        """Path length (m) from the source to each point's snapped cell; inf where no
+        reachable cell lies within ``max_snap``."""
+        rows, cols, ok = self.snap(xy, max_snap)
+        cost = self.distance[rows, cols].astype(float)
+        cost[~ok] = np.inf
+        return cost
+
+    def path_to(self, xy, max_snap: float, label: str = "") -> PlannedPath:
+        """Shortest path from the source to ``xy`` (or its snapped stand-in), pruned to
+        line-of-sight waypoints; empty when unreachable."""
+        rows, cols, ok = self.snap(xy, max_snap)
+        if not ok[0]:
+            return PlannedPath.empty(label)
+        goal = (int(rows[0]), int(cols[0]))
+        cells = _descend(self.distance, goal)
+        keep = prune_path(cells, self.traversable)
+        waypoints = self.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
+        return PlannedPath(waypoints, waypoints[-1].copy(), float(self.distance[goal]), label)
+
+
+def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy) -> DistanceField:
+    """Fast-marching distance field from ``source_xy`` over the ``traversable`` cells
+    of the grid ``spec``. A blocked source starts from its nearest traversable cell."""
+    traversable = np.asarray(traversable, dtype=bool)
+    if traversable.shape != tuple(spec.shape):
+        raise ValueError(f"traversable mask shape {traversable.shape} != grid {spec.shape}")
+    src_r, src_c = (int(v) for v in spec.world_to_cell(np.asarray(source_xy, float)[:2]))
+    if not spec.contains(src_r, src_c):
+        raise ValueError(f"distance field source {tuple(np.asarray(source_xy)[:2])} lies "
+                         f"outside the map (extent {spec.extent})")
+    rows = np.flatnonzero(traversable.any(axis=1))
+    cols = np.flatnonzero(traversable.any(axis=0))
+    if rows.size == 0:
+        raise ValueError("distance field: the map has no traversable cell")
+    r0, r1 = min(rows[0], src_r), max(rows[-1], src_r) + 1
+    c0, c1 = min(cols[0], src_c), max(cols[-1], src_c) + 1
+    r0, r1, c0, c1 = int(r0), int(r1), int(c0), int(c1)
+    window = GridSpec((float(spec.origin[0] + c0 * spec.resolution),
+                       float(spec.origin[1] + r0 * spec.resolution)),
+                      spec.resolution, (r1 - r0, c1 - c0))
+    trav = traversable[r0:r1, c0:c1].copy()
+    src = (src_r - r0, src_c - c0)
+    if not trav[src]:
+        _, (ir, ic) = scipy.ndimage.distance_transform_edt(~trav, return_indices=True)
+        src = (int(ir[src]), int(ic[src]))
+    phi = np.ones(trav.shape)
+    phi[src] = 0.0  # an exact zero is a point source: distances are measured from it
+    distance = np.full(trav.shape, np.inf)
+    try:
+        d = skfmm.distance(np.ma.MaskedArray(phi, ~trav), dx=spec.resolution)
+        reached = ~np.ma.getmaskarray(d)
+        distance[reached] = np.asarray(d)[reached]
+    except ValueError:
+        pass  # the source is walled in on every side: only it is reachable
+    distance[src] = 0.0
+    return DistanceField(window, trav, distance, src)
+
+
+def _descend(distance: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
+    """Cells (K, 2) from the source to ``goal`` by steepest descent of the field over
+    8-neighbours; fast marching computes every cell from smaller upwind neighbours, so
+    a strictly smaller neighbour always exists until the source (distance 0)."""
+    rows, cols = distance.shape
+    r, c = goal
+    cells = [(r, c)]
+    while distance[r, c] > 0:
+        ra, rb, ca, cb = max(r - 1, 0), min(r + 2, rows), max(c - 1, 0), min(c + 2, cols)
+        window = distance[ra:rb, ca:cb]
+        k = int(np.argmin(window))
+        nr, nc = ra + k // window.shape[1], ca + k % window.shape[1]
+        if not window[nr - ra, nc - ca] < distance[r, c]:
+            raise RuntimeError(f"distance field descent stalled at cell {(r, c)}")
+        r, c = nr, nc
+        cells.append((r, c))
+    return np.asarray(cells[::-1], dtype=np.int64)
+
+
+def _line_free(traversable: np.ndarray, a, b) -> bool:
+    """Whether the straight segment between the centres of cells ``a`` and ``b`` only
+    crosses traversable cells, sampled every quarter cell (a Bresenham line can skip a
+    corner that the driven segment clips)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n = int(np.ceil(4 * np.abs(b - a).max())) + 1
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    cells = np.floor(a + t * (b - a) + 0.5).astype(np.int64)
+    return bool(traversable[cells[:, 0], cells[:, 1]].all())
+
+
+def prune_path(cells: np.ndarray, traversable: np.ndarray) -> np.ndarray:
+    """Indices of the cells to keep as waypoints: from each kept cell, skip ahead to the
+    farthest later cell still in straight line of sight over ``traversable`` cells.
+    The first and last cells are always kept."""
+    n = len(cells)
+    keep = [0]
+    i = 0
+    while i < n - 1:
+        j = i + 1
+        while j + 1 < n and _line_free(traversable, cells[i], cells[j + 1]):
+            j += 1
+        keep.append(j)
+        i = j
+    return np.asarray(keep, dtype=np.int64)
+
+
+def path_length_matrix(traversable: np.ndarray, spec: GridSpec, points_xy,
+                       max_snap: float) -> np.ndarray:
+    """Symmetric (N, N) geodesic path lengths between world points (one field per
+    point, averaged with its transpose since fast marching is not exactly symmetric);
+    inf where two points are not connected."""
+    points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
+    n = len(points)
+    cost = np.zeros((n, n))
+    for i in range(n):
+        cost[i] = compute_distance_field(traversable, spec, points[i]).cost_to(points, max_snap)
+    cost = 0.5 * (cost + cost.T)
+    np.fill_diagonal(cost, 0.0)
+    return cost

@@ -1,0 +1,139 @@
+"""Inflation, distance fields, path extraction and pruning (clue_drake.core.planning)."""
+
+import numpy as np
+import pytest
+
+from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.planning import (PlanningParams, cells_within, compute_distance_field,
+                                      path_length_matrix, prune_path, traversable_mask)
+
+
+def free_map(rows, cols, res=0.05):
+    spec = GridSpec((0.0, 0.0), res, (rows, cols))
+    return GridLayer(spec, np.full(spec.shape, FREE, np.uint8))
+
+
+def wall_with_gap():
+    """4 m x 6 m free room; a wall at x in [2.95, 3.05) from y=0 up to y=3.0."""
+    geo = free_map(80, 120)
+    geo.data[:60, 59:61] = OCCUPIED
+    return geo
+
+
+def test_inflation_disc_sizes():
+    geo = free_map(11, 11)
+    geo.data[5, 5] = OCCUPIED
+    # r = 0.10 m = 2 cells: lattice points with dx^2+dy^2 <= 4 -> 1 + 4 + 4 + 4 = 13.
+    t = traversable_mask(geo, PlanningParams(agent_radius=0.10))
+    assert (~t).sum() == 13
+    # r = 0.18 m = 3.6 cells: columns |dx| = 0,1,2,3 hold 7,7,5,3 cells -> 7+14+10+6 = 37.
+    t = traversable_mask(geo, PlanningParams(agent_radius=0.18))
+    assert (~t).sum() == 37
+    assert not t[5, 8] and t[5, 9]  # 3 cells blocked, 4 cells free
+
+
+def test_unknown_cells_option_and_start_clearance():
+    geo = free_map(20, 20)
+    geo.data[:, 10:] = UNKNOWN
+    assert traversable_mask(geo, PlanningParams()).sum() == 200
+    assert traversable_mask(geo, PlanningParams(unknown_traversable=True)).all()
+    # An agent near the unknown half (cell (10, 12)): the 81 cells within 5 cells
+    # (0.25 m) of it are cleared. Per column dx = 0, ±1, ±2, ±3, ±4, ±5 the disc holds
+    # 11, 9, 9, 9, 7, 1 cells; the unknown ones are dx = -2..5: 9+9+11+9+9+9+7+1 = 64.
+    t = traversable_mask(geo, PlanningParams(), agent_xy=(0.625, 0.525))
+    assert t.sum() == 200 + 64
+
+
+def test_virtual_obstacle_is_inflated():
+    geo = free_map(21, 21)
+    t = traversable_mask(geo, PlanningParams(agent_radius=0.10, virtual_obstacle_radius=0.05),
+                         virtual_obstacles_xy=[[0.525, 0.525]])
+    # The point blocks its cell and its 4 neighbours (radius 1 cell); growing that plus
+    # by a radius-2 disc (offsets with dx^2 + dy^2 <= 4) reaches (3, 0) = (1, 0) + (2, 0)
+    # and (2, 1) = (1, 0) + (1, 1), but neither (4, 0) nor (2, 2).
+    assert len(cells_within(geo.spec, (0.525, 0.525), 0.05)[0]) == 5
+    assert not t[10, 13] and not t[13, 10] and not t[12, 11]
+    assert t[10, 14] and t[12, 12]
+
+
+def test_distance_field_values():
+    geo = free_map(80, 120)
+    f = compute_distance_field(traversable_mask(geo, PlanningParams()), geo.spec, (1.0, 1.0))
+    assert f.distance[f.source] == 0.0
+    # Along a grid axis fast marching is exact: 2.0 m to the cell 40 columns over.
+    assert f.cost_to([[3.01, 1.01]], 0.1)[0] == pytest.approx(2.0, abs=1e-9)
+    # Diagonals carry the first-order scheme's few-percent error: sqrt(2) = 1.414.
+    assert f.cost_to([[2.01, 2.01]], 0.1)[0] == pytest.approx(np.sqrt(2), rel=0.03)
+
+
+def test_path_around_a_wall():
+    geo = wall_with_gap()
+    params = PlanningParams()
+    t = traversable_mask(geo, params, agent_xy=(1.0, 1.0))
+    f = compute_distance_field(t, geo.spec, (1.0, 1.0))
+    path = f.path_to((5.0, 1.0), 1.0, label="frontier")
+    # Hand geodesic: (1.025,1.025) -> wall top (3.0, 3.155 = 2.975 + 0.18) -> (5.025,1.025):
+    # hypot(1.975, 2.13) + hypot(2.025, 2.13) = 2.905 + 2.939 = 5.844 (cells make it ~1-2% longer).
+    assert path.length == pytest.approx(5.844, rel=0.03)
+    w = path.waypoints
+    assert np.allclose(w[0], [1.025, 1.025]) and np.allclose(w[-1], [5.025, 1.025])
+    assert path.label == "frontier" and np.allclose(path.goal, w[-1])
+    assert w[:, 1].max() > 3.1  # it goes over the end of the wall
+    assert 3 <= len(w) <= 6  # pruned to a handful of corners
+    # Every segment stays on traversable cells (dense check along each segment).
+    for a, b in zip(w[:-1], w[1:]):
+        s = np.linspace(0, 1, 200)[:, None]
+        rows, cols = geo.spec.world_to_cell(a + s * (b - a))
+        assert t[rows, cols].all()
+    # The driven polyline is no shorter than the geodesic and only a little longer.
+    assert np.linalg.norm(np.diff(w, axis=0), axis=1).sum() == pytest.approx(path.length, rel=0.03)
+
+
+def test_blocked_goal_snaps_and_unreachable_is_empty():
+    geo = wall_with_gap()
+    params = PlanningParams()
+    f = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.0, 1.0))
+    # A goal inside the wall: the nearest reachable cell is 0.18 m + half a wall away.
+    path = f.path_to((3.0, 1.0), 0.5)
+    assert not path.is_empty
+    assert abs(path.goal[1] - 1.025) < 1e-9 and 0.2 <= abs(path.goal[0] - 3.0) <= 0.3
+    assert f.path_to((3.0, 1.0), 0.1).is_empty  # no reachable cell within 0.1 m
+    closed = wall_with_gap()
+    closed.data[:, 59:61] = OCCUPIED
+    f = compute_distance_field(traversable_mask(closed, params), closed.spec, (1.0, 1.0))
+    assert np.isinf(f.cost_to([[5.0, 1.0]], 1.0)[0])
+    assert f.path_to((5.0, 1.0), 1.0).is_empty
+
+
+def test_field_is_cropped_to_traversable_cells():
+    spec = GridSpec((-10.0, -10.0), 0.05, (400, 400))
+    geo = GridLayer(spec, np.zeros(spec.shape, np.uint8))
+    geo.data[200:220, 200:240] = FREE  # a 1 m x 2 m patch at (0..2, 0..1)
+    f = compute_distance_field(traversable_mask(geo, PlanningParams(agent_radius=0.0)), spec, (0.5, 0.5))
+    assert f.spec.shape == (20, 40) and f.spec.origin == pytest.approx((0.0, 0.0))
+    assert f.cost_to([[1.525, 0.525]], 0.05)[0] == pytest.approx(1.0)
+
+
+def test_path_length_matrix_symmetric():
+    geo = wall_with_gap()
+    t = traversable_mask(geo, PlanningParams())
+    pts = np.array([[1.025, 1.025], [5.025, 1.025], [1.025, 3.025]])
+    m = path_length_matrix(t, geo.spec, pts, 0.1)
+    assert np.allclose(m, m.T) and np.all(np.diag(m) == 0)
+    assert m[0, 2] == pytest.approx(2.0, abs=1e-6)
+    assert m[0, 1] == pytest.approx(5.844, rel=0.03)
+
+
+def test_prune_straight_line_keeps_ends():
+    t = np.ones((10, 10), bool)
+    cells = np.array([[0, i] for i in range(10)])
+    assert prune_path(cells, t).tolist() == [0, 9]
+
+
+def test_bad_map_codes_raise():
+    geo = free_map(5, 5)
+    geo.data[2, 2] = 7
+    with pytest.raises(ValueError, match="cell codes"):
+        traversable_mask(geo, PlanningParams())
+    with pytest.raises(ValueError, match="outside the map"):
+        compute_distance_field(np.ones((5, 5), bool), geo.spec, (3.0, 0.1))
