@@ -115,6 +115,12 @@ def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConf
         width=params.width,
         height=params.height,
         focal=CameraConfig.FovDegrees(x=params.hfov_deg),
+        # Drake's VTK renderer draws pixel (u, v) along the ray through (u + 1/2, v + 1/2)
+        # relative to the principal point it is given (measured in tests/test_camera.py),
+        # so (W/2, H/2) gives a frustum symmetric about the image centre: (W/2 - 1/2,
+        # H/2 - 1/2) in pixel-centre coordinates, which is what intrinsics() reports.
+        center_x=params.width / 2,
+        center_y=params.height / 2,
         clipping_near=params.clipping[0],
         clipping_far=params.clipping[1],
         z_near=params.depth_range[0],
@@ -131,12 +137,13 @@ def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConf
 
 
 def intrinsics(params: RgbdCameraParams) -> CameraIntrinsics:
-    """Pinhole intrinsics exactly as Drake renders ``params`` (read back from the
-    ``CameraInfo`` that the sensor uses)."""
+    """Pinhole intrinsics of the images Drake renders for ``params``, with pixel centres
+    at integer coordinates (OpenCV's and :class:`CameraIntrinsics`' convention): the
+    sensor's ``CameraInfo`` less the half pixel of the renderer (see camera_config)."""
     color, _ = camera_config(params).MakeCameras()
     info = color.core().intrinsics()
     return CameraIntrinsics(info.width(), info.height(), info.focal_x(), info.focal_y(),
-                            info.center_x(), info.center_y())
+                            info.center_x() - 0.5, info.center_y() - 0.5)
 
 
 def camera_mount_pose(params: RgbdCameraParams) -> RigidTransform:
@@ -237,6 +244,53 @@ def _wall_pieces(length, height, openings):
     return pieces
 
 
+@dataclass(frozen=True)
+class WallSlab:
+    """One half-thickness box of a wall, facing one room: ``center`` (x, y, z) in the
+    world, ``size`` (along the wall, across it, height), ``room_id`` "" outside."""
+
+    name: str
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+    room_id: str
+
+
+def wall_slabs(house: House, wall) -> list[WallSlab]:
+    """The boxes that draw ``wall``: its solid pieces around door openings, each split
+    into a left and a right half-thickness slab, and each slab cut where the room on
+    its side changes (at room corners on the wall line), so every slab faces one room.
+    """
+    start = np.asarray(wall.start, dtype=float)
+    u = (np.asarray(wall.end, dtype=float) - start) / wall.length
+    normal = np.array([-u[1], u[0]])  # towards the wall's left side
+    openings = [(d.offset - d.width / 2, d.offset + d.width / 2, d.height)
+                for d in house.doors if d.wall == wall.id]
+    # Room corners on (or within a thickness of) the wall's line are where rooms change.
+    corners = np.array([v for r in house.rooms for v in r.polygon], dtype=float) - start
+    along, across = corners @ u, corners @ normal
+    cuts = sorted(set(along[np.abs(across) <= wall.thickness + 1e-6].round(9)))
+    slabs = []
+    for k, (s0, s1, z0, z1) in enumerate(_wall_pieces(wall.length, wall.height, openings)):
+        edges = [s0, *(c for c in cuts if s0 + 1e-6 < c < s1 - 1e-6), s1]
+        for side, side_name in ((1.0, "left"), (-1.0, "right")):
+            runs = []  # [a, b, room_id]: consecutive stretches facing the same room
+            for a, b in zip(edges[:-1], edges[1:]):
+                # The room a point just off this face lies in names the slab's label.
+                room = house.room_at(start + u * (a + b) / 2
+                                     + normal * side * (wall.thickness / 2 + 0.05))
+                room_id = room.id if room else ""
+                if runs and runs[-1][2] == room_id:
+                    runs[-1][1] = b
+                else:
+                    runs.append([a, b, room_id])
+            for j, (a, b, room_id) in enumerate(runs):
+                c = start + u * (a + b) / 2 + normal * side * wall.thickness / 4
+                slabs.append(WallSlab(f"wall/{wall.id}/{k}/{side_name}/{j}",
+                                      (float(c[0]), float(c[1]), (z0 + z1) / 2),
+                                      (b - a, wall.thickness / 2, z1 - z0), room_id))
+    return slabs
+
+
 class _Labels:
     """Hands out label values and remembers what each one means."""
 
@@ -293,32 +347,18 @@ def add_house(scene_graph: SceneGraph, house: House, *, source_name: str = "hous
                       Box(*size, CEILING_THICKNESS), (0.95, 0.95, 0.95, 1.0),
                       room_label("ceiling", room.id), illustrate=False)
 
-    doors_by_wall: dict[str, list] = {}
-    for d in house.doors:
-        doors_by_wall.setdefault(d.wall, []).append(
-            (d.offset - d.width / 2, d.offset + d.width / 2, d.height))
     for wall in house.walls:
-        start = np.asarray(wall.start, dtype=float)
-        u = (np.asarray(wall.end, dtype=float) - start) / wall.length
-        normal = np.array([-u[1], u[0]])
-        R = RotationMatrix.MakeZRotation(math.atan2(u[1], u[0]))
-        pieces = _wall_pieces(wall.length, wall.height, doors_by_wall.get(wall.id, []))
-        for k, (s0, s1, z0, z1) in enumerate(pieces):
-            mid = start + u * (s0 + s1) / 2
-            for side, side_name in ((1.0, "left"), (-1.0, "right")):
-                # The room a point just off this face lies in names the slab's label.
-                room = house.room_at(mid + normal * side * (wall.thickness / 2 + 0.05))
-                label = room_label("wall", room.id if room else "")
-                centre = mid + normal * side * wall.thickness / 4
-                _register(scene_graph, source_id, f"wall/{wall.id}/{k}/{side_name}",
-                          RigidTransform(R, [*centre, (z0 + z1) / 2]),
-                          Box(s1 - s0, wall.thickness / 2, z1 - z0), (0.88, 0.86, 0.80, 1.0),
-                          label, collide=True)
+        R = RotationMatrix.MakeZRotation(math.atan2(wall.end[1] - wall.start[1],
+                                                    wall.end[0] - wall.start[0]))
+        for slab in wall_slabs(house, wall):
+            _register(scene_graph, source_id, slab.name, RigidTransform(R, slab.center),
+                      Box(*slab.size), (0.88, 0.86, 0.80, 1.0),
+                      room_label("wall", slab.room_id), collide=True)
 
     for obj in house.objects:
-        r = rooms.get(obj.room)
+        room_type = rooms[obj.room].type
         label = labels.get(("object", obj.id), lambda v, o=obj: LabelInfo(
-            v, "object", o.category, o.room, r.type if r else "", o.id))
+            v, "object", o.category, o.room, room_type, o.id))
         X_WO = RigidTransform(RotationMatrix.MakeZRotation(obj.yaw), obj.position)
         for k, part in enumerate(primitive_parts(obj)):
             _register(scene_graph, source_id, f"object/{obj.id}/{k}",
