@@ -162,7 +162,7 @@ def test_unknown_target_in_entry_lookup_names_it(shipped):
 def test_show_toilet_json_prints_the_numbers(capsys):
     assert main(["knowledge", "show", "toilet", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
-    assert s["target"] == "toilet" and not s["estimated"]
+    assert (s["target"], s["estimated"], s["resolved_by"]) == ("toilet", False, "exact")
     assert list(s["p_room"]) == list(ROOM_TYPES)
     assert s["p_room"]["bathroom"] == 0.96 and s["p_room"]["kitchen"] == 0.0
     assert s["H"] == pytest.approx(0.10003, abs=1e-5)
@@ -176,6 +176,7 @@ def test_show_a_synonym_is_marked_estimated(capsys):
     assert main(["knowledge", "show", "Sofa", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert (s["target"], s["category"], s["estimated"], s["contextual_room"]) == ("sofa", "couch", True, "living room")
+    assert (s["resolved_by"], s["similarity"]) == ("synonym", 1.0)
 
 
 def test_show_with_a_bad_file_fails_with_one_clear_line(tmp_path, capsys):

@@ -55,12 +55,14 @@ def _build(args) -> int:
 
 def summary(kb: KnowledgeBase, target: str) -> dict:
     """What ``show --json`` prints for ``target``."""
-    k = kb.target(target)
+    k, m = kb.target(target), kb.match(target)
     w_room, w_object = kb.weights(target)
     return {
         "target": k.name,
         "category": k.category,
         "estimated": bool(k.estimated_from),
+        "resolved_by": m.method,
+        "similarity": m.score,
         "p_room": {r: k.p_room[r] for r in ROOM_TYPES},
         "H": kb.entropy(target),
         "w_room": w_room,
@@ -76,7 +78,8 @@ def _show(args) -> int:
     if args.json:
         print(json.dumps(s, indent=1))
         return 0
-    note = f" (estimated from '{s['category']}')" if s["estimated"] else ""
+    note = (f" (estimated from '{s['category']}' by {s['resolved_by']}, similarity {s['similarity']:.2f})"
+            if s["estimated"] else "")
     print(f"{s['target']}{note}")
     print(f"  H = {s['H']:.3f}   w_room = {s['w_room']:.3f}   w_object = {s['w_object']:.3f}")
     print(f"  contextual room: {s['contextual_room']}")

@@ -157,17 +157,21 @@ class KnowledgeBase:
             raise KeyError(f"{self.source}: no entry {name!r}")
         return _copy(self._entries[name])
 
-    def target(self, name: str) -> TargetKnowledge:
-        """Knowledge for ``name``: the stored entry when it is known (after folding case,
-        '_' and '-'), else the nearest known category's entry under the asked name with
-        ``estimated_from`` set; :class:`open_vocab.OpenVocabError` when nothing fits."""
+    def match(self, name: str) -> open_vocab.Match:
+        """How ``name`` maps onto a known category (exact after folding case, '_' and
+        '-'; else synonym or nearest embedding); :class:`open_vocab.OpenVocabError`
+        when nothing fits. Resolutions are cached."""
         query = open_vocab.normalize(name)
-        if query in self._entries:
-            return self.entry(query)
         if query not in self._resolved:
             self._resolved[query] = open_vocab.resolve(query, self.categories)
-        match = self._resolved[query]
-        return dataclasses.replace(self.entry(match.category), name=query, estimated_from=match.category)
+        return self._resolved[query]
+
+    def target(self, name: str) -> TargetKnowledge:
+        """Knowledge for ``name``: the stored entry of a known category, else the
+        matched category's entry under the asked name with ``estimated_from`` set."""
+        m = self.match(name)
+        k = self.entry(m.category)
+        return k if m.method == "exact" else dataclasses.replace(k, name=m.query, estimated_from=m.category)
 
     def entropy(self, name: str) -> float:
         """H(target), eq. (7), over the predefined room set."""
