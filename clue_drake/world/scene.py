@@ -45,7 +45,7 @@ from pydrake.geometry import (
     RenderEngineVtkParams,
     RenderLabel,
     Rgba,
-    RoleAssign,
+    Role,
     SceneGraph,
     Sphere,
 )
@@ -400,7 +400,7 @@ def AddJackalWithCamera(*, builder: DiagramBuilder, scene_graph: SceneGraph,
     plant = MultibodyPlant(time_step=0.0)
     plant.set_name(f"{name}_kinematics")
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    model = Parser(plant, name).AddModels(str(JACKAL_SDF))[0]
+    model = Parser(plant).AddModels(str(JACKAL_SDF))[0]
     base = plant.GetBodyByName("base_link", model)
     planar = plant.AddJoint(PlanarJoint(f"{name}_planar", plant.world_frame(), base.body_frame()))
     plant.Finalize()
@@ -417,7 +417,9 @@ def AddJackalWithCamera(*, builder: DiagramBuilder, scene_graph: SceneGraph,
             props.AddProperty("phong", "diffuse", inspector.GetIllustrationProperties(gid)
                               .GetProperty("phong", "diffuse"))
             props.AddProperty("label", "id", RenderLabel(ROBOT_LABEL))
-            scene_graph.AssignRole(plant.get_source_id(), gid, props, RoleAssign.kReplace)
+            # Perception roles cannot be replaced in place: drop the plant's, add ours.
+            scene_graph.RemoveRole(plant.get_source_id(), gid, Role.kPerception)
+            scene_graph.AssignRole(plant.get_source_id(), gid, props)
 
     # [x, y, θ] -> the plant's full position vector (wheel angles 0).
     D = np.zeros((plant.num_positions(), 3))
