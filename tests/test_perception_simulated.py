@@ -229,3 +229,27 @@ def test_params_name_the_bad_field():
         SimulatedPerceptionParams(miss_rate=1.5)
     with pytest.raises(ValueError, match=r"confusions\['chair'\]"):
         SimulatedPerceptionParams(confusions={"chair": {"couch": 0.7, "bed": 0.6}})
+
+
+def test_config_from_yaml_is_validated_when_used():
+    from pydrake.common.yaml import yaml_load_typed
+
+    from clue_drake.perception.factory import PerceptionConfig, make_perception
+
+    config = yaml_load_typed(schema=PerceptionConfig, data="""
+seed: 5
+simulated: {miss_rate: 0.3, confusions: {chair: {couch: 0.2}}}
+localize: {min_distance: 1.0}
+""")
+    scorer, detector = make_perception(config, LOOKUP)
+    assert isinstance(detector, SimulatedDetector) and detector.seed == 5
+    assert detector.params.miss_rate == 0.3 and detector.params.confusions["chair"] == {"couch": 0.2}
+    assert isinstance(scorer, SimulatedScorer) and config.localize.min_distance == 1.0
+    # yaml_load_typed skips __post_init__, so bad values are caught on use.
+    bad = yaml_load_typed(schema=PerceptionConfig, data="simulated: {miss_rate: 2.0}")
+    with pytest.raises(ValueError, match="miss_rate"):
+        make_perception(bad, LOOKUP)
+    with pytest.raises(ValueError, match="backend"):
+        make_perception(yaml_load_typed(schema=PerceptionConfig, data="backend: gpu"), LOOKUP)
+    with pytest.raises(RuntimeError, match="miss"):
+        yaml_load_typed(schema=PerceptionConfig, data="simulated: {miss: 0.3}")

@@ -15,7 +15,6 @@ Objects so near that most of their mask is under the sensor's range fail the
 ``min_valid_fraction`` test instead.
 """
 
-from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
@@ -49,6 +48,10 @@ class LocalizeParams:
     """A mask with a pixel within this many pixels of the image border is edge-cut."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field (YAML loading skips __post_init__)."""
         for name in ("erode_px", "edge_margin_px"):
             if getattr(self, name) < 0:
                 raise ValueError(f"LocalizeParams.{name}: must be >= 0, got {getattr(self, name)!r}")
@@ -94,6 +97,7 @@ def localize_mask(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrins
     and "ok"; or None and why it was rejected ("edge", "no depth", "no cluster",
     "too close", "too far")."""
     p = params or LocalizeParams()
+    p.validate()
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != depth.shape[:2]:
         raise ValueError(f"localize_mask: mask shape {mask.shape} != depth shape {depth.shape[:2]}")

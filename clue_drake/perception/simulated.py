@@ -41,7 +41,6 @@ classes were asked for. ``Detection.extras`` carries the simulator's ground trut
 and tests only; the navigation stack must not read it.
 """
 
-from __future__ import annotations
 
 import math
 import re
@@ -129,6 +128,11 @@ class SimulatedPerceptionParams:
     """Standard deviation of every confidence (clipped to [0.01, 0.99])."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field (YAML loading skips __post_init__)."""
+
         def check(name, ok):
             if not ok:
                 raise ValueError(f"SimulatedPerceptionParams.{name}: invalid value "
@@ -213,6 +217,7 @@ class SimulatedScorer:
                  *, seed: int = 0):
         self.lookup = lookup
         self.params = params or SimulatedPerceptionParams()
+        self.params.validate()
         self.seed = int(seed)
         self._resolved: dict[str, tuple[np.ndarray, float]] = {}
 
@@ -302,6 +307,7 @@ class SimulatedDetector:
                  *, seed: int = 0):
         self.lookup = lookup
         self.params = params or SimulatedPerceptionParams()
+        self.params.validate()
         self.seed = int(seed)
 
     def detection_probability(self, inst: VisibleInstance) -> float:

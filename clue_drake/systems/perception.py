@@ -1,0 +1,165 @@
+"""The Perception LeafSystem: per tick, the image-text scores of the paper's target and
+contextual-room prompts (§III-B, §III-C: v_target, v_room before projection) and the
+localised detections (§III-E contextual objects, §III-F target candidates), from
+whichever backend :class:`~clue_drake.perception.factory.PerceptionConfig` picks.
+
+Timing. The render and the model inference are expensive, so they run in one periodic
+unrestricted update whose results live in state; the output ports only read state.
+The update runs ``lead`` (1 ms) *before* each tick k·T, plus once at initialization:
+the mapping stages update at k·T and project the depth image of that instant, and the
+robot's pose only changes at ticks, so at every tick the mapping reads scores and
+detections of the very image it projects (with the update at k·T it would pair this
+image's visibility with the previous image's scores). The render at k·T - lead is
+cached and reused by the mapping at k·T.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U, RgbdSensor
+
+from clue_drake.perception.factory import PerceptionConfig, make_perception
+from clue_drake.perception.localize import LocalizeParams, localize_detections
+from clue_drake.perception.types import CameraIntrinsics, Frame, ImageTextScorer, ObjectDetector
+from clue_drake.world.labels import LabelLookup
+
+TICK_PERIOD = 0.4  # s; the perception/decision tick (DESIGN.md: 0.2 m at 0.5 m/s)
+LEAD = 0.001  # s; perception updates this long before each tick (module docstring)
+
+
+class Perception(LeafSystem):
+    """Camera images + pose -> one score per prompt and localised detections, per tick.
+
+    .. pydrake_system::
+
+        name: Perception
+        input_ports:
+        - rgb
+        - depth
+        - label
+        - camera_pose
+        output_ports:
+        - scores
+        - detections
+
+    - rgb: ImageRgba8U colour image.
+    - depth: ImageDepth32F, metres along the optical axis (0 / NaN / inf = no return),
+      pixel-aligned with rgb.
+    - label: ImageLabel16I. Only the simulated backend reads it; leave it unconnected
+      for real models (the image is then never rendered).
+    - camera_pose: RigidTransform X_WB of the sensor body
+      (``RgbdSensor.body_pose_in_world_output_port``); the optical frame is X_WC = X_WB X_BC.
+    - scores: BasicVector, one image-text similarity per prompt, in ``prompts`` order
+      (by convention the target prompt first, the contextual-room prompt second).
+    - detections: list[Detection] of ``classes`` whose localisation succeeded
+      (``position_W`` set); rejected ones (edge-cut, too near or far) are dropped.
+
+    Prompts and classes are fixed at construction: a new target means a new diagram
+    build, which the episode runner does anyway (knowledge changes with the target).
+    """
+
+    def __init__(self, *, scorer: ImageTextScorer, detector: ObjectDetector,
+                 intrinsics: CameraIntrinsics, prompts: Sequence[str], classes: Sequence[str],
+                 X_BC: RigidTransform | None = None, localize: LocalizeParams | None = None,
+                 tick_period: float = TICK_PERIOD):
+        super().__init__()
+        if not tick_period > 2 * LEAD:
+            raise ValueError(f"Perception: tick_period must be > {2 * LEAD} s, got {tick_period!r}")
+        self._scorer, self._detector = scorer, detector
+        self._intrinsics = intrinsics
+        self._prompts, self._classes = list(prompts), list(classes)
+        self._X_BC = (X_BC or RigidTransform()).GetAsMatrix4()
+        self._localize = localize or LocalizeParams()
+        self._localize.validate()
+
+        self._rgb = self.DeclareAbstractInputPort("rgb", AbstractValue.Make(ImageRgba8U()))
+        self._depth = self.DeclareAbstractInputPort("depth", AbstractValue.Make(ImageDepth32F()))
+        self._label = self.DeclareAbstractInputPort("label", AbstractValue.Make(ImageLabel16I()))
+        self._pose = self.DeclareAbstractInputPort(
+            "camera_pose", AbstractValue.Make(RigidTransform()))
+
+        self._scores = self.DeclareDiscreteState(np.full(len(self._prompts), np.nan))
+        self._detections = self.DeclareAbstractState(AbstractValue.Make([]))
+        self.DeclareStateOutputPort("scores", self._scores)
+        self.DeclareStateOutputPort("detections", self._detections)
+
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, tick_period - LEAD, self._update)
+
+    @property
+    def prompts(self) -> list[str]:
+        return list(self._prompts)
+
+    @property
+    def classes(self) -> list[str]:
+        return list(self._classes)
+
+    def frame(self, context) -> Frame:
+        """The current inputs as a :class:`Frame` (rgb (H, W, 3) uint8, depth (H, W)
+        float32, label (H, W) int32 or None when the port is unconnected)."""
+        K = self._intrinsics
+        rgb = self._rgb.Eval(context).data[:, :, :3]
+        depth = self._depth.Eval(context).data[:, :, 0]
+        label = (self._label.Eval(context).data[:, :, 0].astype(np.int32)
+                 if self._label.HasValue(context) else None)
+        for name, image in (("rgb", rgb), ("depth", depth), ("label", label)):
+            if image is not None and image.shape[:2] != (K.height, K.width):
+                raise ValueError(f"Perception: input {name} is {image.shape[1]}x{image.shape[0]}, "
+                                 f"the intrinsics say {K.width}x{K.height}")
+        X_WC = self._pose.Eval(context).GetAsMatrix4() @ self._X_BC
+        return Frame(rgb=rgb.copy(), depth=depth.copy(), X_WC=X_WC, intrinsics=K, label=label,
+                     time=context.get_time())
+
+    def _update(self, context, state) -> None:
+        frame = self.frame(context)
+        scores = np.asarray(self._scorer.score(frame, self._prompts), dtype=float)
+        detections = localize_detections(self._detector.detect(frame, self._classes), frame,
+                                         self._localize)
+        state.get_mutable_discrete_state(self._scores).set_value(scores)
+        state.get_mutable_abstract_state(self._detections).set_value(
+            [d for d in detections if d.position_W is not None])
+
+
+def camera_intrinsics(camera: RgbdSensor) -> CameraIntrinsics:
+    """Intrinsics of ``camera``'s depth camera, checked to match its colour camera
+    (pixel-aligned images are what the label lookup and localisation assume), with
+    pixel centres at integer coordinates: Drake's VTK renderer draws pixel (u, v)
+    through (u + 1/2, v + 1/2), so the principal point is CameraInfo's less half a
+    pixel (as :func:`clue_drake.world.scene.intrinsics` reports it)."""
+    color = camera.default_color_render_camera().core()
+    depth = camera.default_depth_render_camera().core()
+    ci, di = color.intrinsics(), depth.intrinsics()
+    c = (ci.width(), ci.height(), ci.focal_x(), ci.focal_y(), ci.center_x(), ci.center_y())
+    d = (di.width(), di.height(), di.focal_x(), di.focal_y(), di.center_x(), di.center_y())
+    X_BC, X_BD = color.sensor_pose_in_camera_body(), depth.sensor_pose_in_camera_body()
+    if not np.allclose(c, d) or not X_BC.IsNearlyEqualTo(X_BD, 1e-9):
+        raise ValueError(f"Perception: camera {camera.get_name()!r} has colour and depth "
+                         f"cameras that differ (intrinsics {c} vs {d}, or pose); they must be "
+                         "pixel-aligned")
+    return CameraIntrinsics(d[0], d[1], d[2], d[3], d[4] - 0.5, d[5] - 0.5)
+
+
+def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: PerceptionConfig,
+                  prompts: Sequence[str], classes: Sequence[str],
+                  lookup: LabelLookup | None = None, tick_period: float = TICK_PERIOD,
+                  name: str = "perception") -> Perception:
+    """Adds a :class:`Perception` named ``name`` with the backends of ``config`` and
+    connects ``camera``'s colour, depth, pose and (simulated backend only) label ports.
+    ``lookup`` is the scene's label lookup, needed by the simulated backend."""
+    scorer, detector = make_perception(config, lookup)
+    perception = builder.AddNamedSystem(name, Perception(
+        scorer=scorer, detector=detector, intrinsics=camera_intrinsics(camera),
+        prompts=prompts, classes=classes,
+        X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
+        localize=config.localize, tick_period=tick_period))
+    builder.Connect(camera.color_image_output_port(), perception.GetInputPort("rgb"))
+    builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth"))
+    builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
+    if config.backend == "simulated":
+        builder.Connect(camera.label_image_output_port(), perception.GetInputPort("label"))
+    return perception
