@@ -64,6 +64,7 @@ def make_perception(config: PerceptionConfig, lookup: LabelLookup | None = None
                     ) -> tuple[ImageTextScorer, ObjectDetector]:
     """(scorer, detector) for ``config``. The simulated backend needs the scene's
     ``lookup`` (label value -> instance, category, room); the real one ignores it."""
+    config.validate()
     if config.backend == "simulated":
         if lookup is None:
             raise ValueError("make_perception: backend 'simulated' needs the scene's LabelLookup "
