@@ -24,10 +24,10 @@ def test_inflation_disc_sizes():
     geo = free_map(11, 11)
     geo.data[5, 5] = OCCUPIED
     # r = 0.10 m = 2 cells: lattice points with dx^2+dy^2 <= 4 -> 1 + 4 + 4 + 4 = 13.
-    t = traversable_mask(geo, PlanningParams(agent_radius=0.10))
+    t = traversable_mask(geo, PlanningParams(agent_radius=0.10, safety_margin=0.0))
     assert (~t).sum() == 13
     # r = 0.18 m = 3.6 cells: columns |dx| = 0,1,2,3 hold 7,7,5,3 cells -> 7+14+10+6 = 37.
-    t = traversable_mask(geo, PlanningParams(agent_radius=0.18))
+    t = traversable_mask(geo, PlanningParams(agent_radius=0.18, safety_margin=0.0))
     assert (~t).sum() == 37
     assert not t[5, 8] and t[5, 9]  # 3 cells blocked, 4 cells free
 
@@ -46,7 +46,7 @@ def test_unknown_cells_option_and_start_clearance():
 
 def test_virtual_obstacle_is_inflated():
     geo = free_map(21, 21)
-    t = traversable_mask(geo, PlanningParams(agent_radius=0.10, virtual_obstacle_radius=0.05),
+    t = traversable_mask(geo, PlanningParams(agent_radius=0.10, safety_margin=0.0, virtual_obstacle_radius=0.05),
                          virtual_obstacles_xy=[[0.525, 0.525]])
     # The point blocks its cell and its 4 neighbours (radius 1 cell); growing that plus
     # by a radius-2 disc (offsets with dx^2 + dy^2 <= 4) reaches (3, 0) = (1, 0) + (2, 0)
@@ -68,7 +68,7 @@ def test_distance_field_values():
 
 def test_path_around_a_wall():
     geo = wall_with_gap()
-    params = PlanningParams()
+    params = PlanningParams(safety_margin=0.0)
     t = traversable_mask(geo, params, agent_xy=(1.0, 1.0))
     f = compute_distance_field(t, geo.spec, (1.0, 1.0))
     path = f.path_to((5.0, 1.0), 1.0, label="frontier")
@@ -93,11 +93,13 @@ def test_blocked_goal_snaps_and_unreachable_is_empty():
     geo = wall_with_gap()
     params = PlanningParams()
     f = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.0, 1.0))
-    # A goal inside the wall: the nearest reachable cell is 0.18 m + half a wall away.
-    path = f.path_to((3.0, 1.0), 0.5)
+    # A goal inside the wall (cells x in [2.95, 3.05)): grown by 0.23 m = 4.6 cells,
+    # columns 55..64 are blocked; from the goal's column 59 the nearest reachable cell
+    # is column 54, centre x = 2.725 (column 65 is 6 columns away).
+    path = f.path_to((2.99, 1.0), 0.5)
     assert not path.is_empty
-    assert abs(path.goal[1] - 1.025) < 1e-9 and 0.2 <= abs(path.goal[0] - 3.0) <= 0.3
-    assert f.path_to((3.0, 1.0), 0.1).is_empty  # no reachable cell within 0.1 m
+    assert np.allclose(path.goal, [2.725, 1.025])
+    assert f.path_to((2.99, 1.0), 0.1).is_empty  # no reachable cell within 0.1 m
     closed = wall_with_gap()
     closed.data[:, 59:61] = OCCUPIED
     f = compute_distance_field(traversable_mask(closed, params), closed.spec, (1.0, 1.0))
@@ -116,7 +118,7 @@ def test_field_is_cropped_to_traversable_cells():
 
 def test_path_length_matrix_symmetric():
     geo = wall_with_gap()
-    t = traversable_mask(geo, PlanningParams())
+    t = traversable_mask(geo, PlanningParams(safety_margin=0.0))
     pts = np.array([[1.025, 1.025], [5.025, 1.025], [1.025, 3.025]])
     m = path_length_matrix(t, geo.spec, pts, 0.1)
     assert np.allclose(m, m.T) and np.all(np.diag(m) == 0)

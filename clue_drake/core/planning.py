@@ -1,8 +1,8 @@
 """Shortest paths on the geometric map M_geo (paper §IV-B and §IV-C: driving to the
 chosen frontier, to the verification viewpoints and to the accepted target).
 
-The agent is a disc of radius r_a: occupied cells are grown by r_a (a morphological
-dilation with OpenCV) and the agent's centre then moves on the remaining cells.
+The agent is a disc of radius r_a: occupied cells are grown by r_a plus a small safety
+margin (a morphological dilation with OpenCV) and the agent's centre then moves on the remaining cells.
 Unknown cells are blocked by default, so paths stay on seen floor as ApexNav's A* does;
 ``unknown_traversable`` makes them free (optimistic planning through unseen space).
 
@@ -33,19 +33,23 @@ class PlanningParams:
     agent_radius: float = 0.18
     """r_a (m): occupied cells are grown by this (Habitat's agent radius; VLFM inflates
     by the same 0.18 m)."""
+    safety_margin: float = 0.05
+    """(m) extra clearance added to r_a: the base tracks its path only to a few
+    centimetres when commands are held for a whole 0.4 s tick."""
     unknown_traversable: bool = False
     """Whether never-seen cells may be crossed (False: paths stay on seen floor)."""
     start_clearance: float = 0.25
-    """Radius (m) around the agent always treated as traversable: the agent stands
-    there, even where the camera's minimum range left the floor unseen or inflation
-    of a nearby wall covers its own cell."""
+    """Radius (m) around the agent where unknown cells count as seen floor: the agent
+    stands there, though the camera's minimum range leaves that floor unseen. (Only
+    unknown cells: clearing the inflated margin too would let every replanned path
+    cut a little further into it.)"""
     goal_snap_radius: float = 1.0
     """A blocked goal is replaced by the nearest reachable cell within this (m)."""
     virtual_obstacle_radius: float = 0.1
     """Radius (m) of each point obstacle learnt from a stuck event (before inflation)."""
 
     def __post_init__(self):
-        for name in ("agent_radius", "start_clearance", "goal_snap_radius",
+        for name in ("agent_radius", "safety_margin", "start_clearance", "goal_snap_radius",
                      "virtual_obstacle_radius"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
@@ -90,22 +94,25 @@ def _check_geometric_map(geo: GridLayer) -> np.ndarray:
 
 def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
                      virtual_obstacles_xy=None) -> np.ndarray:
-    """Cells where the agent's centre may be: not within r_a of an occupied cell (or of
-    a learnt ``virtual_obstacles_xy`` point), not unknown unless allowed, and always the
-    disc of ``start_clearance`` around ``agent_xy``. Returns bool (rows, cols)."""
+    """Cells where the agent's centre may be: not within r_a + margin of an occupied cell (or of
+    a learnt ``virtual_obstacles_xy`` point), and not unknown unless allowed or within
+    ``start_clearance`` of ``agent_xy``. Returns bool (rows, cols). (An agent whose own
+    cell is blocked, pressed against a wall, starts its paths from the nearest
+    traversable cell: see :func:`compute_distance_field`.)"""
     codes = _check_geometric_map(geo)
     spec = geo.spec
     obstacles = (codes == OCCUPIED).astype(np.uint8)
     if virtual_obstacles_xy is not None:
         for p in np.asarray(virtual_obstacles_xy, dtype=float).reshape(-1, 2):
             obstacles[cells_within(spec, p, params.virtual_obstacle_radius)] = 1
-    kernel = _disc_kernel(params.agent_radius / spec.resolution)
-    blocked = cv2.dilate(obstacles, kernel) > 0
+    kernel = _disc_kernel((params.agent_radius + params.safety_margin) / spec.resolution)
+    near_obstacle = cv2.dilate(obstacles, kernel) > 0
+    traversable = ~near_obstacle
     if not params.unknown_traversable:
-        blocked |= codes == UNKNOWN
-    traversable = ~blocked
-    if agent_xy is not None:
-        traversable[cells_within(spec, agent_xy, params.start_clearance)] = True
+        unknown = codes == UNKNOWN
+        if agent_xy is not None:
+            unknown[cells_within(spec, agent_xy, params.start_clearance)] = False
+        traversable &= ~unknown
     return traversable
 
 
