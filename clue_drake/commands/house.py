@@ -1,0 +1,83 @@
+"""``clue-drake house generate|check|view``: make, validate and look at house files.
+
+``check`` prints a summary of a house file (rooms by type, objects by category,
+navigable area, reachability of every room for the Habitat agent radius, where the
+furniture statistics came from) and exits 1 if some room is unreachable; a file that
+breaks the schema fails with one line naming the file and the field (exit 2).
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+
+def register(sub):
+    p = sub.add_parser("house", help="generate, check and view house files")
+    hsub = p.add_subparsers(dest="house_command", metavar="ACTION", required=True)
+
+    g = hsub.add_parser("generate", help="generate a furnished house from a seed")
+    g.add_argument("--seed", type=int, required=True, help="random seed (same seed, same house)")
+    g.add_argument("--out", type=Path, required=True, help="output file, .json or .yaml/.yml")
+    g.set_defaults(func=_generate)
+
+    c = hsub.add_parser("check", help="validate a house file and summarise it")
+    c.add_argument("file", type=Path)
+    c.add_argument("--json", action="store_true", help="print the summary as JSON")
+    c.set_defaults(func=_check)
+
+    v = hsub.add_parser("view", help="show a house in Meshcat (prints the URL)")
+    v.add_argument("file", type=Path)
+    v.add_argument("--seconds", type=float, default=60.0, help="how long to keep it shown")
+    v.set_defaults(func=_view)
+
+
+def _generate(args) -> int:
+    from clue_drake.world.generator import generate_house
+    from clue_drake.world.house import save_house
+
+    if args.out.suffix.lower() not in (".json", ".yaml", ".yml"):
+        raise ValueError(f"{args.out}: output must end in .json, .yaml or .yml")
+    house = generate_house(args.seed)
+    save_house(house, args.out)
+    print(f"wrote {args.out}: {len(house.rooms)} rooms, {len(house.objects)} objects (seed {args.seed})")
+    return 0
+
+
+def house_summary(house) -> dict:
+    """The figures ``house check`` prints, as a dict."""
+    from clue_drake.world.ground_truth import GroundTruth
+
+    gt = GroundTruth(house)
+    reach = gt.room_reachability()
+    return {
+        "rooms_by_type": dict(sorted(Counter(r.type for r in house.rooms).items())),
+        "objects_by_category": dict(sorted(Counter(o.category for o in house.objects).items())),
+        "doors": len(house.doors),
+        "navigable_area_m2": round(gt.navigable_area, 3),
+        "all_rooms_reachable": all(reach.values()),
+        "room_reachability": reach,
+        "furnishing_source": house.furnishing_source,
+        "seed": house.seed,
+    }
+
+
+def _check(args) -> int:
+    from clue_drake.world.house import load_house
+
+    summary = {"file": str(args.file), **house_summary(load_house(args.file))}
+    if args.json:
+        print(json.dumps(summary, indent=1))
+    else:
+        for k, v in summary.items():
+            print(f"{k}: {v}")
+    return 0 if summary["all_rooms_reachable"] else 1
+
+
+def _view(args) -> int:
+    from clue_drake.viz.house_view import show_house  # lazily: it starts Meshcat
+    from clue_drake.world.house import load_house
+
+    show_house(load_house(args.file), seconds=args.seconds)
+    return 0
