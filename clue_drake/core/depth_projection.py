@@ -145,22 +145,25 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
     yaw = float(np.arctan2(axis_xy[1], axis_xy[0]))
 
     valid = valid_depth(depth, params.min_depth, params.max_depth)
-    X, Y, Z = _world_components(np.where(valid, depth, 0).astype(np.float32), X_WC, intrinsics)
-    dist = np.hypot(X - np.float32(cam[0]), Y - np.float32(cam[1]))
+    X, Y, Z = _world_components(np.where(valid, depth, np.float32(0)), X_WC, intrinsics)
+    dx, dy = X - np.float32(cam[0]), Y - np.float32(cam[1])
+    d2 = dx * dx + dy * dy  # squared horizontal range; sqrt only per column below
     lo, hi = params.obstacle_height_band
     band = valid & (Z >= lo) & (Z <= hi)
 
     # Each column's ray ends at its nearest obstacle point, else at its farthest return.
-    d_obs = np.where(band, dist, np.inf).min(axis=0)
-    d_far = np.where(valid, dist, 0).max(axis=0)
-    reach = np.minimum(d_obs, d_far)
+    d_obs = np.where(band, d2, np.float32(np.inf)).min(axis=0)
+    d_far = np.where(valid, d2, np.float32(0)).max(axis=0)
+    reach = np.sqrt(np.minimum(d_obs, d_far).astype(float))
     xn = (np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx
     ray_W = R @ np.stack([xn, np.zeros_like(xn), np.ones_like(xn)])  # (3, W) column rays
     bearing = np.arctan2(ray_W[1], ray_W[0])
     ends = cam[:2] + reach[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
     polygon = np.vstack([cam[:2], ends])  # world xy, camera first
 
-    ob_r, ob_c = spec.world_to_cell(np.stack([X[band], Y[band]], axis=-1))
+    inv_res = np.float32(1 / spec.resolution)
+    ob_c = np.floor((X[band] - np.float32(spec.origin[0])) * inv_res).astype(np.int32)
+    ob_r = np.floor((Y[band] - np.float32(spec.origin[1])) * inv_res).astype(np.int32)
     inside = spec.contains(ob_r, ob_c)
     ob_r, ob_c = ob_r[inside], ob_c[inside]
 
@@ -178,8 +181,9 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
         px = (polygon - spec.origin) / spec.resolution - 0.5 - (c0, r0)
         pts = np.round(px * (1 << _SHIFT)).astype(np.int32)
         cv2.fillPoly(visible, [pts], 1, lineType=cv2.LINE_8, shift=_SHIFT)
-    obstacles = np.zeros((h, w), dtype=bool)
-    obstacles[ob_r - r0, ob_c - c0] = True
+    obstacles = np.zeros(h * w, dtype=bool)
+    obstacles[(ob_r - r0) * w + (ob_c - c0)] = True  # flat scatter: ~2x faster than 2D
+    obstacles = obstacles.reshape(h, w)
 
     xs = spec.origin[0] + (np.arange(c0, c1) + 0.5) * spec.resolution - cam[0]
     ys = spec.origin[1] + (np.arange(r0, r1) + 0.5) * spec.resolution - cam[1]
