@@ -143,3 +143,31 @@ def test_floor_and_wall_labels_tell_rooms_apart(renderer):
     before = pts - 0.05 * ray / np.linalg.norm(ray, axis=-1, keepdims=True)
     for p, r in zip(before[wall][::97], room[wall][::97]):
         assert house.room_at(p[:2]).id == r
+
+
+def test_params_from_yaml_are_checked():
+    from pydrake.common.yaml import yaml_load_typed
+
+    from clue_drake.world.scene import camera_config
+
+    params = yaml_load_typed(schema=RgbdCameraParams, data="width: 320\ndepth_range: [0.4, 4.0]\n")
+    assert intrinsics(params).cx == 159.5 and params.depth_range == [0.4, 4.0]
+    bad = yaml_load_typed(schema=RgbdCameraParams, data="depth_range: [5.0, 0.5]\n")
+    with pytest.raises(ValueError, match="depth_range"):
+        camera_config(bad)
+
+
+def test_render_benchmark_figures(renderer):
+    from clue_drake.bench.render import CLEARANCE, render_times, sample_poses
+
+    house = two_rooms()
+    poses = sample_poses(house, 50, seed=3)
+    np.testing.assert_array_equal(poses, sample_poses(house, 50, seed=3))  # seeded
+    for x, y, _ in poses:
+        assert house.room_at((x + CLEARANCE, y)) and house.room_at((x, y - CLEARANCE))
+        # World half-extents of the toilets' footprints (0.4 x 0.7 m; r1's turned 90°).
+        for (cx, cy), (hx, hy) in (((2.0, 3.5), (0.2, 0.35)), ((7.0, 3.0), (0.35, 0.2))):
+            assert abs(x - cx) >= hx + CLEARANCE or abs(y - cy) >= hy + CLEARANCE
+    figures = render_times(house, frames=2, seed=0, warmup=1)
+    assert 0 < figures["depth_label_median_ms"] and 0 < figures["rgb_depth_label_median_ms"]
+    assert figures["image"] == "640x480" and figures["cpu_count"] >= 1

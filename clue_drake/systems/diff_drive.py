@@ -14,7 +14,6 @@ A slide keeps the wheel speed v; a full stop stalls it to 0. A period with any b
 sub-step counts as one contact, as Habitat counts a collided step.
 """
 
-from __future__ import annotations
 
 import math
 from dataclasses import dataclass
@@ -38,6 +37,10 @@ class DiffDriveBaseParams:
     substep: float = 0.05  # s, longest integration step inside one update period
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML)."""
         for name in ("max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "substep"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
@@ -111,6 +114,7 @@ class DiffDriveBase(LeafSystem):
                  collision_free: GridLayer | None = None, initial_pose=(0.0, 0.0, 0.0)):
         super().__init__()
         self.params = params or DiffDriveBaseParams()
+        self.params.validate()
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"DiffDriveBase: period must be > 0, got {period!r}")
         self.period = float(period)

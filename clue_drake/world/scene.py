@@ -24,10 +24,9 @@ Pieces:
   perception/mapping tests.
 """
 
-from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -86,17 +85,27 @@ class RgbdCameraParams:
     width: int = 640
     height: int = 480
     hfov_deg: float = 79.0  # horizontal field of view θ_FoV of eq. 1, degrees
-    depth_range: tuple[float, float] = (0.5, 5.0)  # m; outside: 0 (near) or +inf (far)
-    clipping: tuple[float, float] = (0.1, 10.0)  # m; near/far planes of RGB and label
+    # [min, max] in m; nearer reads 0, farther +inf. Lists, not tuples, so that
+    # pydrake.common.yaml can load them.
+    depth_range: list[float] = field(default_factory=lambda: [0.5, 5.0])
+    clipping: list[float] = field(default_factory=lambda: [0.1, 10.0])  # m; RGB/label near, far
     mount_height: float = 0.88  # m, optical centre above the floor
     renderer_name: str = "vtk"
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        pydrake.common.yaml sets after construction)."""
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"RgbdCameraParams: image size must be positive, got "
                              f"{self.width}x{self.height}")
         if not 0 < self.hfov_deg < 180:
             raise ValueError(f"RgbdCameraParams.hfov_deg must be in (0, 180), got {self.hfov_deg}")
+        for name in ("depth_range", "clipping"):
+            if len(getattr(self, name)) != 2:
+                raise ValueError(f"RgbdCameraParams.{name} must be [min, max], got {getattr(self, name)}")
         lo, hi = self.depth_range
         if not 0 < lo < hi:
             raise ValueError(f"RgbdCameraParams.depth_range must be 0 < min < max, got {self.depth_range}")
@@ -110,6 +119,7 @@ def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConf
     """Drake's ``CameraConfig`` for ``params`` (RGB, depth and label, VTK renderer, no
     LCM bus), e.g. for ``ApplyCameraConfig`` or, as here, ``MakeCameras()``. Its poses
     are identity: the sensor is placed by whoever adds it."""
+    params.validate()
     return CameraConfig(
         name=name,
         width=params.width,
