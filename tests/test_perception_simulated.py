@@ -253,3 +253,33 @@ localize: {min_distance: 1.0}
         make_perception(yaml_load_typed(schema=PerceptionConfig, data="backend: gpu"), LOOKUP)
     with pytest.raises(RuntimeError, match="miss"):
         yaml_load_typed(schema=PerceptionConfig, data="simulated: {miss: 0.3}")
+
+
+def test_on_a_rendered_house_frame():
+    """The simulated backends and localisation on a frame Drake renders."""
+    from clue_drake.perception.localize import localize_detections
+    from clue_drake.world.house import House, HouseObject, Room, Wall
+    from clue_drake.world.scene import HouseRenderer
+
+    poly = [[0, 0], [6, 0], [6, 4], [0, 4]]
+    walls = [Wall(f"w{i}", poly[i], poly[(i + 1) % 4], rooms=["r0", "exterior"]) for i in range(4)]
+    objects = [HouseObject("chair_0", "chair", "r0", [3.0, 2.0, 0.0], math.pi / 2, [0.5, 0.5, 0.9]),
+               HouseObject("tv_0", "tv", "r0", [4.0, 3.0, 0.8], -math.pi / 2, [1.0, 0.05, 0.6]),
+               HouseObject("toilet_0", "toilet", "r0", [0.5, 0.5, 0.0], 0.0, [0.4, 0.6, 0.8])]
+    house = House([Room("r0", "bedroom", poly)], walls, [], objects)
+    renderer = HouseRenderer(house)
+    frame = renderer.render(1.0, 2.0, 0.0)  # looking along +x; the toilet is behind
+    scores = SimulatedScorer(renderer.lookup, quiet()).score(
+        frame, ["chair", "Seems like there is a bedroom ahead.", "toilet"])
+    assert scores[0] > 0.2 and scores[2] == 0.12
+    assert scores[1] == pytest.approx(0.12 + 0.30 * (1 - math.exp(-1 / 0.4)))  # all bedroom
+    exact = SimulatedPerceptionParams(miss_rate=0.0, false_positive_rate=0.0, confusions={})
+    dets = localize_detections(SimulatedDetector(renderer.lookup, exact).detect(
+        frame, ["chair", "tv", "toilet"]), frame)
+    found = {d.extras["instance_id"]: d.position_W for d in dets}
+    assert set(found) == {"chair_0", "tv_0"}
+    # Centres of the visible surfaces: inside each footprint, at a plausible height.
+    x, y, z = found["chair_0"]
+    assert 2.75 <= x <= 3.25 and abs(y - 2.0) < 0.1 and 0.2 < z < 0.9
+    x, y, z = found["tv_0"]
+    assert 3.9 <= x <= 4.05 and abs(y - 3.0) < 0.1 and 0.8 < z < 1.4

@@ -36,7 +36,7 @@ class LocalizeParams:
     """DBSCAN neighbourhood radius in metres (VLFM: 0.2 m)."""
     min_points: int = 10
     """DBSCAN core-point count; a mask with fewer valid depth points is rejected."""
-    max_points: int = 3000
+    max_points: int = 1000
     """Points kept for DBSCAN (an even stride over the mask) to bound its cost."""
     min_valid_fraction: float = 0.25
     """Reject a mask whose pixels carry valid depth less often than this."""
