@@ -1,0 +1,202 @@
+"""The navigation state machine and multi-view verification
+(clue_drake.core.verification), driven by an ideal robot that turns and moves to
+whatever it is asked within one tick, and a scripted detector."""
+
+import math
+
+import numpy as np
+import pytest
+
+from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
+from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
+from clue_drake.core.verification import (GoalKind, NavigationParams, Navigator, NavMode, StopReason,
+                                          VerificationParams, ViewOutcome, classify_view,
+                                          select_viewpoints, verification_decision)
+from clue_drake.perception.types import Detection
+
+TARGET_XY = np.array([4.0, 4.0])
+
+
+def house():
+    """An 8 m x 8 m walled room with a 0.4 m box (the candidate object) at (4, 4)."""
+    spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
+    codes = np.full(spec.shape, FREE, np.uint8)
+    codes[:2, :] = codes[-2:, :] = codes[:, :2] = codes[:, -2:] = OCCUPIED
+    codes[76:84, 76:84] = OCCUPIED
+    return GridLayer(spec, codes)
+
+
+def det(category, xy, confidence=0.8):
+    return Detection(category, confidence, (0, 0, 1, 1), position_W=np.array([xy[0], xy[1], 0.4]))
+
+
+def seen(pose, xy=TARGET_XY, max_range=3.0, half_fov=math.radians(35)):
+    offset = np.asarray(xy) - pose[:2]
+    bearing = math.atan2(offset[1], offset[0])
+    return (np.linalg.norm(offset) <= max_range
+            and abs((bearing - pose[2] + math.pi) % (2 * math.pi) - math.pi) <= half_fov)
+
+
+def bearing_from_target(pose):
+    return math.degrees(math.atan2(pose[1] - TARGET_XY[1], pose[0] - TARGET_XY[0]))
+
+
+def run(nav, detector, pose, ticks, frontier=True, stuck_at=None):
+    """Step ``nav`` with an ideal robot; returns the goals and the final pose."""
+    geo, params = house(), PlanningParams()
+    pose = np.array(pose, float)
+    goals = []
+    for tick in range(ticks):
+        cache = {}
+
+        def reach():
+            if "f" not in cache:
+                cache["f"] = compute_distance_field(
+                    traversable_mask(geo, params, agent_xy=pose[:2]), geo.spec, pose[:2])
+            return cache["f"]
+
+        goal = nav.step(pose=pose, detections=detector(pose), reachability=reach, geo=geo,
+                        frontier_available=frontier, stuck=stuck_at is not None and tick >= stuck_at)
+        goals.append(goal)
+        if goal.kind == GoalKind.ROTATE:
+            pose[2] = goal.heading
+        elif goal.kind == GoalKind.POINT:
+            pose[:2] = goal.point
+        if goal.kind == GoalKind.STOP:
+            break
+    return goals, pose
+
+
+def explore_start():
+    """A navigator past its spin, 2.5 m west of the target, facing it."""
+    nav = Navigator("toilet", NavigationParams())
+    nav.mode = NavMode.EXPLORE
+    return nav, (1.5, 4.0, 0.0)
+
+
+def test_initial_spin_is_twelve_thirty_degree_steps():
+    nav = Navigator("toilet")
+    goals, pose = run(nav, lambda p: [], (1.0, 1.0, 0.0), 13)
+    headings = [g.heading for g in goals[:12]]
+    assert all(g.kind == GoalKind.ROTATE and g.mode == NavMode.INIT_SPIN for g in goals[:12])
+    assert np.allclose(np.degrees(np.unwrap(headings)), np.arange(30, 361, 30))
+    assert goals[12].kind == GoalKind.FRONTIER and nav.mode == NavMode.EXPLORE
+
+
+def test_false_positive_is_rejected_and_remembered():
+    # Looks like a toilet only from the west (bearings within 30 deg of 180); from the
+    # other sides the detector calls it a sink.
+    def detector(pose):
+        if not seen(pose):
+            return []
+        west = abs(abs(bearing_from_target(pose)) - 180) <= 30
+        return [det("toilet" if west else "sink", TARGET_XY + [0.1, 0.0])]
+
+    nav, pose = explore_start()
+    goals, pose = run(nav, detector, pose, 120)
+    assert nav.mode == NavMode.EXPLORE and nav.candidate is None
+    assert [e[1] for e in nav.events] == ["candidate", "reject"]
+    assert len(nav.rejected) == 1 and np.linalg.norm(nav.rejected[0] - TARGET_XY) < 0.2
+    viewpoints = [g.point for g in goals if g.kind == GoalKind.POINT]
+    distinct = np.unique(np.round(viewpoints, 3), axis=0)
+    assert len(distinct) == 3  # three viewpoints visited, the last one decides
+    assert all(1.0 - 1e-6 <= np.linalg.norm(v - TARGET_XY) <= 1.6 + 1e-6 for v in distinct)
+    # A later sighting of the same spot is ignored; exploring goes on.
+    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY + [0.3, 0.2], 0.95)], pose, 3)
+    assert all(g.kind == GoalKind.FRONTIER for g in goals) and nav.candidate is None
+
+
+def test_true_target_is_accepted_approached_and_stopped_at():
+    detector = lambda pose: [det("toilet", TARGET_XY + [0.05, -0.05])] if seen(pose) else []
+    nav, pose = explore_start()
+    params = nav.params
+    params.verification = VerificationParams(accept_fraction=1.0)  # all 3 views must agree
+    goals, pose = run(nav, detector, pose, 120)
+    assert [e[1] for e in nav.events] == ["candidate", "accept", "stop"]
+    assert nav.mode == NavMode.STOPPED and nav.stop_reason == StopReason.SUCCESS
+    assert goals[-1].kind == GoalKind.STOP and goals[-1].label == "success"
+    views = [g for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")]
+    assert len({g.label for g in views}) == 3
+    # The refined position averages the candidate's samples: all at (4.05, 3.95).
+    assert np.allclose(nav.accepted, [4.05, 3.95])
+    # It stops within 0.7 m of the target's centre, on reachable floor.
+    assert np.linalg.norm(pose[:2] - nav.accepted) <= 0.7
+
+
+def test_two_of_three_views_accept_early_with_default_rule():
+    # Default rule: accept once agree >= max(min(m=2, k=3), ceil(0.6 * 3) = 2).
+    nav, pose = explore_start()
+    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY)] if seen(p) else [], pose, 120)
+    assert nav.stop_reason == StopReason.SUCCESS
+    assert {g.label for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")} \
+        == {"viewpoint 1/3", "viewpoint 2/3"}
+
+
+def test_single_detection_acceptance_when_verification_is_off():
+    nav, pose = explore_start()
+    nav.params.verification = VerificationParams(enabled=False)
+    goals, pose = run(nav, lambda p: [det("toilet", TARGET_XY)] if seen(p) else [], pose, 30)
+    assert [e[1] for e in nav.events] == ["candidate", "stop"]
+    assert goals[0].mode == NavMode.APPROACH and goals[0].label == "approach"
+    assert nav.stop_reason == StopReason.SUCCESS
+
+
+def test_weak_or_wrong_detections_make_no_candidate():
+    nav, pose = explore_start()
+    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY, 0.4), det("sink", TARGET_XY, 0.99),
+                                   Detection("toilet", 0.9, (0, 0, 1, 1), position_W=None)], pose, 3)
+    assert all(g.kind == GoalKind.FRONTIER for g in goals) and nav.candidate is None
+
+
+def test_stop_reasons_budget_no_frontier_stuck():
+    nav = Navigator("toilet", NavigationParams(max_ticks=20))
+    goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30)
+    assert len(goals) == 21 and nav.stop_reason == StopReason.BUDGET
+    nav = Navigator("toilet")
+    goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30, frontier=False)
+    # 12 spin ticks; the spin's end tick and the next 2 find no frontier: stop on the 3rd.
+    assert len(goals) == 15 and nav.stop_reason == StopReason.NO_FRONTIER
+    nav = Navigator("toilet")
+    goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30, stuck_at=5)
+    assert len(goals) == 6 and nav.stop_reason == StopReason.STUCK
+    # Once stopped it stays stopped.
+    assert nav.step(pose=np.zeros(3), detections=[], reachability=None, geo=None,
+                    frontier_available=True).kind == GoalKind.STOP
+
+
+def test_viewpoints_are_reachable_with_distinct_bearings():
+    geo, params = house(), PlanningParams()
+    field = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.5, 4.0))
+    vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams())
+    assert vps.shape == (3, 2)
+    assert np.allclose(np.linalg.norm(vps - TARGET_XY, axis=1), 1.3)
+    assert field.is_reachable(vps).all()
+    bearings = np.degrees(np.arctan2(*(vps - TARGET_XY).T[::-1]))
+    assert bearings[0] == pytest.approx(180)  # the nearest to the agent first
+    gaps = [abs((a - b + 180) % 360 - 180) for i, a in enumerate(bearings) for b in bearings[i + 1:]]
+    assert min(gaps) >= 60
+    # At the end of a 1 m wide dead-end corridor only bearings along it are free:
+    # one viewpoint (at 180 deg; the east side is behind the end wall).
+    corridor = GridLayer(geo.spec, np.full(geo.spec.shape, OCCUPIED, np.uint8))
+    corridor.data[70:90, 2:158] = FREE  # y in [3.5, 4.5), x in [0.1, 7.9)
+    field = compute_distance_field(traversable_mask(corridor, params), corridor.spec, (1.0, 4.0))
+    vps = select_viewpoints([7.0, 4.0], field, corridor, VerificationParams())
+    assert len(vps) == 1 and vps[0][0] < 7.0 and abs(vps[0][1] - 4.0) < 0.25
+
+
+def test_classify_view_and_decision_rule():
+    p = VerificationParams()
+    c = np.array([4.0, 4.0])
+    assert classify_view([det("toilet", [4.5, 4.0])], c, "toilet", p)[0] == ViewOutcome.AGREE
+    outcome, votes, _ = classify_view([det("sink", [4.2, 4.0]), det("toilet", [6.0, 4.0])], c, "toilet", p)
+    assert outcome == ViewOutcome.DISAGREE and dict(votes) == {"sink": 1}  # the far toilet is another object
+    assert classify_view([det("toilet", [4.0, 4.0], 0.2)], c, "toilet", p)[0] == ViewOutcome.MISS
+    A, D, M = ViewOutcome.AGREE, ViewOutcome.DISAGREE, ViewOutcome.MISS
+    assert verification_decision([A], 3, p) is None
+    assert verification_decision([A, A], 3, p) == "accept"
+    assert verification_decision([M, D], 3, p) == "reject"  # 0 + 1 left < 2
+    assert verification_decision([A, M, D], 3, p) == "reject"
+    assert verification_decision([A], 1, p) == "accept"  # m capped at the views found
+    strict = VerificationParams(accept_fraction=1.0)
+    assert verification_decision([A, A], 3, strict) is None
+    assert verification_decision([A, A, M], 3, strict) == "reject"
