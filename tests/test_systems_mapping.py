@@ -195,3 +195,55 @@ def test_simulator_run_with_rendered_depth():
     v_obj = 0.4 * 0.5 * np.exp(-(0.025 ** 2 * 2) / 2)
     assert out(ms.fusion, "v_sem").value_at([1.0, 0.0]) == pytest.approx(
         0.25 + (1 - H) * 0.5 + H * v_obj, rel=1e-5)
+
+
+def test_occluded_cells_keep_their_values_across_ticks():
+    """Tick 1 sees 4 m ahead with score 0.2; tick 2 a panel 1.5 m ahead with score 0.9:
+    cells behind the panel keep 0.2 and their confidence, cells in front fuse."""
+    builder = DiagramBuilder()
+    ms = AddMappingSystems(builder=builder, intrinsics=INTR, mapping_params=PARAMS,
+                           knowledge=KNOWLEDGE)
+    depth = builder.ExportInput(ms.depth_projection.GetInputPort("depth_image"), "depth")
+    builder.ExportInput(ms.depth_projection.GetInputPort("camera_pose"), "pose")
+    scores = builder.ExportInput(ms.value_maps.GetInputPort("scores"), "scores")
+    builder.ExportInput(ms.object_cues.GetInputPort("detections"), "detections")
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    diagram.GetInputPort("pose").FixValue(ctx, X_WC)
+    diagram.GetInputPort("detections").FixValue(ctx, AbstractValue.Make([]))
+    diagram.get_input_port(depth).FixValue(ctx, wall_image(4.0))
+    diagram.get_input_port(scores).FixValue(ctx, [0.2, 0.2])
+    sim = Simulator(diagram, ctx)
+    sim.AdvanceTo(0.2)
+    vm_ctx = ms.value_maps.GetMyContextFromRoot(ctx)
+    behind, front = cell((2.5, 0.0)), cell((1.0, 0.0))
+    c_behind = ms.value_maps.GetOutputPort("confidence").Eval(vm_ctx).data[behind]
+    assert ms.value_maps.GetOutputPort("v_target").Eval(vm_ctx).data[behind] == pytest.approx(0.2)
+
+    diagram.get_input_port(depth).FixValue(ctx, wall_image(1.5))
+    diagram.get_input_port(scores).FixValue(ctx, [0.9, 0.9])
+    sim.AdvanceTo(0.6)
+    v = ms.value_maps.GetOutputPort("v_target").Eval(vm_ctx).data
+    assert v[behind] == pytest.approx(0.2)
+    assert ms.value_maps.GetOutputPort("confidence").Eval(vm_ctx).data[behind] == c_behind
+    assert v[front] == pytest.approx((0.9 + 0.2) / 2, rel=1e-3)  # same theta twice: equal weights
+    codes = ms.depth_projection.GetOutputPort("geometric_map").Eval(
+        ms.depth_projection.GetMyContextFromRoot(ctx)).data
+    assert codes[behind] == FREE  # seen on the first tick; the panel does not un-see it
+
+
+def test_configs_load_from_yaml_and_are_checked_by_their_consumers():
+    from pydrake.common.yaml import yaml_load_typed
+
+    params = yaml_load_typed(schema=MappingParams, data=(
+        "{size_m: 12.0, obstacle_height_band: [0.1, 1.2], min_frontier_size: 0.5}"))
+    assert params.grid_spec().shape == (240, 240) and params.obstacle_height_band == [0.1, 1.2]
+    fusion = yaml_load_typed(schema=FusionParams, data="{mode: fixed, w_room: 1.0, w_object: 0.0}")
+    assert fusion.mode == "fixed"
+    with pytest.raises(ValueError, match="obstacle_height_band"):
+        DepthProjection(intrinsics=INTR, params=yaml_load_typed(
+            schema=MappingParams, data="obstacle_height_band: [2.0, 1.0]"))
+    with pytest.raises(ValueError, match="FusionParams.mode"):
+        SemanticFusion(spec=SPEC, params=yaml_load_typed(schema=FusionParams, data="mode: both"))
+    with pytest.raises(RuntimeError, match="typo"):  # strict about unknown keys
+        yaml_load_typed(schema=MappingParams, data="typo: 1")

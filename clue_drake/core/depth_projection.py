@@ -19,8 +19,7 @@ Heights are world z with the floor at z = 0. The columns-are-vertical-planes rea
 assumes a camera with no roll (true for the Jackal's level camera and for Habitat's).
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
 from dataclasses import dataclass, field
 
 import cv2
@@ -55,6 +54,11 @@ class MappingParams:
     min_frontier_size: float = 0.3
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError naming a bad field. Run on construction and again by each
+        consumer, since ``yaml_load_typed`` sets fields after construction."""
         if len(self.obstacle_height_band) != 2 or not (
                 self.obstacle_height_band[0] < self.obstacle_height_band[1]):
             raise ValueError(
@@ -73,6 +77,7 @@ class MappingParams:
                 raise ValueError(f"MappingParams.{name} must be >= 0, got {getattr(self, name)}")
 
     def grid_spec(self) -> GridSpec:
+        self.validate()
         return GridSpec.centered(self.center_xy, self.size_m, self.resolution)
 
 

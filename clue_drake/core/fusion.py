@@ -10,8 +10,7 @@ Ablation modes: ``target_only`` (0, 0) is Table II's first row; ``rooms_only`` (
 (w_room, w_object) from the parameters: Table III's (1, 0), (0.5, 0.5), (0, 1).
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
 from dataclasses import dataclass
 from enum import Enum
 
@@ -39,6 +38,11 @@ class FusionParams:
     w_object: float = 0.5
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError naming a bad field. Run on construction and again by each
+        consumer, since ``yaml_load_typed`` sets fields after construction."""
         modes = [m.value for m in FusionMode]
         if self.mode not in modes:
             raise ValueError(f"FusionParams.mode must be one of {modes}, got {self.mode!r}")

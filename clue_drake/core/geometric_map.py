@@ -42,6 +42,7 @@ class GeometricMap:
 
     def __init__(self, spec: GridSpec, params: MappingParams):
         self.spec = spec
+        params.validate()
         self.params = params
         self.codes = np.full(spec.shape, UNKNOWN, dtype=np.uint8)
 

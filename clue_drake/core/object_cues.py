@@ -14,8 +14,7 @@ twice as likely, and the max keeps v_object within [0, A0] like the other value 
 Classes with no correlation to the target add nothing (their nodes are still kept).
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +34,11 @@ class ObjectCueParams:
     cutoff_sigmas: float = 4.0  # bump evaluated within this many sigma (exp(-8) beyond)
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError naming a bad field. Run on construction and again by each
+        consumer, since ``yaml_load_typed`` sets fields after construction."""
         for name in ("A0", "sigma0", "association_radius", "cutoff_sigmas"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ObjectCueParams.{name} must be > 0, got {getattr(self, name)}")
@@ -74,6 +78,7 @@ class ObjectCueMap:
     def __init__(self, spec: GridSpec, params: ObjectCueParams | None = None):
         self.spec = spec
         self.params = params or ObjectCueParams()
+        self.params.validate()
         self.nodes: list[ObjectNode] = []
 
     def reset(self) -> None:

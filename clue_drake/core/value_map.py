@@ -16,8 +16,7 @@ map. :meth:`ValueMapParams.vlfm` gives VLFM's variant instead: confidence floore
 cell unchanged.
 """
 
-from __future__ import annotations
-
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +33,11 @@ class ValueMapParams:
     weak_view_threshold: float = 0.0  # a view with c_cur below this and below c_prev is ignored
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError naming a bad field. Run on construction and again by each
+        consumer, since ``yaml_load_typed`` sets fields after construction."""
         for name in ("confidence_floor", "weak_view_threshold"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"ValueMapParams.{name} must be in [0, 1], got {getattr(self, name)}")
@@ -63,6 +67,7 @@ class ValueMap:
         self.spec = spec
         self.n_channels = n_channels
         self.params = params or ValueMapParams()
+        self.params.validate()
         self.values = np.zeros((*spec.shape, n_channels), dtype=np.float32)
         self.confidence = np.zeros(spec.shape, dtype=np.float32)
         self.observed = np.zeros(spec.shape, dtype=bool)

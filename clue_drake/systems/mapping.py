@@ -231,8 +231,9 @@ class ObjectCueLayer(LeafSystem):
 
     - detections: list[Detection] of the current frame; those without ``position_W``
       are ignored.
-    - camera_pose: RigidTransform X_WC of the image, recorded on each node (optional:
-      unconnected, nodes record None).
+    - camera_pose: RigidTransform, the sensor pose X_WB as for :class:`DepthProjection`
+      (= X_WC with RgbdSensor's default frames), recorded on each node as the image
+      pose (optional: unconnected, nodes record None).
     - knowledge: TargetKnowledge; ``contextual_objects`` gives cor per class.
     - v_object: GridLayer float32.
     - object_nodes: list[ObjectNode] (for the verifier and for drawing).
@@ -303,6 +304,7 @@ class SemanticFusion(LeafSystem):
         super().__init__()
         self._spec = spec
         self._params = params or FusionParams()
+        self._params.validate()
         self._maps = [self.DeclareAbstractInputPort(name, _empty_layer(spec, np.float32))
                       for name in ("v_target", "v_room", "v_object")]
         self._knowledge = self.DeclareAbstractInputPort(
