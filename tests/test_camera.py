@@ -106,6 +106,10 @@ def test_out_of_range_depth(renderer):
     info = renderer.lookup[frame.label[240, 320]]
     assert (info.kind, info.room_id) == ("wall", "r1")
     assert not np.isnan(frame.depth).any()
+    # Outside the house looking away from it: nothing drawn, +inf depth, kEmpty labels.
+    outside = renderer.render(-1.0, 2.0, math.pi, channels=("depth", "label"))
+    assert (outside.depth == np.inf).all() and (outside.label == 32766).all()
+    assert renderer.lookup.get(32766) is None
     # 0.25 m from the west wall is nearer than 0.5 m: depth 0.
     assert renderer.render(0.3, 1.0, math.pi, channels=("depth",)).depth[240, 320] == 0.0
 

@@ -14,7 +14,6 @@ A slide keeps the wheel speed v; a full stop stalls it to 0. A period with any b
 sub-step counts as one contact, as Habitat counts a collided step.
 """
 
-
 import math
 from dataclasses import dataclass
 

@@ -24,7 +24,6 @@ Pieces:
   perception/mapping tests.
 """
 
-
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -325,7 +324,8 @@ def add_house(scene_graph: SceneGraph, house: House, *, source_name: str = "hous
     - floors: one label per room (kind "floor"), top face at z = 0;
     - walls: each wall is two half-thickness slabs, one per side, each labelled with
       the room on its side (kind "wall"; room_id "" for the outside), split around
-      door openings with a lintel above each door;
+      door openings with a lintel above each door (a door's jambs show the slab of
+      the side they belong to);
     - ceilings: one per room at the tallest wall height (kind "ceiling"), perception
       only so Meshcat still looks in from above; they stop the camera seeing over the
       walls into other rooms, as in a real house;
@@ -366,7 +366,7 @@ def add_house(scene_graph: SceneGraph, house: House, *, source_name: str = "hous
                       room_label("wall", slab.room_id), collide=True)
 
     for obj in house.objects:
-        room_type = rooms[obj.room].type
+        room_type = house.room(obj.room).type
         label = labels.get(("object", obj.id), lambda v, o=obj: LabelInfo(
             v, "object", o.category, o.room, room_type, o.id))
         X_WO = RigidTransform(RotationMatrix.MakeZRotation(obj.yaw), obj.position)
@@ -475,10 +475,10 @@ class HouseRenderer:
         self._sensor = builder.AddNamedSystem(
             "camera", RgbdSensor(self._rig_frame, self._X_BC, color, depth))
         builder.Connect(scene_graph.get_query_output_port(), self._sensor.query_object_input_port())
-        self._rig_pose_port = scene_graph.get_source_pose_port(source)
-        builder.ExportInput(self._rig_pose_port, "rig_pose")
+        builder.ExportInput(scene_graph.get_source_pose_port(source), "rig_pose")
         self._diagram = builder.Build()
         self._diagram.set_name("house_renderer")
+        self._rig_pose_input = self._diagram.GetInputPort("rig_pose")
         self._context = self._diagram.CreateDefaultContext()
         self._sensor_context = self._sensor.GetMyContextFromRoot(self._context)
         self.intrinsics = intrinsics(self.params)
@@ -491,7 +491,7 @@ class HouseRenderer:
         X_WB = RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, 0.0])
         poses = FramePoseVector()
         poses.set_value(self._rig_frame, X_WB)
-        self._diagram.get_input_port(0).FixValue(self._context, poses)
+        self._rig_pose_input.FixValue(self._context, poses)
         ctx = self._sensor_context
         rgb = depth = label = None
         if "rgb" in channels:
