@@ -1,4 +1,4 @@
-"""``clue-drake bench render``: what one observation (paper §III-A, an RGB-D frame per
+"""``clue-drake bench render``: what one observation (paper §V-D, an RGB-D frame per
 step) costs to render at 640x480 in a generated house.
 
 Median wall time per frame, over ``--frames`` poses sampled in open floor of the house

@@ -1,6 +1,7 @@
-"""The Jackal's kinematic differential-drive base (the plant of the paper's §III-E
-"navigation" stage): commanded (v, ω) in, planar pose out, limited like the real robot
-and kept out of obstacles by a navigable-cell mask.
+"""The Jackal's kinematic differential-drive base: how the agent moves (the paper's
+Habitat agent steps 0.2 m or turns 30°, §V-D; its real robot is a Clearpath Jackal,
+§VI-D). Commanded (v, ω) in, planar pose out, limited like the real robot and kept out
+of obstacles by a navigable-cell mask.
 
 The base is not simulated dynamically. Each period it integrates the unicycle model
 ``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` exactly over short sub-steps, with v and ω

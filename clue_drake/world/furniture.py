@@ -1,6 +1,6 @@
 """Furniture shapes: each house object drawn as a few primitives inside its box.
 
-The CLUE paper (§IV) evaluates in HM3D's scanned houses; our houses are generated,
+The CLUE paper evaluates in HM3D's scanned houses (§V-A); our houses are generated,
 so the camera needs objects that look like what they are (a bed has a headboard, a
 chair has legs and a back) for the image-text and detection stages to have something
 to see. :func:`primitive_parts` turns one :class:`HouseObject` into those parts.

@@ -1,8 +1,8 @@
 """The Drake scene: a house in a SceneGraph, the Jackal, and its RGB-D camera.
 
-This is the simulator side of the paper's observation model (§III-A: at each step the
-agent receives an RGB-D image and its pose). It mirrors Habitat ObjectNav's sensor
-(640x480, HFOV 79°, depth 0.5–5.0 m, camera 0.88 m above the floor, DESIGN.md §4) with
+This is the simulator side of the paper's observation: an egocentric camera (§III-A)
+giving 640x480 RGB-D with depth 0.5–5.0 m from 0.88 m above the floor (§V-D). It
+mirrors Habitat ObjectNav's sensor (HFOV 79°, DESIGN.md §4) with
 Drake's VTK renderer, and gives every visual geometry a ``RenderLabel`` so the label
 image tells which object instance, floor, wall or ceiling of which room a pixel shows.
 
