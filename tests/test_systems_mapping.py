@@ -247,3 +247,17 @@ def test_configs_load_from_yaml_and_are_checked_by_their_consumers():
         SemanticFusion(spec=SPEC, params=yaml_load_typed(schema=FusionParams, data="mode: both"))
     with pytest.raises(RuntimeError, match="typo"):  # strict about unknown keys
         yaml_load_typed(schema=MappingParams, data="typo: 1")
+
+
+def test_bench_stages_reports_every_stage():
+    from argparse import Namespace
+
+    from clue_drake.bench import stages
+
+    fig = stages.run(Namespace(seed=0, repeats=1, size=30.0, resolution=0.05))
+    assert fig["map_cells"] == [600, 600] and fig["image"] == [640, 480]
+    parts = [fig[f"{s}_ms"] for s in stages.STAGES]
+    assert all(t > 0 for t in parts) and fig["render_ms"] > 0 and fig["visible_cells"] > 0
+    assert fig["stages_total_ms"] == pytest.approx(sum(parts), rel=0.05)
+    assert fig["stages_over_render"] == pytest.approx(fig["stages_total_ms"] / fig["render_ms"],
+                                                      abs=1e-3)
