@@ -15,7 +15,7 @@ import numpy as np
 @dataclass(frozen=True)
 class LabelInfo:
     label: int
-    kind: str  # "object", "floor", "wall" or "robot"
+    kind: str  # "object", "floor", "wall", "ceiling" or "robot"
     category: str  # object category; "floor"/"wall"/"robot" for the others
     room_id: str  # "" where no room applies (the robot, exterior walls)
     room_type: str
