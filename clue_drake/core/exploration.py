@@ -24,8 +24,6 @@ mode's own currency: ``score_hysteresis`` in v_sem units for a greedy choice (VL
 0.01), ``distance_hysteresis`` metres of tour or path length for a TSP or nearest one.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -77,6 +75,11 @@ class ExplorationParams:
     """OR-Tools guided local search stops after this many solutions (deterministic)."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        bypass ``__post_init__``)."""
         if self.strategy not in STRATEGIES:
             raise ValueError(f"ExplorationParams.strategy must be one of {STRATEGIES}, got {self.strategy!r}")
         if self.score_reduction not in REDUCTIONS:

@@ -15,8 +15,6 @@ planner can treat it as an obstacle. Too many recoveries without getting anywher
 it gives up (the navigator then stops with reason "stuck").
 """
 
-from __future__ import annotations
-
 import math
 from dataclasses import dataclass, field
 
@@ -52,6 +50,11 @@ class FollowerParams:
     """(m/s) floor of that ramp, so the robot does not creep forever."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        bypass ``__post_init__``)."""
         for name in ("max_linear_speed", "max_angular_speed", "lookahead", "heading_gain",
                      "goal_tolerance", "slowdown_distance"):
             if not getattr(self, name) > 0:
@@ -159,6 +162,11 @@ class StuckParams:
     """Keep at most this many reported points (oldest dropped)."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        bypass ``__post_init__``)."""
         if self.window_ticks < 1:
             raise ValueError(f"StuckParams.window_ticks must be >= 1, got {self.window_ticks}")
 

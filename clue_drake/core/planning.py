@@ -14,8 +14,6 @@ A goal that is itself blocked (a frontier in unknown space, an object's occupied
 footprint) is replaced by the nearest reachable cell within a snap radius.
 """
 
-from __future__ import annotations
-
 from dataclasses import dataclass, field
 
 import cv2
@@ -49,6 +47,11 @@ class PlanningParams:
     """Radius (m) of each point obstacle learnt from a stuck event (before inflation)."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        bypass ``__post_init__``)."""
         for name in ("agent_radius", "safety_margin", "start_clearance", "goal_snap_radius",
                      "virtual_obstacle_radius"):
             value = getattr(self, name)

@@ -9,8 +9,6 @@ search stops after a fixed number of solutions rather than a wall-clock limit, s
 same costs always give the same tour; a generous time limit stays as a safety net.
 """
 
-from __future__ import annotations
-
 import itertools
 
 import numpy as np

@@ -30,8 +30,6 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   "budget" (T ticks used), "stuck" (the follower gave up recovering).
 """
 
-from __future__ import annotations
-
 import enum
 import math
 from collections import Counter
@@ -110,7 +108,7 @@ class VerificationParams:
     """r_assoc (m): a detection this close (in xy) to the candidate is about it."""
     num_viewpoints: int = 3
     """k: viewpoints visited around a candidate."""
-    viewpoint_radii: tuple[float, ...] = (1.3, 1.0, 1.6)
+    viewpoint_radii: list[float] = field(default_factory=lambda: [1.3, 1.0, 1.6])
     """r_v (m): distances from the candidate tried for a viewpoint, in order."""
     bearing_samples: int = 36
     """Bearings tried around the candidate (every 10 deg)."""
@@ -139,6 +137,11 @@ class VerificationParams:
     """(m) detections this close to a rejected candidate are ignored."""
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        bypass ``__post_init__``)."""
         if self.num_viewpoints < 1:
             raise ValueError(f"VerificationParams.num_viewpoints must be >= 1, got {self.num_viewpoints}")
         if not 0 < self.accept_fraction <= 1:
@@ -147,7 +150,6 @@ class VerificationParams:
             raise ValueError(f"VerificationParams.min_agree must be >= 1, got {self.min_agree}")
         if len(self.viewpoint_radii) == 0 or min(self.viewpoint_radii) <= 0:
             raise ValueError(f"VerificationParams.viewpoint_radii must be positive, got {self.viewpoint_radii}")
-        self.viewpoint_radii = tuple(float(r) for r in self.viewpoint_radii)
 
 
 @dataclass
@@ -171,6 +173,17 @@ class NavigationParams:
     no_frontier_patience: int = 3
     """Stop with "no_frontier" after this many exploring ticks without a frontier."""
     verification: VerificationParams = field(default_factory=VerificationParams)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field, here or in ``verification``."""
+        if self.spin_steps < 0 or self.max_ticks < 1 or self.no_frontier_patience < 1:
+            raise ValueError(
+                f"NavigationParams: need spin_steps >= 0, max_ticks >= 1, no_frontier_patience >= 1; "
+                f"got {self.spin_steps}, {self.max_ticks}, {self.no_frontier_patience}")
+        self.verification.validate()
 
 
 def _xy(detection: Detection) -> np.ndarray | None:

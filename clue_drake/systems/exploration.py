@@ -1,0 +1,408 @@
+"""Drake systems for exploration, verification and path following (paper §IV):
+thin adapters over :mod:`clue_drake.core.exploration`, :mod:`~clue_drake.core.planning`,
+:mod:`~clue_drake.core.verification` and :mod:`~clue_drake.core.path_following`.
+
+All three act on one periodic tick (0.4 s, one paper "step"), in a fixed order a few
+milliseconds after the tick itself, so each reads its upstream's freshly updated state
+within the same tick and perception (which runs on the tick) is already current::
+
+    tick + 1 ms  NavigationVerifier  detections, pose, map        -> nav_goal, stop
+    tick + 2 ms  FrontierPlanner     map, frontiers, v_sem, goal  -> path
+    tick + 3 ms  PathFollower        path, nav_goal, pose         -> command [v, omega]
+
+Every output is read from state, so the loop through the base (command -> pose ->
+verifier) has no algebraic loop; the verifier reads the planner's and follower's status
+from the previous tick.
+"""
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+
+from clue_drake.core.exploration import ExplorationParams, FrontierChoice, choose_frontier, frontier_scores
+from clue_drake.core.grid import GridLayer
+from clue_drake.core.path_following import (Command, FollowerParams, StuckMonitor, StuckParams,
+                                            follow_path, turn_towards)
+from clue_drake.core.planning import (PlannedPath, PlanningParams, compute_distance_field,
+                                      path_length_matrix, traversable_mask)
+from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, NavMode, Navigator
+
+_TICK_STAGGER = 0.001  # s between the three stages inside one tick
+
+
+@dataclass
+class ExplorationSystemsConfig:
+    """Everything the exploration stack needs; loadable with ``yaml_load_typed``."""
+
+    tick_period: float = 0.4
+    """Delta t (s): one decision step (0.5 m/s x 0.4 s = the paper's 0.2 m step)."""
+    planning: PlanningParams = field(default_factory=PlanningParams)
+    exploration: ExplorationParams = field(default_factory=ExplorationParams)
+    navigation: NavigationParams = field(default_factory=NavigationParams)
+    follower: FollowerParams = field(default_factory=FollowerParams)
+    stuck: StuckParams = field(default_factory=StuckParams)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """Raises ValueError on a bad field (also for values loaded from YAML, which
+        bypass ``__post_init__``)."""
+        if not self.tick_period > 4 * _TICK_STAGGER:
+            raise ValueError(f"ExplorationSystemsConfig.tick_period must be > {4 * _TICK_STAGGER} s, "
+                             f"got {self.tick_period}")
+        for part in (self.planning, self.exploration, self.navigation, self.follower, self.stuck):
+            part.validate()
+
+
+def _pose(system: LeafSystem, port, context) -> np.ndarray:
+    pose = np.asarray(port.Eval(context), dtype=float)
+    if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+        raise ValueError(f"{system.get_name()}: robot_state must be finite [x, y, theta], got {pose}")
+    return pose
+
+
+def _grid_layer(system: LeafSystem, port, context) -> GridLayer:
+    layer = port.Eval(context)
+    if not isinstance(layer, GridLayer):
+        raise TypeError(f"{system.get_name()}: input '{port.get_name()}' must carry a GridLayer, "
+                        f"got {type(layer).__name__}")
+    return layer
+
+
+@dataclass
+class _PlannerState:
+    path: PlannedPath
+    choice: FrontierChoice
+    reachable_frontiers: int = 0
+    given_up: list = field(default_factory=list)
+
+
+class FrontierPlanner(LeafSystem):
+    """Chooses the goal frontier (CLUE's conditional rule or ApexNav's switch) and plans
+    a path to the navigator's current goal on the inflated geometric map, every tick.
+
+    .. pydrake_system::
+
+        name: FrontierPlanner
+        input_ports:
+        - geometric_map
+        - frontiers
+        - v_sem
+        - robot_state
+        - nav_goal
+        - virtual_obstacles
+        output_ports:
+        - path
+        - status
+        - exploration
+
+    Inputs: ``geometric_map`` GridLayer of uint8 codes (UNKNOWN/FREE/OCCUPIED);
+    ``frontiers`` np.ndarray (N, 2) world xy; ``v_sem`` GridLayer float32 (the fused
+    semantic value map); ``robot_state`` [x, y, theta]; ``nav_goal`` the
+    NavigationVerifier's NavGoal (FRONTIER: choose a frontier; POINT: plan to its point;
+    ROTATE/STOP: no path); ``virtual_obstacles`` np.ndarray (M, 2) points the follower
+    ran into, blocked like obstacles (may be left unconnected).
+
+    Outputs: ``path`` PlannedPath (empty when there is nothing to drive to);
+    ``status`` [number of reachable frontiers, 1 if the path is non-empty];
+    ``exploration`` the FrontierChoice of the last tick (scores, costs, mode, tour).
+    """
+
+    def __init__(self, *, planning: PlanningParams | None = None,
+                 exploration: ExplorationParams | None = None, tick_period: float = 0.4):
+        super().__init__()
+        self.set_name("frontier_planner")
+        self._planning = planning or PlanningParams()
+        self._exploration = exploration or ExplorationParams()
+        self._planning.validate()
+        self._exploration.validate()
+        self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
+        self._frontiers = self.DeclareAbstractInputPort("frontiers", AbstractValue.Make(np.zeros((0, 2))))
+        self._v_sem = self.DeclareAbstractInputPort("v_sem", AbstractValue.Make(None))
+        self._pose = self.DeclareVectorInputPort("robot_state", 3)
+        self._nav_goal = self.DeclareAbstractInputPort(
+            "nav_goal", AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
+        self._virtual = self.DeclareAbstractInputPort("virtual_obstacles", AbstractValue.Make(np.zeros((0, 2))))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(
+            _PlannerState(PlannedPath.empty(), FrontierChoice.none())))
+        ticket = {self.abstract_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort(
+            "path", lambda: AbstractValue.Make(PlannedPath.empty()),
+            lambda c, out: out.set_value(self._read(c).path), prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("status", 2, self._calc_status, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "exploration", lambda: AbstractValue.Make(FrontierChoice.none()),
+            lambda c, out: out.set_value(self._read(c).choice), prerequisites_of_calc=ticket)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 2 * _TICK_STAGGER, self._update)
+
+    def _read(self, context) -> _PlannerState:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _calc_status(self, context, output: BasicVector):
+        s = self._read(context)
+        output.SetFromVector([s.reachable_frontiers, 0.0 if s.path.is_empty else 1.0])
+
+    def _frontier_array(self, context) -> np.ndarray:
+        f = np.asarray(self._frontiers.Eval(context), dtype=float)
+        if f.size == 0:
+            return np.zeros((0, 2))
+        if f.ndim != 2 or f.shape[1] != 2 or not np.all(np.isfinite(f)):
+            raise ValueError(f"{self.get_name()}: frontiers must be a finite (N, 2) array, got shape {f.shape}")
+        return f
+
+    def _update(self, context, state):
+        pose = _pose(self, self._pose, context)
+        geo = _grid_layer(self, self._geo, context)
+        goal: NavGoal = self._nav_goal.Eval(context)
+        virtual = self._virtual.Eval(context) if self._virtual.HasValue(context) else None
+        prev = self._read(context)
+        given_up = list(prev.given_up)
+        ex, pl = self._exploration, self._planning
+        # A goal frontier the agent reached but that is still there cannot be seen away.
+        if prev.path.label == "frontier" and prev.path.goal is not None and \
+                np.linalg.norm(pose[:2] - prev.path.goal) <= ex.frontier_reached_radius:
+            given_up.append(prev.path.goal.copy())
+        frontiers = self._frontier_array(context)
+        if given_up and len(frontiers):
+            gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
+            frontiers = frontiers[gone > ex.goal_match_radius]
+        traversable = traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual)
+        field_ = compute_distance_field(traversable, geo.spec, pose[:2])
+        costs = field_.cost_to(frontiers, pl.goal_snap_radius)
+        choice, path = prev.choice, PlannedPath.empty()
+        if goal.kind == GoalKind.FRONTIER:
+            v_sem = _grid_layer(self, self._v_sem, context)
+            scores = frontier_scores(v_sem, frontiers, radius=ex.score_radius, reduction=ex.score_reduction)
+            rows, cols, _ = field_.snap(frontiers, pl.goal_snap_radius)
+            snapped = field_.spec.cell_to_world(rows, cols)
+            previous = prev.path.goal if prev.path.label == "frontier" else None
+            choice = choose_frontier(
+                frontiers, scores, costs,
+                lambda idx: path_length_matrix(field_.traversable, field_.spec, snapped[idx],
+                                               pl.goal_snap_radius),
+                ex, previous_goal=previous)
+            if choice.index is not None:
+                path = field_.path_to(frontiers[choice.index], pl.goal_snap_radius, label="frontier")
+        elif goal.kind == GoalKind.POINT:
+            path = field_.path_to(goal.point, pl.goal_snap_radius, label=goal.label or "point")
+        state.get_mutable_abstract_state(self._state).set_value(
+            _PlannerState(path, choice, int(np.isfinite(costs).sum()), given_up))
+        return EventStatus.Succeeded()
+
+
+class NavigationVerifier(LeafSystem):
+    """The navigation state machine (INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH ->
+    STOPPED) with multi-view verification of target candidates (paper §IV-A, §IV-C),
+    held as a :class:`~clue_drake.core.verification.Navigator` in abstract state.
+
+    .. pydrake_system::
+
+        name: NavigationVerifier
+        input_ports:
+        - detections
+        - robot_state
+        - geometric_map
+        - planner_status
+        - follower_status
+        output_ports:
+        - nav_goal
+        - mode
+        - stop
+        - stop_reason
+        - navigator
+
+    Inputs: ``detections`` list[Detection] of this tick (position_W used, None
+    ignored); ``robot_state`` [x, y, theta]; ``geometric_map`` GridLayer (for viewpoint
+    reachability and line of sight); ``planner_status`` the FrontierPlanner's status
+    [reachable frontiers, has path]; ``follower_status`` the PathFollower's status
+    [gave up, recovering, recoveries].
+
+    Outputs: ``nav_goal`` NavGoal (spin/face heading, viewpoint or approach point,
+    frontier, stop); ``mode`` [NavMode value]; ``stop`` [1 once stopped, else 0];
+    ``stop_reason`` str ("" while running, else "success", "no_frontier", "budget" or
+    "stuck"); ``navigator`` the whole Navigator state (candidate, rejections, events).
+    """
+
+    def __init__(self, *, target: str, navigation: NavigationParams | None = None,
+                 planning: PlanningParams | None = None, tick_period: float = 0.4):
+        super().__init__()
+        self.set_name("navigation_verifier")
+        if not target:
+            raise ValueError("NavigationVerifier: target category must be a non-empty string")
+        self._planning = planning or PlanningParams()
+        navigation = navigation or NavigationParams()
+        self._planning.validate()
+        navigation.validate()
+        self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
+        self._pose = self.DeclareVectorInputPort("robot_state", 3)
+        self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
+        self._planner_status = self.DeclareVectorInputPort("planner_status", 2)
+        self._follower_status = self.DeclareVectorInputPort("follower_status", 3)
+        self._nav = self.DeclareAbstractState(AbstractValue.Make(
+            Navigator(target, navigation)))
+        self._goal = self.DeclareAbstractState(AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
+        ticket = {self.abstract_state_ticket(self._nav)}
+        self.DeclareStateOutputPort("nav_goal", self._goal)
+        self.DeclareVectorOutputPort("mode", 1, lambda c, out: out.SetFromVector(
+            [float(self._read(c).mode)]), prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("stop", 1, lambda c, out: out.SetFromVector(
+            [1.0 if self._read(c).mode == NavMode.STOPPED else 0.0]), prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "stop_reason", lambda: AbstractValue.Make(""),
+            lambda c, out: out.set_value(self._read(c).stop_reason.value), prerequisites_of_calc=ticket)
+        self.DeclareStateOutputPort("navigator", self._nav)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, _TICK_STAGGER, self._update)
+
+    def _read(self, context) -> Navigator:
+        return context.get_abstract_state(self._nav).get_value()
+
+    def _update(self, context, state):
+        nav: Navigator = copy.deepcopy(self._read(context))
+        if nav.mode == NavMode.STOPPED:
+            return EventStatus.DidNothing()
+        pose = _pose(self, self._pose, context)
+        geo = _grid_layer(self, self._geo, context)
+        detections = self._detections.Eval(context)
+        cache = {}
+
+        def reachability():
+            if "field" not in cache:
+                trav = traversable_mask(geo, self._planning, agent_xy=pose[:2])
+                cache["field"] = compute_distance_field(trav, geo.spec, pose[:2])
+            return cache["field"]
+
+        goal = nav.step(pose=pose, detections=list(detections), reachability=reachability, geo=geo,
+                        frontier_available=self._planner_status.Eval(context)[0] > 0,
+                        stuck=self._follower_status.Eval(context)[0] > 0)
+        state.get_mutable_abstract_state(self._nav).set_value(nav)
+        state.get_mutable_abstract_state(self._goal).set_value(goal)
+        return EventStatus.Succeeded()
+
+
+class PathFollower(LeafSystem):
+    """Turns the planned path (or the navigator's heading request) into a base command
+    within the Jackal's limits, with stuck detection and recovery.
+
+    .. pydrake_system::
+
+        name: PathFollower
+        input_ports:
+        - path
+        - nav_goal
+        - robot_state
+        output_ports:
+        - command
+        - status
+        - blocked_points
+
+    Inputs: ``path`` the FrontierPlanner's PlannedPath; ``nav_goal`` the
+    NavigationVerifier's NavGoal (ROTATE: turn to its heading; STOP: stand still;
+    FRONTIER/POINT: follow the path); ``robot_state`` [x, y, theta].
+
+    Outputs: ``command`` [v (m/s), omega (rad/s)], held for the whole tick (feed it to
+    DiffDriveBase's "command"); ``status`` [1 if it gave up recovering, 1 while
+    recovering, recoveries in a row]; ``blocked_points`` np.ndarray (M, 2) points it
+    ran into (feed to the planner's ``virtual_obstacles``).
+    """
+
+    def __init__(self, *, follower: FollowerParams | None = None, stuck: StuckParams | None = None,
+                 tick_period: float = 0.4):
+        super().__init__()
+        self.set_name("path_follower")
+        self._params = follower or FollowerParams()
+        stuck = stuck or StuckParams()
+        self._params.validate()
+        stuck.validate()
+        self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(PlannedPath.empty()))
+        self._nav_goal = self.DeclareAbstractInputPort(
+            "nav_goal", AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
+        self._pose = self.DeclareVectorInputPort("robot_state", 3)
+        self._command = self.DeclareDiscreteState(2)
+        self._state = self.DeclareAbstractState(AbstractValue.Make(
+            StuckMonitor(stuck, tick_period)))
+        ticket = {self.abstract_state_ticket(self._state)}
+        self.DeclareStateOutputPort("command", self._command)
+        self.DeclareVectorOutputPort("status", 3, self._calc_status, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "blocked_points", lambda: AbstractValue.Make(np.zeros((0, 2))),
+            lambda c, out: out.set_value(np.asarray(self._read(c).blocked_points, float).reshape(-1, 2)),
+            prerequisites_of_calc=ticket)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 3 * _TICK_STAGGER, self._update)
+
+    def _read(self, context) -> StuckMonitor:
+        return context.get_abstract_state(self._state).get_value()
+
+    def _calc_status(self, context, output: BasicVector):
+        m = self._read(context)
+        output.SetFromVector([float(m.gave_up), float(m.recovering), float(m.recoveries)])
+
+    def _update(self, context, state):
+        pose = _pose(self, self._pose, context)
+        goal: NavGoal = self._nav_goal.Eval(context)
+        path: PlannedPath = self._path.Eval(context)
+        monitor = copy.deepcopy(self._read(context))
+        if goal.kind == GoalKind.STOP:
+            command = Command(0.0, 0.0)
+        elif goal.kind == GoalKind.ROTATE:
+            command = monitor.update(pose, turn_towards(pose, goal.heading, self._params))
+        elif path.is_empty:
+            command = monitor.update(pose, Command(0.0, 0.0))
+        else:
+            command = monitor.update(pose, follow_path(path.waypoints, pose, self._params))
+        state.get_mutable_discrete_state(self._command).SetFromVector([command.v, command.omega])
+        state.get_mutable_abstract_state(self._state).set_value(monitor)
+        return EventStatus.Succeeded()
+
+
+@dataclass
+class ExplorationHandles:
+    """The three systems :func:`AddExplorationSystems` added."""
+
+    planner: FrontierPlanner
+    verifier: NavigationVerifier
+    follower: PathFollower
+
+
+def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
+                          config: ExplorationSystemsConfig | None = None,
+                          geometric_map=None, frontiers=None, v_sem=None, detections=None,
+                          robot_state=None, command=None, prefix: str = "") -> ExplorationHandles:
+    """Adds FrontierPlanner, NavigationVerifier and PathFollower, wires them together
+    (goal, path, status, blocked points), and connects whichever outside ports are
+    given: the output ports ``geometric_map``, ``frontiers``, ``v_sem``, ``detections``,
+    ``robot_state`` (e.g. DiffDriveBase's "state") to the systems' inputs, and the
+    follower's command to the input port ``command`` (e.g. DiffDriveBase's "command")."""
+    config = config or ExplorationSystemsConfig()
+    config.validate()
+    tick = config.tick_period
+    planner = FrontierPlanner(planning=config.planning, exploration=config.exploration, tick_period=tick)
+    verifier = NavigationVerifier(target=target, navigation=config.navigation,
+                                  planning=config.planning, tick_period=tick)
+    follower = PathFollower(follower=config.follower, stuck=config.stuck, tick_period=tick)
+    for system in (planner, verifier, follower):
+        system.set_name(prefix + system.get_name())
+        builder.AddSystem(system)
+    builder.Connect(verifier.GetOutputPort("nav_goal"), planner.GetInputPort("nav_goal"))
+    builder.Connect(verifier.GetOutputPort("nav_goal"), follower.GetInputPort("nav_goal"))
+    builder.Connect(planner.GetOutputPort("path"), follower.GetInputPort("path"))
+    builder.Connect(planner.GetOutputPort("status"), verifier.GetInputPort("planner_status"))
+    builder.Connect(follower.GetOutputPort("status"), verifier.GetInputPort("follower_status"))
+    builder.Connect(follower.GetOutputPort("blocked_points"), planner.GetInputPort("virtual_obstacles"))
+    for port, inputs in ((geometric_map, [planner.GetInputPort("geometric_map"),
+                                          verifier.GetInputPort("geometric_map")]),
+                         (frontiers, [planner.GetInputPort("frontiers")]),
+                         (v_sem, [planner.GetInputPort("v_sem")]),
+                         (detections, [verifier.GetInputPort("detections")]),
+                         (robot_state, [planner.GetInputPort("robot_state"),
+                                        verifier.GetInputPort("robot_state"),
+                                        follower.GetInputPort("robot_state")])):
+        if port is not None:
+            for inp in inputs:
+                builder.Connect(port, inp)
+    if command is not None:
+        builder.Connect(follower.GetOutputPort("command"), command)
+    return ExplorationHandles(planner, verifier, follower)
