@@ -171,11 +171,17 @@ def _require_label(frame: Frame, who: str) -> np.ndarray:
     return frame.label
 
 
-def _label_weights(label: np.ndarray, weights: np.ndarray) -> dict[int, float]:
-    """Sum of ``weights`` per label value (one pass over the image)."""
-    values, inverse = np.unique(label.ravel(), return_inverse=True)
-    sums = np.bincount(inverse, weights=weights.ravel(), minlength=len(values))
-    return dict(zip(values.tolist(), sums.tolist()))
+def _label_sums(label: np.ndarray, weights: np.ndarray | None = None) -> dict[int, float]:
+    """Pixel count (or sum of ``weights``) per label value present, in one O(pixels)
+    pass (labels are Drake's non-negative RenderLabel values)."""
+    flat = np.asarray(label).ravel()
+    if flat.size and flat.min() < 0:
+        raise ValueError(f"label image has negative values (min {flat.min()}); expected "
+                         "RenderLabel values >= 0")
+    counts = np.bincount(flat)
+    present = np.flatnonzero(counts)
+    sums = counts if weights is None else np.bincount(flat, weights=weights.ravel())
+    return dict(zip(present.tolist(), sums[present].tolist()))
 
 
 @lru_cache(maxsize=8)
@@ -240,7 +246,7 @@ class SimulatedScorer:
         """f of the module docstring per prompt: centre-weighted share of the view."""
         label = _require_label(frame, "SimulatedScorer")
         w = center_weights(*label.shape[:2], self.params.center_sigma)
-        per_label = _label_weights(label, w)
+        per_label = _label_sums(label, w)
         total = float(w.sum())
         return np.array([sum(per_label.get(int(v), 0.0) for v in self._resolve(q)[0]) / total
                          for q in prompts])
@@ -274,11 +280,10 @@ class VisibleInstance:
 def visible_instances(label: np.ndarray, lookup: LabelLookup, min_pixels: int = 1
                       ) -> list[VisibleInstance]:
     """Object instances in ``label`` with at least ``min_pixels`` pixels, sorted by id."""
-    values, counts = np.unique(label, return_counts=True)
     by_instance: dict[str, list[int]] = {}
     area: dict[str, int] = {}
     category: dict[str, str] = {}
-    for v, n in zip(values.tolist(), counts.tolist()):
+    for v, n in _label_sums(label).items():
         info = lookup.get(v)
         if info is not None and info.kind == "object":
             by_instance.setdefault(info.instance_id, []).append(v)
