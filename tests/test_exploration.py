@@ -99,6 +99,15 @@ def test_apexnav_geometric_nearest_and_semantic_tsp_over_high_scores():
     assert c.index == 3 and c.kept_previous
 
 
+def test_apexnav_forgets_a_previous_goal_that_lost_its_high_score():
+    p = ExplorationParams(strategy="apexnav", distance_hysteresis=100.0)
+    frontiers = np.array([[1.0, 0.0], [4.0, 0.0], [0.0, 2.0], [0.0, 3.0]])
+    costs = np.linalg.norm(frontiers, axis=1)
+    c = choose_frontier(frontiers, [0.1, 0.1, 0.3, 0.28], costs, euclid_pairs(frontiers), p,
+                        previous_goal=[1.0, 0.0])  # frontier 0: not among the high scores
+    assert c.index == 2 and not c.kept_previous
+
+
 def test_unreachable_frontiers_are_never_chosen():
     frontiers = np.array([[1.0, 0.0], [2.0, 0.0]])
     p = ExplorationParams(semantic_threshold=0.3)

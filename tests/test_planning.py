@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
-from clue_drake.core.planning import (PlanningParams, cells_within, compute_distance_field,
+from clue_drake.core.planning import (PlanningParams, cells_within, coarsen, compute_distance_field,
                                       path_length_matrix, prune_path, traversable_mask)
 
 
@@ -124,6 +124,21 @@ def test_path_length_matrix_symmetric():
     assert np.allclose(m, m.T) and np.all(np.diag(m) == 0)
     assert m[0, 2] == pytest.approx(2.0, abs=1e-6)
     assert m[0, 1] == pytest.approx(5.844, rel=0.03)
+
+
+def test_coarse_pair_costs():
+    fine = np.zeros((4, 5), bool)
+    fine[0, 0] = fine[2, 3] = True
+    coarse, spec = coarsen(fine, GridSpec((1.0, 2.0), 0.05, (4, 5)), 2)
+    # Any traversable fine cell makes its coarse cell traversable; the grid is padded.
+    assert coarse.tolist() == [[True, False, False], [False, True, False]]
+    assert spec.resolution == 0.1 and spec.origin == (1.0, 2.0) and spec.shape == (2, 3)
+    geo = wall_with_gap()
+    t = traversable_mask(geo, PlanningParams(safety_margin=0.0))
+    pts = np.array([[1.025, 1.025], [5.025, 1.025], [1.025, 3.025]])
+    full = path_length_matrix(t, geo.spec, pts, 0.1)
+    # 4x coarser (0.2 m cells): within a coarse cell or two of the full-resolution lengths.
+    assert np.abs(path_length_matrix(t, geo.spec, pts, 0.1, downsample=4) - full).max() < 0.4
 
 
 def test_prune_straight_line_keeps_ends():

@@ -41,7 +41,7 @@ def bearing_from_target(pose):
     return math.degrees(math.atan2(pose[1] - TARGET_XY[1], pose[0] - TARGET_XY[0]))
 
 
-def run(nav, detector, pose, ticks, frontier=True, stuck_at=None):
+def run(nav, detector, pose, ticks, frontier=True, stuck_at=None, path=True):
     """Step ``nav`` with an ideal robot; returns the goals and the final pose."""
     geo, params = house(), PlanningParams()
     pose = np.array(pose, float)
@@ -56,11 +56,12 @@ def run(nav, detector, pose, ticks, frontier=True, stuck_at=None):
             return cache["f"]
 
         goal = nav.step(pose=pose, detections=detector(pose), reachability=reach, geo=geo,
-                        frontier_available=frontier, stuck=stuck_at is not None and tick >= stuck_at)
+                        frontier_available=frontier, path_available=path,
+                        stuck=stuck_at is not None and tick >= stuck_at)
         goals.append(goal)
         if goal.kind == GoalKind.ROTATE:
             pose[2] = goal.heading
-        elif goal.kind == GoalKind.POINT:
+        elif goal.kind == GoalKind.POINT and path:
             pose[:2] = goal.point
         if goal.kind == GoalKind.STOP:
             break
@@ -130,6 +131,15 @@ def test_two_of_three_views_accept_early_with_default_rule():
     assert nav.stop_reason == StopReason.SUCCESS
     assert {g.label for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")} \
         == {"viewpoint 1/3", "viewpoint 2/3"}
+
+
+def test_viewpoints_without_a_path_count_as_misses():
+    nav, pose = explore_start()
+    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY)] if seen(p) else [], pose, 10, path=False)
+    # The planner answers about a viewpoint on the next tick: each is asked for once,
+    # then missed; after two misses acceptance (2 of 3) is out of reach.
+    assert [g.label for g in goals[:3]] == ["viewpoint 1/3", "viewpoint 2/3", "frontier"]
+    assert [e[1] for e in nav.events] == ["candidate", "reject"] and nav.mode == NavMode.EXPLORE
 
 
 def test_single_detection_acceptance_when_verification_is_off():

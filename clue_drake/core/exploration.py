@@ -71,6 +71,9 @@ class ExplorationParams:
     max_tsp_frontiers: int = 10
     """The TSP runs over at most this many frontiers, the nearest by path length
     (bounds the per-tick cost: one distance field per frontier)."""
+    pair_cost_downsample: int = 4
+    """Path lengths between frontiers (for the TSP) are computed on a grid this many
+    times coarser than the map: 16x cheaper at 4, good to about 0.2 m."""
     tsp_solution_limit: int = 50
     """OR-Tools guided local search stops after this many solutions (deterministic)."""
 
@@ -85,6 +88,8 @@ class ExplorationParams:
         if self.score_reduction not in REDUCTIONS:
             raise ValueError(f"ExplorationParams.score_reduction must be one of {REDUCTIONS}, "
                              f"got {self.score_reduction!r}")
+        if self.pair_cost_downsample < 1:
+            raise ValueError(f"ExplorationParams.pair_cost_downsample must be >= 1, got {self.pair_cost_downsample}")
         if self.max_tsp_frontiers < 1:
             raise ValueError(f"ExplorationParams.max_tsp_frontiers must be >= 1, got {self.max_tsp_frontiers}")
 
@@ -194,10 +199,13 @@ def choose_frontier(frontiers, scores, agent_costs,
 
 
 def _tsp_choice(pool, agent_costs, pair_costs, params, previous):
-    """First frontier of the open tour over ``pool`` (limited to the nearest few), and
-    whether the previous goal is kept: it is when starting the tour there costs at
-    most ``distance_hysteresis`` more than the best tour."""
+    """First frontier of the open tour over ``pool`` (limited to the nearest few, plus
+    the previous goal if it is in the pool), and whether the previous goal is kept: it
+    is when starting the tour there costs at most ``distance_hysteresis`` more than
+    the best tour."""
     pool = np.asarray(pool)
+    if previous not in pool:
+        previous = None  # e.g. no longer among ApexNav's high-score frontiers
     pool = pool[np.argsort(agent_costs[pool], kind="stable")][:params.max_tsp_frontiers]
     if previous is not None and previous not in pool:
         pool = np.append(pool, previous)

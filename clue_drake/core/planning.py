@@ -290,11 +290,31 @@ def prune_path(cells: np.ndarray, traversable: np.ndarray) -> np.ndarray:
     return np.asarray(keep, dtype=np.int64)
 
 
+def coarsen(traversable: np.ndarray, spec: GridSpec, factor: int) -> tuple[np.ndarray, GridSpec]:
+    """The mask on a grid ``factor`` times coarser (same origin): a coarse cell is
+    traversable when any of its fine cells is. Inflated obstacles are many cells thick,
+    so walls stay closed and doors stay open at small factors."""
+    if factor == 1:
+        return traversable, spec
+    rows = -(-spec.rows // factor) * factor
+    cols = -(-spec.cols // factor) * factor
+    padded = np.zeros((rows, cols), dtype=bool)
+    padded[:spec.rows, :spec.cols] = traversable
+    coarse = padded.reshape(rows // factor, factor, cols // factor, factor).any(axis=(1, 3))
+    return coarse, GridSpec(spec.origin, spec.resolution * factor, coarse.shape)
+
+
 def path_length_matrix(traversable: np.ndarray, spec: GridSpec, points_xy,
-                       max_snap: float) -> np.ndarray:
+                       max_snap: float, downsample: int = 1) -> np.ndarray:
     """Symmetric (N, N) geodesic path lengths between world points (one field per
     point, averaged with its transpose since fast marching is not exactly symmetric);
-    inf where two points are not connected."""
+    inf where two points are not connected. ``downsample`` > 1 computes them on a grid
+    that many times coarser (see :func:`coarsen`): N fields cost N/downsample^2 as
+    much, for lengths good to about a coarse cell."""
+    if downsample < 1:
+        raise ValueError(f"path_length_matrix: downsample must be >= 1, got {downsample}")
+    traversable, spec = coarsen(np.asarray(traversable, dtype=bool), spec, int(downsample))
+    max_snap = max(max_snap, spec.resolution)
     points = np.asarray(points_xy, dtype=float).reshape(-1, 2)
     n = len(points)
     cost = np.zeros((n, n))

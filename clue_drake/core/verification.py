@@ -13,8 +13,8 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   each it turns to face the candidate and then, over the next ``observe_ticks``
   ticks (after ``settle_ticks`` more), classifies the view: AGREE when a target-class
   detection lies within r_assoc of the candidate, else DISAGREE when another class does
-  (the votes per class are kept), else MISS. A viewpoint not reached within its timeout
-  counts as a MISS. With k' viewpoints found (k' <= k) and m' = min(m, k'), the
+  (the votes per class are kept), else MISS. A viewpoint not reached within its timeout,
+  or that the planner finds no path to, counts as a MISS. With k' viewpoints found (k' <= k) and m' = min(m, k'), the
   candidate is accepted as soon as agree >= m' and agree >= rho k', and rejected as
   soon as that can no longer happen; a rejected position is remembered and later
   detections within ``rejection_radius`` of it are ignored. Agreeing detections refine
@@ -318,11 +318,14 @@ class Navigator:
 
     def step(self, *, pose, detections: Sequence[Detection],
              reachability: Callable[[], DistanceField], geo: GridLayer,
-             frontier_available: bool, stuck: bool = False) -> NavGoal:
+             frontier_available: bool, path_available: bool = True,
+             stuck: bool = False) -> NavGoal:
         """Advance one tick. ``pose`` is (x, y, theta); ``reachability()`` builds the
         distance field from the agent (called only when a candidate needs viewpoints
         or an approach point); ``frontier_available`` says whether the planner found a
-        reachable frontier; ``stuck`` that the follower gave up."""
+        reachable frontier and ``path_available`` whether it found a path to last
+        tick's goal (a viewpoint with no path counts as a MISS at once instead of
+        waiting out its timeout); ``stuck`` that the follower gave up."""
         pose = np.asarray(pose, dtype=float)
         if self.mode != NavMode.STOPPED:
             if stuck:
@@ -346,7 +349,7 @@ class Navigator:
                 return NavGoal(NavMode.STOPPED, GoalKind.STOP, label=self.stop_reason.value)
             return NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER, label="frontier")
         if self.mode == NavMode.VERIFY:
-            return self._verify(pose, detections, reachability)
+            return self._verify(pose, detections, reachability, path_available)
         return self._approach(pose)
 
     # -- states ------------------------------------------------------------------------
@@ -400,7 +403,7 @@ class Navigator:
                 best, best_key = det, key
         return best
 
-    def _verify(self, pose, detections, reachability) -> NavGoal:
+    def _verify(self, pose, detections, reachability, path_available=True) -> NavGoal:
         c, vp = self.candidate, self.params.verification
         k = len(c.viewpoints)
         label = f"viewpoint {c.view_index + 1}/{k}"
@@ -408,7 +411,10 @@ class Navigator:
         if c.phase == VerifyPhase.TRAVEL:
             target = c.viewpoints[c.view_index]
             if np.linalg.norm(pose[:2] - target) > vp.viewpoint_tolerance:
-                if c.phase_ticks > vp.viewpoint_timeout_ticks:
+                # The planner's path status is about last tick's goal: this viewpoint's
+                # from the second tick of travel on.
+                no_path = c.phase_ticks >= 2 and not path_available
+                if no_path or c.phase_ticks > vp.viewpoint_timeout_ticks:
                     return self._record(ViewOutcome.MISS, pose, reachability)
                 return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=target.copy(), label=label)
             c.phase, c.phase_ticks = VerifyPhase.FACE, 1

@@ -162,10 +162,12 @@ class FrontierPlanner(LeafSystem):
         prev = self._read(context)
         given_up = list(prev.given_up)
         ex, pl = self._exploration, self._planning
+        heading_for_frontier = prev.path.label == "frontier" and prev.choice.goal is not None
         # A goal frontier the agent reached but that is still there cannot be seen away.
-        if prev.path.label == "frontier" and prev.path.goal is not None and \
+        if heading_for_frontier and \
                 np.linalg.norm(pose[:2] - prev.path.goal) <= ex.frontier_reached_radius:
-            given_up.append(prev.path.goal.copy())
+            given_up.append(prev.choice.goal.copy())
+            heading_for_frontier = False
         frontiers = self._frontier_array(context)
         if given_up and len(frontiers):
             gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
@@ -179,11 +181,11 @@ class FrontierPlanner(LeafSystem):
             scores = frontier_scores(v_sem, frontiers, radius=ex.score_radius, reduction=ex.score_reduction)
             rows, cols, _ = field_.snap(frontiers, pl.goal_snap_radius)
             snapped = field_.spec.cell_to_world(rows, cols)
-            previous = prev.path.goal if prev.path.label == "frontier" else None
+            previous = prev.choice.goal if heading_for_frontier else None
             choice = choose_frontier(
                 frontiers, scores, costs,
                 lambda idx: path_length_matrix(field_.traversable, field_.spec, snapped[idx],
-                                               pl.goal_snap_radius),
+                                               pl.goal_snap_radius, ex.pair_cost_downsample),
                 ex, previous_goal=previous)
             if choice.index is not None:
                 path = field_.path_to(frontiers[choice.index], pl.goal_snap_radius, label="frontier")
@@ -275,8 +277,9 @@ class NavigationVerifier(LeafSystem):
                 cache["field"] = compute_distance_field(trav, geo.spec, pose[:2])
             return cache["field"]
 
+        planner_status = self._planner_status.Eval(context)
         goal = nav.step(pose=pose, detections=list(detections), reachability=reachability, geo=geo,
-                        frontier_available=self._planner_status.Eval(context)[0] > 0,
+                        frontier_available=planner_status[0] > 0, path_available=planner_status[1] > 0,
                         stuck=self._follower_status.Eval(context)[0] > 0)
         state.get_mutable_abstract_state(self._nav).set_value(nav)
         state.get_mutable_abstract_state(self._goal).set_value(goal)
