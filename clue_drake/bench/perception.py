@@ -160,8 +160,9 @@ def run(args) -> dict:
     poses = sample_poses(house, args.frames, args.seed)
     frames = [renderer.render(*pose) for pose in poses]
     params = SimulatedPerceptionParams()
+    K = renderer.intrinsics
     figures = {"house_seed": args.seed, "furnishing_source": house.furnishing_source,
-               "frames": args.frames, "image": f"{renderer.intrinsics.width}x{renderer.intrinsics.height}",
+               "frames": args.frames, "image": f"{K.width}x{K.height}",
                "prompts": list(PROMPTS), "classes": list(CLASSES)}
     figures.update(_simulated_times(frames, renderer.lookup, params, args.seed))
     figures["real_backends"] = _real_tiny_times(frames[:args.timing_frames])

@@ -139,7 +139,8 @@ def localize_detections(detections: list[Detection], frame: Frame,
         if mask is None:
             mask = np.zeros((h, w), bool)
             x0, y0, x1, y1 = det.box
-            mask[max(int(y0), 0):min(int(np.ceil(y1)), h), max(int(x0), 0):min(int(np.ceil(x1)), w)] = True
+            rows = slice(max(int(y0), 0), min(int(np.ceil(y1)), h))
+            mask[rows, max(int(x0), 0):min(int(np.ceil(x1)), w)] = True
         position, why = localize_mask(mask, frame.depth, frame.intrinsics, frame.X_WC, params)
         out.append(dataclasses.replace(det, position_W=position,
                                        extras={**det.extras, "localize": why}))

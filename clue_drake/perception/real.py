@@ -8,8 +8,9 @@ objects and a SAM-family model segments them, §III-E/§III-F).
   uses computes). One image encoding per frame, all prompts as one text batch.
 - :class:`GroundingDinoDetector`: open-vocabulary boxes for the prompt "c1. c2. c3.";
   each box takes the class whose tokens score highest, masks come from a
-  :class:`SamSegmenter` when one is given (else None: localisation then uses the box). The paper uses YOLOv7 for
-  COCO classes; GroundingDINO covers those too, so one detector serves every class.
+  :class:`SamSegmenter` when one is given (else None: localisation then uses the box).
+  The paper uses YOLOv7 for COCO classes; GroundingDINO covers those too, so one
+  detector serves every class.
 - :class:`SamSegmenter`: box-prompted masks from ``SamModel`` (any SAM checkpoint in
   that format: facebook/sam-vit-base, or the pruned SlimSAM, the nearest transformers
   has to the paper's MobileSAM).
@@ -228,7 +229,8 @@ class GroundingDinoDetector:
                  *, segmenter: SamSegmenter | None = None, box_threshold: float = 0.35,
                  device: str | None = None):
         if not 0.0 <= box_threshold <= 1.0:
-            raise ValueError(f"GroundingDinoDetector.box_threshold: must be in [0, 1], got {box_threshold!r}")
+            raise ValueError(f"GroundingDinoDetector.box_threshold: must be in [0, 1], "
+                             f"got {box_threshold!r}")
         self.model, self.device = _prepare(model, device)
         self.processor = processor
         self.segmenter = segmenter
