@@ -101,7 +101,7 @@ def test_false_positive_is_rejected_and_remembered():
     viewpoints = [g.point for g in goals if g.kind == GoalKind.POINT]
     distinct = np.unique(np.round(viewpoints, 3), axis=0)
     assert len(distinct) == 3  # three viewpoints visited, the last one decides
-    assert all(1.0 - 1e-6 <= np.linalg.norm(v - TARGET_XY) <= 1.6 + 1e-6 for v in distinct)
+    assert all(1.5 - 1e-6 <= np.linalg.norm(v - TARGET_XY) <= 2.2 + 1e-6 for v in distinct)
     # A later sighting of the same spot is ignored; exploring goes on.
     goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY + [0.3, 0.2], 0.95)], pose, 3)
     assert all(g.kind == GoalKind.FRONTIER for g in goals) and nav.candidate is None
@@ -179,7 +179,7 @@ def test_viewpoints_are_reachable_with_distinct_bearings():
     field = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.5, 4.0))
     vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams())
     assert vps.shape == (3, 2)
-    assert np.allclose(np.linalg.norm(vps - TARGET_XY, axis=1), 1.3)
+    assert np.allclose(np.linalg.norm(vps - TARGET_XY, axis=1), 1.8)  # the first radius tried
     assert field.is_reachable(vps).all()
     bearings = np.degrees(np.arctan2(*(vps - TARGET_XY).T[::-1]))
     assert bearings[0] == pytest.approx(180)  # the nearest to the agent first

@@ -8,7 +8,7 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
 - EXPLORE: the frontier planner drives; a detection of the target class with
   confidence >= tau_c and a localised position (and not near a rejected candidate)
   makes a candidate.
-- VERIFY: the agent visits k reachable viewpoints at distance about r_v around the
+- VERIFY: the agent visits k reachable viewpoints at distance about r_v (1.8 m) around the
   candidate, at bearings at least ``min_bearing_separation`` apart, each in turn; at
   each it turns to face the candidate and then, over the next ``observe_ticks``
   ticks (after ``settle_ticks`` more), classifies the view: AGREE when a target-class
@@ -108,8 +108,11 @@ class VerificationParams:
     """r_assoc (m): a detection this close (in xy) to the candidate is about it."""
     num_viewpoints: int = 3
     """k: viewpoints visited around a candidate."""
-    viewpoint_radii: list[float] = field(default_factory=lambda: [1.3, 1.0, 1.6])
-    """r_v (m): distances from the candidate tried for a viewpoint, in order."""
+    viewpoint_radii: list[float] = field(default_factory=lambda: [1.8, 1.5, 2.2])
+    """r_v (m): distances from the candidate tried for a viewpoint, in order. A camera
+    0.88 m up with a 63 deg vertical FoV (640x480, 79 deg HFOV) sees the floor only
+    from 1.46 m on, so an object is whole in view, and its mask clear of the image
+    edge that localisation rejects, from about 1.5 m."""
     bearing_samples: int = 36
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
