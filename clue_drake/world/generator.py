@@ -264,8 +264,7 @@ def _doors(rng, rooms: list[Room], walls: list[Wall], cfg) -> list[Door] | None:
     for w in chosen:
         width = _snap(rng.uniform(*cfg.door_width))
         lo = cfg.door_corner_margin + width / 2
-        offset = _snap(rng.uniform(lo, w.length - lo))
-        offset = min(max(offset, math.ceil(lo / _SNAP) * _SNAP), w.length - lo)
+        offset = float(np.clip(_snap(rng.uniform(lo, w.length - lo)), lo, w.length - lo))
         doors.append(Door(f"door_{len(doors)}", w.id, round(offset, 4), width,
                           cfg.door_height, list(w.rooms)))
     return doors
@@ -316,7 +315,6 @@ class _Placeable:
 
     members: list[_Member]
     kinds: tuple[str, ...]  # allowed anchors: "corner", "edge", "middle"
-    group: str | None = None
 
     def bounds(self) -> tuple[float, float, float, float]:
         p = np.concatenate([m.footprint() for m in self.members])
@@ -439,7 +437,7 @@ def _layout_group(group: pt.AssetGroup, rng, cfg) -> _Placeable | None:
         if ok:
             kinds = tuple(k for k, on in (("corner", group.in_corner), ("edge", group.on_edge),
                                           ("middle", group.in_middle)) if on)
-            return _Placeable(members, kinds or ("edge",), group.name)
+            return _Placeable(members, kinds or ("edge",))
     return None
 
 

@@ -1,0 +1,206 @@
+"""The house generator over many seeds, and the ProcTHOR data it reads."""
+
+import math
+import statistics
+import time
+
+import cv2
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from clue_drake.world import procthor_data as pt
+from clue_drake.world.categories import HM3D_TARGETS, PROCTHOR_TO_CATEGORY
+from clue_drake.world.generator import HouseGeneratorConfig, generate_house, walls_from_rooms
+from clue_drake.world.ground_truth import GroundTruth, supports_of
+from clue_drake.world.house import Room
+from clue_drake.world.occupancy import door_center, wall_frame, wall_pieces
+
+SEEDS = range(40)
+
+
+@pytest.fixture(scope="module")
+def houses():
+    generate_house(1000)  # load ProcTHOR's JSON once, outside the timing
+    out, times = {}, []
+    for s in SEEDS:
+        t = time.perf_counter()
+        out[s] = generate_house(s)
+        times.append(time.perf_counter() - t)
+    out["times"] = times
+    return out
+
+
+def _each(houses):
+    return [houses[s] for s in SEEDS]
+
+
+def _area(a, b):
+    return cv2.intersectConvexConvex(np.float32(a), np.float32(b))[0]
+
+
+# ------------------------------------------------------------------ ProcTHOR data
+
+def test_placement_weights_and_asset_boxes_are_procthors():
+    ann = pt.placement_annotations()
+    assert dict(ann["Chair"].room_weights) == {"Kitchen": 2, "LivingRoom": 2, "Bedroom": 2, "Bathroom": 0}
+    assert ann["Toilet"].weight("Bathroom") == 2 and ann["Toilet"].weight("Kitchen") == 0
+    assert ann["HousePlant"].weight("LivingRoom") == 1 and not ann["HousePlant"].on_floor
+    assert ann["Painting"].on_wall and ann["Bed"].multiple_per_room
+    toilet = pt.asset("Toilet_1")  # y-up: boundingBox x = width, z = depth, y = height
+    assert (toilet.width, toilet.depth, toilet.height) == pytest.approx((0.52948, 0.97287, 1.03791), abs=1e-5)
+    assert len(pt.assets_of_type("Sofa")) == 37
+    with pytest.raises(KeyError, match="no asset 'NoSuchAsset'"):
+        pt.asset("NoSuchAsset")
+
+
+def test_asset_groups_and_sampler_constants():
+    g = pt.asset_groups()["television-sofa"]
+    assert [m.name for m in g.members] == ["TVStand", "Television", "Sofa"]
+    stand, tv, sofa = g.members
+    assert stand.parent is None and tv.parent == sofa.parent == stand.instance_id
+    assert tv.vertical == "above" and sofa.rotation == 180 and sofa.z == pytest.approx(2.21)
+    assert g.weight("LivingRoom") == 1 and g.weight("Bathroom") == 0
+    c = pt.sampler_constants()
+    assert c["P_W1_ASSET_SKIPPED"] == 0.8 and c["P_CHOOSE_ASSET_GROUP"] == 0.6
+    assert c["PRIORITY_ASSET_TYPES"]["Bathroom"] == ["Toilet", "Sink"]
+    assert c["MARGIN"]["middle"] == 0.35
+    assert pt.receptacle_probabilities()["DiningTable"]["HousePlant"] == pytest.approx(15 / 84)
+
+
+# ------------------------------------------------------------------------ plans
+
+def test_walls_from_rooms_two_rooms_side_by_side():
+    rooms = [Room("a", "kitchen", [[0, 0], [4, 0], [4, 3], [0, 3]]),
+             Room("b", "bedroom", [[4, 0], [7, 0], [7, 3], [4, 3]])]
+    walls = walls_from_rooms(rooms)
+    assert len(walls) == 7  # 2 + 2 horizontal stretches, 3 vertical lines
+    shared = [w for w in walls if "exterior" not in w.rooms]
+    assert len(shared) == 1
+    assert (shared[0].start, shared[0].end, shared[0].rooms) == ([4.0, 0.0], [4.0, 3.0], ["a", "b"])
+    assert sum(w.length for w in walls) == pytest.approx(2 * 7 + 3 * 3)
+    with pytest.raises(ValueError, match="room 'c'.*axis-aligned"):
+        walls_from_rooms([Room("c", "kitchen", [[0, 0], [4, 0], [3, 3]])])
+
+
+def test_floor_plans(houses):
+    cfg = HouseGeneratorConfig()
+    seen_types = set()
+    for h in _each(houses):
+        types = [r.type for r in h.rooms]
+        seen_types |= set(types)
+        for t in ("living room", "kitchen", "bedroom", "bathroom"):
+            assert t in types
+        for r in h.rooms:
+            x0, y0, x1, y1 = r.bounds
+            lo, hi = sorted((x1 - x0, y1 - y0))
+            if r.type != "hallway":
+                assert lo >= cfg.min_room_side - 1e-9 and hi / lo <= cfg.max_room_aspect + 1e-9
+        assert all(w.thickness == 0.1 and w.height == 2.5 for w in h.walls)
+        # Rooms tile the house rectangle.
+        xmin, ymin, xmax, ymax = h.bounds
+        assert sum(r.area for r in h.rooms) == pytest.approx((xmax - xmin) * (ymax - ymin))
+        assert 6.0 <= xmax - xmin <= 14.0 and 6.0 <= ymax - ymin <= 14.0
+    assert {"hallway", "dining room"} <= seen_types
+
+
+def test_door_graph_spans_all_rooms(houses):
+    for h in _each(houses):
+        ids = {r.id: i for i, r in enumerate(h.rooms)}
+        adj = np.zeros((len(ids), len(ids)))
+        for d in h.doors:
+            assert 0.9 <= d.width <= 1.0
+            w = h.wall(d.wall)
+            assert d.rooms == w.rooms and "exterior" not in d.rooms
+            adj[ids[d.rooms[0]], ids[d.rooms[1]]] = 1
+            # At least 0.3 m of wall on each side of the opening.
+            assert d.offset - d.width / 2 >= 0.3 - 1e-9 and d.offset + d.width / 2 <= w.length - 0.3 + 1e-9
+        assert connected_components(csr_matrix(adj), directed=False)[0] == 1
+        for r in h.rooms:
+            if r.type == "bathroom":
+                doors = [d for d in h.doors if r.id in d.rooms]
+                assert len(doors) == 1
+                other = h.room(next(x for x in doors[0].rooms if x != r.id))
+                assert other.type not in ("kitchen", "dining room")
+
+
+# ---------------------------------------------------------------------- furniture
+
+def test_every_room_reachable_and_every_target_present(houses):
+    for h in _each(houses):
+        gt = GroundTruth(h)
+        assert all(gt.room_reachability().values())
+        start = gt.spec.cell_to_world(*[a[0] for a in np.nonzero(gt.main_component)])
+        for cat in HM3D_TARGETS:
+            assert h.objects_of(cat), cat
+            assert math.isfinite(gt.distance_to_goal(start, cat)), cat
+
+
+def test_no_object_overlaps_an_object_a_wall_or_a_door(houses):
+    cfg = HouseGeneratorConfig()
+    for h in _each(houses):
+        walls = [p.polygon() for p in wall_pieces(h)]
+        zones = []
+        for d in h.doors:
+            _, u, n = wall_frame(h.wall(d.wall))
+            c, a, b = door_center(h, d), d.width / 2, cfg.door_clearance
+            zones.append(np.array([c - a * u - b * n, c + a * u - b * n, c + a * u + b * n, c - a * u + b * n]))
+        objs = h.objects
+        fps = [o.footprint() for o in objs]
+        for i, o in enumerate(objs):
+            for w in walls:
+                assert _area(fps[i], w) < 1e-6, (h.seed, o.id)
+            for z in zones:
+                assert _area(fps[i], z) < 1e-6, (h.seed, o.id)
+            for j in range(i + 1, len(objs)):
+                p = objs[j]
+                vertical = (o.position[2] < p.position[2] + p.size[2] - 1e-9
+                            and p.position[2] < o.position[2] + o.size[2] - 1e-9)
+                if vertical:
+                    assert _area(fps[i], fps[j]) < 1e-6, (h.seed, o.id, p.id)
+
+
+def test_objects_inside_their_room_with_real_asset_sizes(houses):
+    for h in _each(houses):
+        assert h.furnishing_source == "procthor"
+        for o in h.objects:
+            x0, y0, x1, y1 = h.room(o.room).bounds
+            fp = o.footprint()
+            assert fp[:, 0].min() >= x0 + 0.05 - 1e-6 and fp[:, 0].max() <= x1 - 0.05 + 1e-6, (h.seed, o.id)
+            assert fp[:, 1].min() >= y0 + 0.05 - 1e-6 and fp[:, 1].max() <= y1 - 0.05 + 1e-6, (h.seed, o.id)
+            a = pt.asset(o.asset)
+            assert PROCTHOR_TO_CATEGORY[a.object_type] == o.category
+            assert o.size == [round(a.width, 4), round(a.depth, 4), round(a.height, 4)]
+            assert o.position[2] + o.size[2] <= 2.5
+
+
+def test_tvs_stand_on_stands_pictures_hang_and_small_objects_sit_on_tables(houses):
+    pictures = []
+    for h in _each(houses):
+        for o in h.objects:
+            if o.category == "tv":
+                stands = supports_of(h, o)
+                assert [s.category for s in stands] == ["tv stand"]
+                assert o.position[2] == pytest.approx(stands[0].position[2] + stands[0].size[2])
+            elif o.category == "picture":
+                assert o.size[1] < 0.05 and 0.0 < o.position[2] and o.position[2] + o.size[2] <= 2.5
+                pictures.append(o.position[2] + o.size[2] / 2)
+            elif o.category in ("vase", "laptop", "microwave"):
+                assert o.position[2] > 0 and len(supports_of(h, o)) == 1
+            elif o.position[2] > 0:
+                assert o.category == "potted plant" and len(supports_of(h, o)) == 1
+    # ProcTHOR's Beta(12, 12) centre heights: 1.25 m on a bare 2.5 m wall, higher above
+    # furniture (the range starts at the top of what stands below).
+    assert 1.1 < statistics.median(pictures) < 1.8 and min(pictures) > 0.3
+
+
+def test_same_seed_same_house_different_seeds_differ(houses):
+    assert generate_house(3).to_dict() == houses[3].to_dict()
+    assert houses[3].to_dict() != houses[4].to_dict()
+    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+        generate_house(-1)
+
+
+def test_generation_is_fast(houses):
+    assert statistics.median(houses["times"]) < 0.5
