@@ -241,12 +241,12 @@ def _line_of_sight(geo: GridLayer, a, b, margin: float) -> bool:
     return not np.any(geo.data[rr[inside], cc[inside]] == OCCUPIED)
 
 
-def select_viewpoints(candidate_xy, field: DistanceField, geo: GridLayer,
+def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLayer,
                       params: VerificationParams) -> np.ndarray:
     """Up to k viewpoints (K, 2) around the candidate, in visiting order.
 
     For each sampled bearing the first radius of ``viewpoint_radii`` whose point is
-    reachable from the agent (``field``) with a line of sight to the candidate gives
+    reachable from the agent (``distance_field``) with a line of sight to the candidate gives
     that bearing's point. The nearest (by path length) goes first; the next ones are
     chosen greedily to be as far in bearing from those already chosen as possible,
     at least ``min_bearing_separation`` away; then they are ordered nearest-neighbour
@@ -256,14 +256,14 @@ def select_viewpoints(candidate_xy, field: DistanceField, geo: GridLayer,
     for b in np.arange(params.bearing_samples) * 2 * math.pi / params.bearing_samples:
         for r in params.viewpoint_radii:
             p = c + r * np.array([math.cos(b), math.sin(b)])
-            if field.is_reachable(p)[0] and _line_of_sight(geo, p, c, params.line_of_sight_margin):
+            if distance_field.is_reachable(p)[0] and _line_of_sight(geo, p, c, params.line_of_sight_margin):
                 bearings.append(b)
                 points.append(p)
                 break
     if not points:
         return np.zeros((0, 2))
     bearings, points = np.asarray(bearings), np.asarray(points)
-    cost = field.cost_to(points, max_snap=field.spec.resolution)
+    cost = distance_field.cost_to(points, max_snap=distance_field.spec.resolution)
     chosen = [int(np.argmin(cost))]
     while len(chosen) < params.num_viewpoints:
         gap = np.min(np.abs([[wrap_angle(b - bearings[j]) for j in chosen] for b in bearings]), axis=1)
@@ -384,8 +384,8 @@ class Navigator:
         self.events.append((self.tick, "candidate", position.tolist()))
         if not vp.enabled:
             return self._accept(position, pose, reachability)
-        field_ = reachability()
-        viewpoints = select_viewpoints(position, field_, geo, vp)
+        reach = reachability()
+        viewpoints = select_viewpoints(position, reach, geo, vp)
         if len(viewpoints) == 0:
             viewpoints = pose[None, :2].copy()  # cramped: judge from where it stands
         self.candidate = Candidate(position, float(det.confidence), viewpoints)
@@ -458,10 +458,10 @@ class Navigator:
 
     def _accept(self, position, pose, reachability) -> NavGoal:
         self.accepted = np.asarray(position, dtype=float).copy()
-        field_ = reachability()
-        rows, cols, ok = field_.snap(self.accepted, self.params.approach_snap_radius)
+        reach = reachability()
+        rows, cols, ok = reach.snap(self.accepted, self.params.approach_snap_radius)
         if ok[0]:
-            self.approach_point = field_.spec.cell_to_world(rows[0], cols[0])
+            self.approach_point = reach.spec.cell_to_world(rows[0], cols[0])
         self.mode = NavMode.APPROACH
         self.approach_ticks = 0
         return self._approach(pose)

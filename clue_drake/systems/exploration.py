@@ -109,7 +109,12 @@ class FrontierPlanner(LeafSystem):
 
     Outputs: ``path`` PlannedPath (empty when there is nothing to drive to);
     ``status`` [number of reachable frontiers, 1 if the path is non-empty];
-    ``exploration`` the FrontierChoice of the last tick (scores, costs, mode, tour).
+    ``exploration`` the last FrontierChoice (mode, scores, costs, tour; its indices
+    refer to the frontiers left after those given up, its ``goal`` is the point).
+
+    A goal frontier the agent came within ``frontier_reached_radius`` of and that is
+    still reported is given up: frontiers within ``goal_match_radius`` of it are
+    ignored from then on (it cannot be seen away from where the agent stands).
     """
 
     def __init__(self, *, planning: PlanningParams | None = None,
@@ -173,24 +178,24 @@ class FrontierPlanner(LeafSystem):
             gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
             frontiers = frontiers[gone > ex.goal_match_radius]
         traversable = traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual)
-        field_ = compute_distance_field(traversable, geo.spec, pose[:2])
-        costs = field_.cost_to(frontiers, pl.goal_snap_radius)
+        distances = compute_distance_field(traversable, geo.spec, pose[:2])
+        costs = distances.cost_to(frontiers, pl.goal_snap_radius)
         choice, path = prev.choice, PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             v_sem = _grid_layer(self, self._v_sem, context)
             scores = frontier_scores(v_sem, frontiers, radius=ex.score_radius, reduction=ex.score_reduction)
-            rows, cols, _ = field_.snap(frontiers, pl.goal_snap_radius)
-            snapped = field_.spec.cell_to_world(rows, cols)
+            rows, cols, _ = distances.snap(frontiers, pl.goal_snap_radius)
+            snapped = distances.spec.cell_to_world(rows, cols)
             previous = prev.choice.goal if heading_for_frontier else None
             choice = choose_frontier(
                 frontiers, scores, costs,
-                lambda idx: path_length_matrix(field_.traversable, field_.spec, snapped[idx],
+                lambda idx: path_length_matrix(distances.traversable, distances.spec, snapped[idx],
                                                pl.goal_snap_radius, ex.pair_cost_downsample),
                 ex, previous_goal=previous)
             if choice.index is not None:
-                path = field_.path_to(frontiers[choice.index], pl.goal_snap_radius, label="frontier")
+                path = distances.path_to(frontiers[choice.index], pl.goal_snap_radius, label="frontier")
         elif goal.kind == GoalKind.POINT:
-            path = field_.path_to(goal.point, pl.goal_snap_radius, label=goal.label or "point")
+            path = distances.path_to(goal.point, pl.goal_snap_radius, label=goal.label or "point")
         state.get_mutable_abstract_state(self._state).set_value(
             _PlannerState(path, choice, int(np.isfinite(costs).sum()), given_up))
         return EventStatus.Succeeded()
