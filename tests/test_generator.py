@@ -204,3 +204,15 @@ def test_same_seed_same_house_different_seeds_differ(houses):
 
 def test_generation_is_fast(houses):
     assert statistics.median(houses["times"]) < 0.5
+
+
+def test_config_loads_from_yaml_and_bad_values_are_named():
+    from pydrake.common.yaml import yaml_load_typed
+
+    cfg = yaml_load_typed(schema=HouseGeneratorConfig, data="p_hallway: 1.0\np_dining_room: 0.0\n")
+    types = [r.type for r in generate_house(2, cfg).rooms]
+    assert "hallway" in types and "dining room" not in types
+    with pytest.raises(ValueError, match=r"HouseGeneratorConfig.p_hallway: expected a probability"):
+        generate_house(0, HouseGeneratorConfig(p_hallway=1.5))
+    with pytest.raises(ValueError, match=r"HouseGeneratorConfig.bathroom_area: expected \[low, high\]"):
+        generate_house(0, HouseGeneratorConfig(bathroom_area=[7.0, 5.0]))

@@ -217,3 +217,5 @@ def test_construction_of_a_14_m_house_is_fast():
     assert time.perf_counter() - t < 1.0
     assert gt.spec.shape == (290, 290)
     assert all(gt.room_reachability().values())
+    with pytest.raises(ValueError, match="GroundTruthConfig"):
+        GroundTruth(h, GroundTruthConfig(resolution=0.0))

@@ -35,7 +35,7 @@ One seed gives one house, bit for bit (``numpy.random.default_rng(seed)``):
 docs/houses.md describes every rule and where each number comes from.
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
 
 import math
 from dataclasses import dataclass, field
@@ -90,6 +90,34 @@ class HouseGeneratorConfig:
     placement_tries: int = 25  # poses tried per object or group
     agent_radius: float = 0.18  # r: the robot disc every room must stay reachable for (m)
     max_attempts: int = 30  # furnishings drawn before giving up on a seed
+
+
+def _check_config(cfg: HouseGeneratorConfig) -> None:
+    """Raise ValueError naming the first bad field (YAML loading sets fields after
+    construction, so the consumer checks)."""
+    def bad(name, msg):
+        raise ValueError(f"HouseGeneratorConfig.{name}: {msg}, got {getattr(cfg, name)!r}")
+
+    for name in ("living_room_area", "kitchen_area", "bedroom_area", "bathroom_area",
+                 "dining_room_area", "hallway_width", "house_aspect", "door_width"):
+        v = getattr(cfg, name)
+        if len(v) != 2 or not 0 < v[0] <= v[1]:
+            bad(name, "expected [low, high] with 0 < low <= high")
+    for name in ("p_second_bedroom", "p_dining_room", "p_hallway", "p_extra_door"):
+        if not 0.0 <= getattr(cfg, name) <= 1.0:
+            bad(name, "expected a probability in [0, 1]")
+    for name in ("min_room_side", "wall_thickness", "wall_height", "door_height",
+                 "door_clearance", "max_counter_depth", "agent_radius"):
+        if not getattr(cfg, name) > 0:
+            bad(name, "must be > 0")
+    if cfg.max_room_aspect < 1:
+        bad("max_room_aspect", "must be >= 1")
+    if (len(cfg.max_floor_objects) != len(cfg.max_floor_objects_weights) or not cfg.max_floor_objects
+            or min(cfg.max_floor_objects) < 0 or min(cfg.max_floor_objects_weights) < 0
+            or sum(cfg.max_floor_objects_weights) <= 0):
+        bad("max_floor_objects_weights", "expected one weight >= 0 per max_floor_objects value, not all 0")
+    if cfg.placement_tries < 1 or cfg.max_attempts < 1:
+        bad("max_attempts" if cfg.max_attempts < 1 else "placement_tries", "must be >= 1")
 
 
 # ----------------------------------------------------------------------------------
@@ -830,6 +858,7 @@ def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfi
     """A furnished house, the same for the same ``seed`` and ``config``."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"generate_house: seed must be a non-negative integer, got {seed!r}")
+    _check_config(config)
     rng = np.random.default_rng(int(seed))
     for _ in range(config.max_attempts):
         rooms, walls, doors = _floor_plan(rng, config)

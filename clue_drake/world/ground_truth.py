@@ -28,7 +28,7 @@ Rules, each a documented choice:
   itself and the objects it stands on (a plant's table, a TV's stand).
 """
 
-from __future__ import annotations
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
 
 import math
 from dataclasses import dataclass
