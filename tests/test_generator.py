@@ -145,7 +145,8 @@ def test_no_object_overlaps_an_object_a_wall_or_a_door(houses):
         for d in h.doors:
             _, u, n = wall_frame(h.wall(d.wall))
             c, a, b = door_center(h, d), d.width / 2, cfg.door_clearance
-            zones.append(np.array([c - a * u - b * n, c + a * u - b * n, c + a * u + b * n, c - a * u + b * n]))
+            zones.append(np.array([c - a * u - b * n, c + a * u - b * n,
+                                   c + a * u + b * n, c - a * u + b * n]))
         objs = h.objects
         fps = [o.footprint() for o in objs]
         for i, o in enumerate(objs):

@@ -20,7 +20,8 @@ FIXTURE = Path(clue_drake.__file__).parent / "data" / "houses" / "two_rooms.json
 
 def make_house(rects, doors=(), objects=()):
     """rects: {room id: (type, x0, y0, x1, y1)}; doors: [(room a, room b, offset, width)]."""
-    rooms = [Room(rid, t, [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]) for rid, (t, x0, y0, x1, y1) in rects.items()]
+    rooms = [Room(rid, t, [[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+             for rid, (t, x0, y0, x1, y1) in rects.items()]
     walls = walls_from_rooms(rooms)
     ds = []
     for k, (a, b, offset, width) in enumerate(doors):
@@ -209,9 +210,11 @@ def test_sample_start_is_seeded_and_far_enough():
 
 
 def test_construction_of_a_14_m_house_is_fast():
-    rects = {f"r{i}{j}": ("bedroom", 7.0 * i, 7.0 * j, 7.0 * i + 7, 7.0 * j + 7) for i in range(2) for j in range(2)}
+    rects = {f"r{i}{j}": ("bedroom", 7.0 * i, 7.0 * j, 7.0 * i + 7, 7.0 * j + 7)
+             for i in range(2) for j in range(2)}
     doors = [("r00", "r10", 3.5, 0.9), ("r00", "r01", 3.5, 0.9), ("r10", "r11", 3.5, 0.9)]
-    h = make_house(rects, doors, [box(f"o{k}", "chair", "r00", 1.0 + k, 1.0, (0.5, 0.5, 0.9)) for k in range(5)])
+    chairs = [box(f"o{k}", "chair", "r00", 1.0 + k, 1.0, (0.5, 0.5, 0.9)) for k in range(5)]
+    h = make_house(rects, doors, chairs)
     t = time.perf_counter()
     gt = GroundTruth(h, GroundTruthConfig())
     assert time.perf_counter() - t < 1.0

@@ -268,7 +268,8 @@ def _doors(rng, rooms: list[Room], walls: list[Wall], cfg) -> list[Door] | None:
     weights = np.zeros((n, n))
     for w in cand:
         i, j = index[w.rooms[0]], index[w.rooms[1]]
-        weights[i, j] = weights[j, i] = 1.0 + rng.random() + _door_penalty(rtype[w.rooms[0]], rtype[w.rooms[1]])
+        penalty = _door_penalty(rtype[w.rooms[0]], rtype[w.rooms[1]])
+        weights[i, j] = weights[j, i] = 1.0 + rng.random() + penalty
     if connected_components(csr_matrix(weights), directed=False)[0] != 1:
         return None
     tree = minimum_spanning_tree(csr_matrix(weights)).toarray()
@@ -420,9 +421,8 @@ def _layout_group(group: pt.AssetGroup, rng, cfg) -> _Placeable | None:
             box = pt.asset(aid)
             theta = m.rotation + (rng.random() * 2 - 1) * m.dtheta
             yaw = -math.radians(theta)
-            corners = _rotate(np.array([[-box.width / 2, -box.depth / 2], [box.width / 2, -box.depth / 2],
-                                        [box.width / 2, box.depth / 2], [-box.width / 2, box.depth / 2]]), yaw)
-            ext = corners.max(axis=0) - corners.min(axis=0)  # rotated box size (x, z)
+            fp = _Member(ptype, box, np.zeros(2), yaw, 0.0).footprint()
+            ext = fp.max(axis=0) - fp.min(axis=0)  # rotated box size (x, z)
             if m.parent is None:
                 x, z, floor = 0.0, 0.0, 0.0
             else:
@@ -703,7 +703,8 @@ class _HouseFurnisher:
     def make_item(self, room, ptype, box, xy, yaw, z) -> _Item:
         cat = PROCTHOR_TO_CATEGORY[ptype]
         yaw = math.atan2(math.sin(yaw), math.cos(yaw))
-        obj = HouseObject("", cat, room.id, [round(float(xy[0]), 4), round(float(xy[1]), 4), round(float(z), 4)],
+        obj = HouseObject("", cat, room.id,
+                          [round(float(xy[0]), 4), round(float(xy[1]), 4), round(float(z), 4)],
                           round(yaw, 6), [round(box.width, 4), round(box.depth, 4), round(box.height, 4)],
                           box.asset_id)
         return _Item(obj, ptype, obj.footprint().astype(np.float32), obj.position[2],

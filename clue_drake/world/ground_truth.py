@@ -94,7 +94,9 @@ class GroundTruth:
         res = config.resolution
         self.spec = house_grid(house, res, margin=max(0.25, 2 * res))
         self.footprint = house_footprint_mask(house, self.spec)
-        top = max([w.height for w in house.walls] + [o.position[2] + o.size[2] for o in house.objects] + [1.0])
+        # Every object counts, however high: the band reaches above the tallest thing.
+        top = max([0.0] + [w.height for w in house.walls]
+                  + [o.position[2] + o.size[2] for o in house.objects])
         self.obstacles = rasterize_obstacles(house, self.spec, (0.0, top + 1.0))
         blocked = self.obstacles | ~self.footprint
         self.clearance = (ndimage.distance_transform_edt(~blocked) * res - res / 2).astype(np.float32)
@@ -102,7 +104,8 @@ class GroundTruth:
         self.components, n = ndimage.label(self.navigable)
         sizes = np.bincount(self.components.ravel(), minlength=n + 1)
         sizes[0] = 0
-        self.main_component = (self.components == int(np.argmax(sizes))) if n else np.zeros_like(self.navigable)
+        self.main_component = ((self.components == int(np.argmax(sizes))) if n
+                               else np.zeros_like(self.navigable))
         self._walls = None
         self._nearest_navigable = None
         self._view_points: dict[str, np.ndarray] = {}
