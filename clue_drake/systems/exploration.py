@@ -29,6 +29,7 @@ from clue_drake.core.path_following import (Command, FollowerParams, StuckMonito
 from clue_drake.core.planning import (PlannedPath, PlanningParams, compute_distance_field,
                                       path_length_matrix, traversable_mask)
 from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, NavMode, Navigator
+from clue_drake.util.timing import timed_stage
 
 _TICK_STAGGER = 0.001  # s between the three stages inside one tick
 
@@ -159,6 +160,7 @@ class FrontierPlanner(LeafSystem):
             raise ValueError(f"{self.get_name()}: frontiers must be a finite (N, 2) array, got shape {f.shape}")
         return f
 
+    @timed_stage("frontier_planner")
     def _update(self, context, state):
         pose = _pose(self, self._pose, context)
         geo = _grid_layer(self, self._geo, context)
@@ -267,6 +269,7 @@ class NavigationVerifier(LeafSystem):
     def _read(self, context) -> Navigator:
         return context.get_abstract_state(self._nav).get_value()
 
+    @timed_stage("verifier")
     def _update(self, context, state):
         nav: Navigator = copy.deepcopy(self._read(context))
         if nav.mode == NavMode.STOPPED:
@@ -348,6 +351,7 @@ class PathFollower(LeafSystem):
         m = self._read(context)
         output.SetFromVector([float(m.gave_up), float(m.recovering), float(m.recoveries)])
 
+    @timed_stage("path_follower")
     def _update(self, context, state):
         pose = _pose(self, self._pose, context)
         goal: NavGoal = self._nav_goal.Eval(context)

@@ -37,6 +37,7 @@ from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams
 from clue_drake.core.value_map import ValueMap, ValueMapParams
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics
+from clue_drake.util.timing import timed_stage
 
 TICK_PERIOD = 0.4  # s; at 0.5 m/s one tick is the paper's 0.2 m step
 
@@ -115,7 +116,7 @@ class DepthProjection(LeafSystem):
         self._frontier_cache = self.DeclareCacheEntry(
             "frontiers", ValueProducer(
                 allocate=lambda: AbstractValue.Make(Frontiers(np.zeros((0, 2)), np.zeros(0))),
-                calc=lambda c, out: out.set_value(self._map(c).frontiers())),
+                calc=self._calc_frontiers),
             prerequisites_of_calc=state_ticket)
         frontier_ticket = {self._frontier_cache.ticket()}
         self.DeclareAbstractOutputPort(
@@ -142,12 +143,18 @@ class DepthProjection(LeafSystem):
             spec=self._spec, row0=0, col0=0, visible=empty, theta=empty.astype(np.float32),
             obstacles=empty, camera_xy=np.zeros(2), yaw=0.0, hfov=self._intrinsics.hfov))
 
+    @timed_stage("depth_projection")
     def _calc_projection(self, context, output) -> None:
         image = self._depth.Eval(context)
         X_WD = self._pose.Eval(context).GetAsMatrix4() @ self._X_BD
         output.set_value(project_depth(image.data[..., 0], X_WD, self._intrinsics,
                                        self._spec, self._params))
 
+    @timed_stage("frontiers")
+    def _calc_frontiers(self, context, output) -> None:
+        output.set_value(self._map(context).frontiers())
+
+    @timed_stage("geometric_map")
     def _tick(self, context, state) -> None:
         projection: FrameProjection = self._projection.Eval(context)
         state.get_mutable_abstract_state(self._state).get_mutable_value().update(projection)
@@ -208,6 +215,7 @@ class ValueMapIntegrator(LeafSystem):
     def _map(self, context) -> ValueMap:
         return context.get_abstract_state(self._state).get_value()
 
+    @timed_stage("value_map")
     def _tick(self, context, state) -> None:
         projection = self._projection.Eval(context)
         scores = self._scores.Eval(context)
@@ -269,6 +277,7 @@ class ObjectCueLayer(LeafSystem):
         output.set_value(GridLayer(self._spec,
                                    self._cues(context).value_map(knowledge.contextual_objects)))
 
+    @timed_stage("object_cues")
     def _tick(self, context, state) -> None:
         detections = self._detections.Eval(context)
         X_WC = (self._pose.Eval(context).GetAsMatrix4() if self._pose.HasValue(context)
@@ -321,6 +330,7 @@ class SemanticFusion(LeafSystem):
     def _weights(self, context) -> tuple[float, float]:
         return fusion_weights(self._params, self._knowledge.Eval(context).p_room)
 
+    @timed_stage("fusion")
     def _calc_v_sem(self, context, output) -> None:
         layers = [p.Eval(context) for p in self._maps]
         for name, layer in zip(("v_target", "v_room", "v_object"), layers):

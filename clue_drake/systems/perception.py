@@ -27,6 +27,7 @@ from clue_drake.perception.factory import PerceptionConfig, make_perception
 from clue_drake.perception.localize import LocalizeParams, localize_detections
 from clue_drake.perception.types import CameraIntrinsics, Frame, ImageTextScorer, ObjectDetector
 from clue_drake.world.labels import LabelLookup
+from clue_drake.util.timing import timed_stage
 
 TICK_PERIOD = 0.4  # s; the perception/decision tick (DESIGN.md: 0.2 m at 0.5 m/s)
 LEAD = 0.001  # s; perception updates this long before each tick (module docstring)
@@ -99,6 +100,7 @@ class Perception(LeafSystem):
     def classes(self) -> list[str]:
         return list(self._classes)
 
+    @timed_stage("render")
     def frame(self, context) -> Frame:
         """The current inputs as a :class:`Frame` (rgb (H, W, 3) uint8, depth (H, W)
         float32, label (H, W) int32 or None when the port is unconnected)."""
@@ -115,6 +117,7 @@ class Perception(LeafSystem):
         return Frame(rgb=rgb.copy(), depth=depth.copy(), X_WC=X_WC, intrinsics=K, label=label,
                      time=context.get_time())
 
+    @timed_stage("perception")
     def _update(self, context, state) -> None:
         frame = self.frame(context)
         scores = np.asarray(self._scorer.score(frame, self._prompts), dtype=float)
