@@ -199,9 +199,10 @@ def test_sample_start_is_seeded_and_far_enough():
     gt = GroundTruth(load_house(FIXTURE))
     a = gt.sample_start(np.random.default_rng(4), "toilet", min_distance=3.0)
     b = gt.sample_start(np.random.default_rng(4), "toilet", min_distance=3.0)
-    assert np.array_equal(a[0], b[0]) and a[1] == b[1] and -math.pi <= a[1] <= math.pi
+    assert a.shape == (2,) and np.array_equal(a, b)
+    assert not np.array_equal(a, gt.sample_start(np.random.default_rng(5), "toilet", min_distance=3.0))
     for seed in range(10):
-        xy, _ = gt.sample_start(np.random.default_rng(seed), "toilet", min_distance=3.0)
+        xy = gt.sample_start(np.random.default_rng(seed), "toilet", min_distance=3.0)
         assert gt.is_navigable(xy) and gt.distance_to_goal(xy, "toilet") >= 3.0
         r, c = gt.spec.world_to_cell(xy)
         assert gt.clearance[r, c] >= 0.3 and gt.main_component[r, c]

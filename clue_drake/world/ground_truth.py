@@ -279,10 +279,11 @@ class GroundTruth:
 
     def sample_start(self, rng: np.random.Generator, category: str | None = None,
                      min_distance: float = 1.0, min_clearance: float = 0.3):
-        """A start pose ``(xy, yaw)`` drawn uniformly over cells of the main component
-        with at least ``min_clearance`` (m) to obstacles, so the Jackal (about 0.3 m from
-        its centre to a wheel corner) can spin in place; with ``category``, only cells
-        whose distance to its goal is finite and at least ``min_distance`` (m)."""
+        """A start position (x, y): the centre of a cell drawn uniformly among the main
+        component's cells with at least ``min_clearance`` (m) to obstacles, so the Jackal
+        (about 0.3 m from its centre to a wheel corner) can spin in place; with
+        ``category``, only cells whose distance to its goal is finite and at least
+        ``min_distance`` (m). The caller draws the heading."""
         ok = self.main_component & (self.clearance >= min_clearance)
         if category is not None:
             field = self.goal_distance_field(category)
@@ -293,7 +294,7 @@ class GroundTruth:
                              + (f" at least {min_distance} m from a reachable {category!r}"
                                 if category is not None else ""))
         i = int(rng.integers(len(r)))
-        return self.spec.cell_to_world(r[i], c[i]), float(rng.uniform(-math.pi, math.pi))
+        return self.spec.cell_to_world(r[i], c[i])
 
     def room_reachability(self) -> dict[str, bool]:
         """room id -> whether some cell of the room is in the main navigable component."""
