@@ -1,0 +1,171 @@
+"""The closed-loop CLUE diagram, built from a :class:`~clue_drake.sim.scenario.Scenario`.
+
+::
+
+    RgbdSensor(rgb, depth, label, X_WB) ─┬─> perception ──(scores, detections)─┐
+                                         └─> depth_projection (M_geo, frontiers) │
+    value_map_integrator (v_target, v_room)  object_cue_layer (v_object) <──────┘
+                   └──────────> semantic_fusion (v_sem) <── target_knowledge
+    frontier_planner (path) <── navigation_verifier (explore/verify/approach/stop)
+    path_follower (v, ω) ──> diff_drive_base (x, y, θ) ──> Jackal geometry ──> scene_graph
+
+Every system is named; the loop is broken by discrete/abstract state updated on the
+tick, so there is no algebraic loop. LCM is never created; Meshcat only when given.
+"""
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from clue_drake.core.grid import GridLayer
+from clue_drake.knowledge.loader import KnowledgeBase
+from clue_drake.knowledge.schema import TargetKnowledge
+from clue_drake.sim.scenario import Scenario
+from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
+from clue_drake.systems.exploration import AddExplorationSystems, ExplorationHandles
+from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
+from clue_drake.systems.perception import AddPerception, Perception
+from clue_drake.world.generator import generate_house
+from clue_drake.world.ground_truth import GroundTruth
+from clue_drake.world.house import House, load_house
+from clue_drake.world.labels import LabelLookup
+from clue_drake.world.scene import AddJackalWithCamera, JackalHandles, add_house
+
+
+def target_prompt(category: str) -> str:
+    """VLFM's BLIP-2 prompt for the target object."""
+    return f"Seems like there is a {category} ahead."
+
+
+def room_prompt(room: str) -> str:
+    """The same sentence for the contextual room (paper §III-D)."""
+    return f"Seems like there is a {room} ahead."
+
+
+@dataclass
+class ClueDiagram:
+    """The built diagram and handles to its parts."""
+
+    diagram: Diagram
+    scenario: Scenario
+    house: House
+    ground_truth: GroundTruth
+    knowledge: TargetKnowledge
+    lookup: LabelLookup
+    start: np.ndarray  # [x, y, yaw]
+    jackal: JackalHandles
+    base: DiffDriveBase
+    perception: Perception
+    mapping: MappingSystems
+    exploration: ExplorationHandles
+    meshcat: Meshcat | None = None
+
+    @property
+    def target_category(self) -> str:
+        return self.knowledge.category
+
+    def stage_systems(self) -> list:
+        """The systems that record per-stage wall times (``stage_times``)."""
+        m, e = self.mapping, self.exploration
+        return [self.perception, m.depth_projection, m.value_maps, m.object_cues, m.fusion,
+                e.planner, e.verifier, e.follower]
+
+
+def scenario_house(scenario: Scenario) -> House:
+    return load_house(scenario.house.file) if scenario.house.file else generate_house(scenario.house.seed)
+
+
+def episode_start(scenario: Scenario, ground_truth: GroundTruth, category: str) -> np.ndarray:
+    """The scenario's start, or one drawn from its seed on the navigable grid."""
+    if scenario.start:
+        start = np.asarray(scenario.start, dtype=float)
+        if not ground_truth.is_navigable(start[:2]):
+            raise ValueError(f"Scenario.start: {scenario.start[:2]} is not navigable in the house")
+        return start
+    rng = np.random.default_rng(scenario.seed)
+    xy = ground_truth.sample_start(rng, category=category, min_distance=scenario.min_start_distance)
+    return np.array([xy[0], xy[1], rng.uniform(-np.pi, np.pi)])
+
+
+def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
+                       ground_truth: GroundTruth | None = None,
+                       knowledge_base: KnowledgeBase | None = None,
+                       meshcat: Meshcat | None = None) -> ClueDiagram:
+    """Builds the whole closed loop for ``scenario`` (house, target and start included).
+    ``house``/``ground_truth``/``knowledge_base`` may be passed in to reuse them."""
+    scenario = copy.deepcopy(scenario)  # the start and budget below are filled in
+    scenario.validate()
+    house = house or scenario_house(scenario)
+    kb = knowledge_base or KnowledgeBase.load(scenario.knowledge_file or None)
+    knowledge = kb.target(scenario.target)
+    category = knowledge.category
+    if not house.objects_of(category):
+        raise ValueError(f"Scenario.target: the house has no {category!r} "
+                         f"(categories present: {sorted({o.category for o in house.objects})})")
+    gt = ground_truth or GroundTruth(house)
+    start = episode_start(scenario, gt, category)
+
+    # The episode's step budget is the verifier's budget.
+    exploration_config = scenario.exploration
+    exploration_config.navigation.max_ticks = scenario.max_steps
+    mapping_params = scenario.mapping
+    mapping_params.center_xy = [float(start[0]), float(start[1])]  # map centred on the start
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    lookup = add_house(scene_graph, house)
+    jackal = AddJackalWithCamera(builder=builder, scene_graph=scene_graph, params=scenario.camera)
+    base = AddDiffDriveBase(builder=builder, params=scenario.base, period=scenario.tick_period,
+                            collision_free=GridLayer(gt.spec, gt.navigable),
+                            initial_pose=tuple(start), pose_input=jackal.pose_input,
+                            name="diff_drive_base")
+    classes = [category] + [c for c in knowledge.contextual_objects if c != category]
+    perception = AddPerception(
+        builder=builder, camera=jackal.sensor, config=scenario.perception,
+        prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
+        classes=classes, lookup=lookup, tick_period=scenario.tick_period)
+    mapping = AddMappingSystems(
+        builder=builder, intrinsics=jackal.intrinsics, mapping_params=mapping_params,
+        value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
+        fusion_params=scenario.fusion, tick_period=scenario.tick_period,
+        depth_image=jackal.depth_image, camera_pose=jackal.X_WC,
+        scores=perception.GetOutputPort("scores"),
+        detections=perception.GetOutputPort("detections"), knowledge=knowledge)
+    exploration = AddExplorationSystems(
+        builder=builder, target=category, config=exploration_config,
+        geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
+        frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
+        v_sem=mapping.fusion.GetOutputPort("v_sem"),
+        detections=perception.GetOutputPort("detections"),
+        robot_state=base.GetOutputPort("state"), command=base.GetInputPort("command"))
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+            role=Role.kIllustration, publish_period=scenario.tick_period))
+        from clue_drake.viz.meshcat_views import AddNavigationVisualizer
+
+        AddNavigationVisualizer(builder=builder, meshcat=meshcat, ports=navigation_ports(
+            mapping, exploration, perception))
+
+    diagram = builder.Build()
+    diagram.set_name(f"clue_{scenario.method}")
+    return ClueDiagram(diagram, scenario, house, gt, knowledge, lookup, start, jackal, base,
+                       perception, mapping, exploration, meshcat)
+
+
+def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,
+                     perception: Perception) -> dict:
+    """The output ports the Meshcat navigation view draws, by the names it expects."""
+    return {
+        "v_target": mapping.value_maps.GetOutputPort("v_target"),
+        "v_room": mapping.value_maps.GetOutputPort("v_room"),
+        "v_object": mapping.object_cues.GetOutputPort("v_object"),
+        "v_sem": mapping.fusion.GetOutputPort("v_sem"),
+        "geometric_map": mapping.depth_projection.GetOutputPort("geometric_map"),
+        "frontiers": mapping.depth_projection.GetOutputPort("frontiers"),
+        "path": exploration.planner.GetOutputPort("path"),
+        "detections": perception.GetOutputPort("detections"),
+    }

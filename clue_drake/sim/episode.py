@@ -1,0 +1,172 @@
+"""One closed-loop episode: build the diagram, simulate tick by tick, score it.
+
+The episode ends on the agent's own stop (the navigation verifier's stop flag), on the
+step budget, or on a failure (the robot stuck for good); ``end_reason`` says which,
+from the evaluator's point of view:
+
+- ``success``: STOP within the success distance of a goal view point;
+- ``false_positive``: the agent accepted a target and stopped, but not at the goal;
+- ``no_frontier``: nothing left to explore; ``stuck``: recovery gave up;
+- ``timeout``: the step budget ran out.
+
+Habitat counts every agent-initiated stop as STOP, so success is judged by distance
+whatever the agent's reason; only the budget ending is not a STOP.
+"""
+
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from clue_drake.eval.episodes import EpisodeSpec
+from clue_drake.eval.metrics import episode_metrics
+from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
+from clue_drake.sim.scenario import Scenario, load_scenario, preset_scenario
+
+# Events of a tick run from T - 1 ms (perception) to T + 3 ms (path follower):
+# advancing to T + 5 ms applies them all (AdvanceTo(T) would not apply those at T).
+_TICK_SETTLE = 0.005
+
+
+def _median_ms(samples) -> float:
+    return float(np.median(samples) * 1e3) if len(samples) else 0.0
+
+
+def simulate(clue: ClueDiagram, *, progress: bool = False, on_tick=None) -> dict:
+    """Runs ``clue`` until the agent stops or the budget is spent; returns the raw
+    outcome (no metrics). ``on_tick(k, context)`` is called after every tick."""
+    scenario = clue.scenario
+    simulator = Simulator(clue.diagram)
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+    verifier = clue.exploration.verifier
+    base = clue.base
+    vctx = verifier.GetMyContextFromRoot(context)
+    bctx = base.GetMyContextFromRoot(context)
+    trajectory = [base.GetOutputPort("state").Eval(bctx).copy()]
+    tick_wall = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=scenario.max_steps, desc=f"{scenario.method}: {clue.target_category}",
+                   unit="tick", leave=False)
+    steps, reason = 0, "budget"
+    # The verifier stops at the budget itself; the extra ticks only guard against a
+    # verifier that never does.
+    for k in range(1, scenario.max_steps + 3):
+        t0 = time.perf_counter()
+        simulator.AdvanceTo(k * scenario.tick_period + _TICK_SETTLE)
+        tick_wall.append(time.perf_counter() - t0)
+        steps = k
+        trajectory.append(base.GetOutputPort("state").Eval(bctx).copy())
+        if bar is not None:
+            bar.update()
+        if on_tick is not None:
+            on_tick(k, context)
+        if verifier.GetOutputPort("stop").Eval(vctx)[0] > 0.5:
+            reason = verifier.GetOutputPort("stop_reason").Eval(vctx) or "budget"
+            break
+    if bar is not None:
+        bar.close()
+    stage_ms = {}
+    for system in clue.stage_systems():
+        for name, samples in getattr(system, "stage_times", {}).items():
+            # Per tick: a stage called several times in one tick counts all of them.
+            stage_ms[name] = float(np.sum(samples) * 1e3 / max(steps, 1))
+    stage_ms["tick_total"] = _median_ms(tick_wall)
+    return {
+        "stop_reason": reason,
+        "steps": min(steps, scenario.max_steps),
+        "trajectory": np.array(trajectory),
+        "path_length": float(base.GetOutputPort("odometry").Eval(bctx)[0]),
+        "contacts": int(base.GetOutputPort("contact_count").Eval(bctx)[0]),
+        "stage_ms": stage_ms,
+        "wall_time_s": float(np.sum(tick_wall)),
+    }
+
+
+def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress: bool = False,
+                house=None, ground_truth=None, knowledge_base=None) -> dict:
+    """Builds and runs one episode; returns its metrics and diagnostics as a dict
+    (what ``clue-drake episode run --json`` prints)."""
+    t0 = time.perf_counter()
+    clue = build_clue_diagram(scenario, house=house, ground_truth=ground_truth,
+                              knowledge_base=knowledge_base, meshcat=meshcat)
+    build_s = time.perf_counter() - t0
+    if record_path is not None:
+        if meshcat is None:
+            raise ValueError("run_episode: record_path needs a meshcat to record into")
+        meshcat.StartRecording(set_visualizations_while_recording=True)
+    out = simulate(clue, progress=progress)
+    if record_path is not None:
+        from clue_drake.viz.recording import save_recording_html
+
+        meshcat.StopRecording()
+        save_recording_html(meshcat, record_path)
+
+    gt, category = clue.ground_truth, clue.target_category
+    start_distance = gt.distance_to_goal(clue.start[:2], category)
+    final_xy = out["trajectory"][-1][:2]
+    final_distance = gt.distance_to_goal(final_xy, category)
+    called_stop = out["stop_reason"] != "budget"
+    metrics = episode_metrics(called_stop=called_stop, start_distance=start_distance,
+                              final_distance=final_distance, path_length=out["path_length"],
+                              steps=out["steps"], success_distance=scenario.success_distance)
+    if metrics.success:
+        end_reason = "success"
+    elif out["stop_reason"] == "success":
+        end_reason = "false_positive"
+    elif out["stop_reason"] == "budget":
+        end_reason = "timeout"
+    else:
+        end_reason = out["stop_reason"]
+    from clue_drake.core.entropy import normalized_entropy
+
+    k = clue.knowledge
+    return {
+        "method": scenario.method,
+        "target": scenario.target,
+        "target_category": category,
+        "target_estimated": bool(k.estimated_from),
+        "entropy": normalized_entropy(k.p_room_vector()),
+        "house_seed": scenario.house.seed if not scenario.house.file else None,
+        "house_file": scenario.house.file,
+        "furnishing_source": clue.house.furnishing_source,
+        "seed": scenario.seed,
+        "start": [float(v) for v in clue.start],
+        "final_pose": [float(v) for v in out["trajectory"][-1]],
+        **metrics.as_dict(),
+        "agent_stop_reason": out["stop_reason"],
+        "end_reason": end_reason,
+        "contacts": out["contacts"],
+        "stage_ms": {n: round(v, 3) for n, v in out["stage_ms"].items()},
+        "build_s": round(build_s, 3),
+        "wall_time_s": round(out["wall_time_s"], 3),
+    }
+
+
+def episode_scenario(episode: EpisodeSpec, method: str, scenario_path: str | None = None) -> Scenario:
+    """The scenario for one (episode, method) pair of a benchmark."""
+    base = load_scenario(scenario_path, method=method) if scenario_path else preset_scenario(method)
+    base.house.seed, base.house.file = episode.house_seed, ""
+    base.target = episode.target
+    base.start = list(episode.start)
+    base.seed = episode.seed
+    base.perception.seed = episode.seed
+    return base
+
+
+def run_benchmark_pair(episode: EpisodeSpec, method: str, scenario_path: str | None = None) -> dict:
+    """One benchmark row: the episode's metrics under ``method``; a crash is recorded as
+    an ``error`` row instead of killing the whole run."""
+    try:
+        row = run_episode(episode_scenario(episode, method, scenario_path))
+    except Exception as e:  # noqa: BLE001 - recorded, reported, never silently dropped
+        row = {"method": method, "target": episode.target, "house_seed": episode.house_seed,
+               "success": 0.0, "spl": 0.0, "soft_spl": 0.0,
+               "distance_to_goal": episode.start_distance, "path_length": 0.0,
+               "start_distance": episode.start_distance, "steps": 0,
+               "end_reason": "error", "error": f"{type(e).__name__}: {e}"}
+    row["episode_id"] = episode.episode_id
+    return row
