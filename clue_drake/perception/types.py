@@ -46,11 +46,12 @@ class CameraIntrinsics:
 
 @dataclass
 class Frame:
-    """One RGB-D observation. ``depth`` in metres (float32; 0, NaN and inf mean no
+    """One RGB-D observation. ``rgb`` is None where no colour image was rendered (the
+    simulated backend reads only ``label``); ``depth`` in metres (float32; 0, NaN and inf mean no
     return); ``label`` is the rendered label image (int32) where the simulator gives
     one, else None; ``X_WC`` the 4x4 camera pose in the world."""
 
-    rgb: np.ndarray
+    rgb: np.ndarray | None
     depth: np.ndarray
     X_WC: np.ndarray
     intrinsics: CameraIntrinsics

@@ -48,7 +48,8 @@ class Perception(LeafSystem):
         - scores
         - detections
 
-    - rgb: ImageRgba8U colour image.
+    - rgb: ImageRgba8U colour image. Only the real backend reads it; leave it
+      unconnected for the simulated one (the colour image is then never rendered).
     - depth: ImageDepth32F, metres along the optical axis (0 / NaN / inf = no return),
       pixel-aligned with rgb.
     - label: ImageLabel16I. Only the simulated backend reads it; leave it unconnected
@@ -102,10 +103,11 @@ class Perception(LeafSystem):
 
     @timed_stage("render")
     def frame(self, context) -> Frame:
-        """The current inputs as a :class:`Frame` (rgb (H, W, 3) uint8, depth (H, W)
-        float32, label (H, W) int32 or None when the port is unconnected)."""
+        """The current inputs as a :class:`Frame`: rgb (H, W, 3) uint8, depth (H, W)
+        float32, label (H, W) int32; rgb and label are None when their port is
+        unconnected (and then never rendered)."""
         K = self._intrinsics
-        rgb = self._rgb.Eval(context).data[:, :, :3]
+        rgb = self._rgb.Eval(context).data[:, :, :3] if self._rgb.HasValue(context) else None
         depth = self._depth.Eval(context).data[:, :, 0]
         label = (self._label.Eval(context).data[:, :, 0].astype(np.int32)
                  if self._label.HasValue(context) else None)
@@ -114,7 +116,8 @@ class Perception(LeafSystem):
                 raise ValueError(f"Perception: input {name} is {image.shape[1]}x{image.shape[0]}, "
                                  f"the intrinsics say {K.width}x{K.height}")
         X_WC = self._pose.Eval(context).GetAsMatrix4() @ self._X_BC
-        return Frame(rgb=rgb.copy(), depth=depth.copy(), X_WC=X_WC, intrinsics=K, label=label,
+        return Frame(rgb=None if rgb is None else rgb.copy(), depth=depth.copy(), X_WC=X_WC,
+                     intrinsics=K, label=label,
                      time=context.get_time())
 
     @timed_stage("perception")
@@ -160,9 +163,11 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
         prompts=prompts, classes=classes,
         X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
         localize=config.localize, tick_period=tick_period))
-    builder.Connect(camera.color_image_output_port(), perception.GetInputPort("rgb"))
     builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth"))
     builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
+    # Each backend gets only the image it reads, so the other is never rendered.
     if config.backend == "simulated":
         builder.Connect(camera.label_image_output_port(), perception.GetInputPort("label"))
+    else:
+        builder.Connect(camera.color_image_output_port(), perception.GetInputPort("rgb"))
     return perception
