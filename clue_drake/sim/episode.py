@@ -32,11 +32,14 @@ def _median_ms(samples) -> float:
     return float(np.median(samples) * 1e3) if len(samples) else 0.0
 
 
-def simulate(clue: ClueDiagram, *, progress: bool = False, on_tick=None) -> dict:
+def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float = 0.0,
+             on_tick=None) -> dict:
     """Runs ``clue`` until the agent stops or the budget is spent; returns the raw
-    outcome (no metrics). ``on_tick(k, context)`` is called after every tick."""
+    outcome (no metrics). ``on_tick(k, context)`` is called after every tick;
+    ``realtime_rate`` > 0 paces the simulation (to watch it in Meshcat)."""
     scenario = clue.scenario
     simulator = Simulator(clue.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
     simulator.Initialize()
     verifier = clue.exploration.verifier
@@ -87,7 +90,8 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, on_tick=None) -> dict
 
 
 def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress: bool = False,
-                house=None, ground_truth=None, knowledge_base=None) -> dict:
+                realtime_rate: float = 0.0, house=None, ground_truth=None,
+                knowledge_base=None) -> dict:
     """Builds and runs one episode; returns its metrics and diagnostics as a dict
     (what ``clue-drake episode run --json`` prints)."""
     t0 = time.perf_counter()
@@ -98,7 +102,7 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
         if meshcat is None:
             raise ValueError("run_episode: record_path needs a meshcat to record into")
         meshcat.StartRecording(set_visualizations_while_recording=True)
-    out = simulate(clue, progress=progress)
+    out = simulate(clue, progress=progress, realtime_rate=realtime_rate)
     if record_path is not None:
         from clue_drake.viz.recording import save_recording_html
 

@@ -1,0 +1,72 @@
+"""``clue-drake episode run``: one closed-loop episode, its metrics as JSON."""
+
+import json
+import sys
+
+
+def register(sub):
+    p = sub.add_parser("episode", help="run one closed-loop episode")
+    esub = p.add_subparsers(dest="episode_command", metavar="ACTION", required=True)
+    r = esub.add_parser(
+        "run", help="simulate one episode and print its metrics",
+        description="Builds the CLUE diagram of a scenario file, simulates it until the agent "
+                    "stops or the step budget runs out, and prints Habitat ObjectNav metrics "
+                    "(success, SPL, SoftSPL, DTG, path length, steps), the end reason and the "
+                    "per-stage wall time per tick. Options override the scenario file.")
+    r.add_argument("--scenario", required=True, help="scenario YAML (see diagrams/)")
+    r.add_argument("--house", help="house file (JSON/YAML) instead of the scenario's house")
+    r.add_argument("--house-seed", type=int, help="generate the house from this seed")
+    r.add_argument("--target", help="target object, e.g. 'toilet' or an open-vocabulary name")
+    r.add_argument("--seed", type=int, help="seed of the start pose and of perception noise")
+    r.add_argument("--method", help="method preset (clue, vlfm, apexnav, rooms_only, ...)")
+    r.add_argument("--max-steps", type=int, help="step budget (default 500)")
+    r.add_argument("--json", action="store_true", help="print the result as JSON only")
+    r.add_argument("--meshcat", action="store_true",
+                   help="show the episode live in Meshcat (localhost); prints the URL")
+    r.add_argument("--realtime", type=float, default=None,
+                   help="real-time rate (default 1.0 with --meshcat, else as fast as possible)")
+    r.add_argument("--record", metavar="FILE.html",
+                   help="save a self-contained HTML replay of the episode (implies Meshcat)")
+    r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from clue_drake.sim.episode import run_episode
+    from clue_drake.sim.scenario import load_scenario, preset_scenario
+
+    scenario = load_scenario(args.scenario)
+    if args.method:
+        scenario = preset_scenario(args.method, scenario)
+    if args.house:
+        scenario.house.file = args.house
+    elif args.house_seed is not None:
+        scenario.house.seed, scenario.house.file = args.house_seed, ""
+    if args.target:
+        scenario.target = args.target
+    if args.seed is not None:
+        scenario.seed = scenario.perception.seed = args.seed
+    if args.house or args.house_seed is not None or args.seed is not None:
+        scenario.start = []  # another house or seed: draw the start from the seed
+    if args.max_steps:
+        scenario.max_steps = args.max_steps
+
+    meshcat = None
+    if args.meshcat or args.record:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    realtime = args.realtime if args.realtime is not None else (1.0 if args.meshcat else 0.0)
+    result = run_episode(scenario, meshcat=meshcat, record_path=args.record,
+                         progress=args.progress, realtime_rate=realtime)
+    if args.json:
+        print(json.dumps(result, indent=1))
+    else:
+        print(f"{result['method']} -> {result['target']}: {result['end_reason']} "
+              f"(success {result['success']:.0f}, SPL {result['spl']:.3f}, "
+              f"{result['steps']} steps, {result['path_length']:.1f} m driven, "
+              f"DTG {result['distance_to_goal']:.2f} m)")
+    if args.record:
+        print(f"recording: {args.record}", file=sys.stderr)
+    return 0
