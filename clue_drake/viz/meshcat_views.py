@@ -1,0 +1,421 @@
+"""CLUE's navigation state in Meshcat, live and recorded (the paper's Fig. 2 view): the
+value maps v_target, v_room, v_object (§III-C to §III-E), the fused v_sem (§III-F,
+eqs. 7-9) and the geometric map (§III-B) as floor overlays the user switches between,
+plus frontiers, the chosen goal, the planned path (§IV-B), detections and verification
+viewpoints (§IV-C) as markers.
+
+Each drawn item lives under its own Meshcat path (``/clue/maps/v_sem``,
+``/clue/frontiers``, ...), so the Meshcat control tree toggles it; a slider picks which
+map layer is shown. Layers are drawn a few millimetres apart (``layer_z_step``), so two
+switched on together do not z-fight.
+
+Recording: Meshcat animations hold transforms and properties, not objects. So while
+:meth:`NavigationVisualizer.StartRecording` is active every new version of an item is
+kept as its own object ``<path>/<n>``, hidden in the animation until its time and hidden
+again when the next version appears; the replay shows the maps changing. Outside a
+recording the new version replaces the old one.
+"""
+
+# No `from __future__ import annotations`: yaml_load_typed needs real field types.
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat, Rgba
+from pydrake.systems.framework import (DiagramBuilder, EventStatus, LeafSystem, OutputPort,
+                                       PortDataType)
+
+from clue_drake.core.grid import GridLayer
+from clue_drake.viz.map_colors import (ColorMesh, MapColoring, category_rgb,
+                                       geometric_map_colors, markers_mesh, value_map_colors)
+
+MAP_LAYERS = ("v_target", "v_room", "v_object", "v_sem", "geometric_map")
+"""The map input ports, in slider order (slider value i shows MAP_LAYERS[i])."""
+MARKER_PORTS = ("frontiers", "goal", "path", "detections", "viewpoints")
+"""The marker input ports."""
+
+
+@dataclass
+class NavigationVisualizerParams:
+    """What is drawn, where and how often."""
+
+    publish_period: float = 0.4
+    """(s) the perception/decision tick T."""
+    publish_offset: float = 0.004
+    """(s) publish this long after each tick, once the tick's staged updates (0-3 ms) ran
+    and before the episode runner's stop at T + 5 ms."""
+    map_period_ticks: int = 1
+    """live: maps are re-drawn at most every k ticks (markers every tick)."""
+    keyframe_period_ticks: int = 5
+    """recording: a map snapshot at most every k ticks (each is kept in the file)."""
+    prefix: str = "/clue"
+    """Meshcat path under which everything is drawn."""
+    initial_layer: str = "v_sem"
+    """map layer shown first (one of MAP_LAYERS)."""
+    slider: str = "CLUE map: 0 target 1 room 2 object 3 sem 4 geometric"
+    """name of the Meshcat slider that picks the map layer ("" = no slider)."""
+    delete_on_initialization_event: bool = True
+    """clear the drawing when a simulation initialises (a new episode)."""
+    coloring: MapColoring = field(default_factory=MapColoring)
+    """map colours, overlay cell size and height."""
+    layer_z_step: float = 0.002
+    """(m) each map layer this much above the previous one."""
+    marker_z: float = 0.1
+    """(m) height of 2D markers (frontiers, viewpoints) and of the path."""
+    frontier_radius: float = 0.08
+    frontier_rgb: list[float] = field(default_factory=lambda: [1.0, 0.55, 0.0])
+    goal_radius: float = 0.15
+    goal_z: float = 0.3
+    """(m) height of the goal marker."""
+    goal_rgb: list[float] = field(default_factory=lambda: [0.9, 0.1, 0.1])
+    viewpoint_radius: float = 0.1
+    viewpoint_rgb: list[float] = field(default_factory=lambda: [0.1, 0.4, 1.0])
+    detection_radius: float = 0.12
+    """detections are coloured by category."""
+    path_rgba: list[float] = field(default_factory=lambda: [0.9, 0.1, 0.9, 1.0])
+    path_line_width: float = 3.0
+
+    def validate(self) -> None:
+        """Raises ValueError naming a bad field."""
+        for name in ("publish_period", "frontier_radius", "goal_radius", "viewpoint_radius",
+                     "detection_radius", "path_line_width"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"NavigationVisualizerParams.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("map_period_ticks", "keyframe_period_ticks"):
+            value = getattr(self, name)
+            if int(value) != value or value < 1:
+                raise ValueError(f"NavigationVisualizerParams.{name} must be an integer >= 1, got {value}")
+        if not self.publish_offset >= 0:
+            raise ValueError(f"NavigationVisualizerParams.publish_offset must be >= 0, got {self.publish_offset}")
+        if not self.prefix.startswith("/") or self.prefix.endswith("/"):
+            raise ValueError(f"NavigationVisualizerParams.prefix must start and not end with '/', got {self.prefix!r}")
+        if self.initial_layer not in MAP_LAYERS:
+            raise ValueError(f"NavigationVisualizerParams.initial_layer must be one of {MAP_LAYERS}, "
+                             f"got {self.initial_layer!r}")
+        for name, n in (("frontier_rgb", 3), ("goal_rgb", 3), ("viewpoint_rgb", 3), ("path_rgba", 4)):
+            c = np.asarray(getattr(self, name), dtype=float)
+            if c.shape != (n,) or np.any(c < 0) or np.any(c > 1):
+                raise ValueError(f"NavigationVisualizerParams.{name} must be {n} values in [0, 1], "
+                                 f"got {getattr(self, name)}")
+        self.coloring.validate()
+
+
+@dataclass
+class _Track:
+    """One drawn item: its Meshcat path, the object now shown (``<path>/<n>``), whether
+    that object is in the recording, and the key of what it shows (to skip redraws)."""
+
+    path: str
+    version: int = 0
+    current: str | None = None
+    current_recorded: bool = False
+    key: object = None
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape \
+            and a.dtype == b.dtype and np.array_equal(a, b)
+    return a == b
+
+
+def _point_array(value, port: str) -> np.ndarray:
+    """(N, 2) or (N, 3) finite float array from ``value``; raises naming the port."""
+    a = np.asarray(value, dtype=float)
+    if a.size == 0:
+        return np.zeros((0, 2))
+    if a.ndim != 2 or a.shape[1] not in (2, 3) or not np.all(np.isfinite(a)):
+        raise ValueError(f"NavigationVisualizer: input '{port}' must be a finite (N, 2) or (N, 3) "
+                         f"array, got shape {a.shape}")
+    return a
+
+
+def _path_points(value) -> np.ndarray:
+    """The ``path`` input: an (M, 2) array or a PlannedPath (its ``waypoints``)."""
+    return _point_array(getattr(value, "waypoints", value), "path")
+
+
+def _goal_point(value) -> np.ndarray:
+    """The ``goal`` input as (0, 2) or (1, 2): a (2,) or (3,) vector (x, y, then heading or
+    height, ignored), a NavGoal (``point``), or a FrontierChoice / PlannedPath (``goal``);
+    None (no goal) draws nothing."""
+    for attribute in ("point", "goal"):
+        if hasattr(value, attribute):
+            value = getattr(value, attribute)
+            break
+    if value is None:
+        return np.zeros((0, 2))
+    a = np.asarray(value, dtype=float).ravel()
+    if a.shape not in ((2,), (3,)) or not np.all(np.isfinite(a)):
+        raise ValueError(f"NavigationVisualizer: input 'goal' must be a finite (2,) or (3,) vector, "
+                         f"got shape {a.shape}")
+    return a[None, :2]
+
+
+def _viewpoint_points(value) -> np.ndarray:
+    """The ``viewpoints`` input: a (K, 2) array, a Candidate (``viewpoints``) or a
+    Navigator (its candidate's viewpoints; none without a candidate)."""
+    if hasattr(value, "candidate"):
+        value = value.candidate
+        if value is None:
+            return np.zeros((0, 2))
+    return _point_array(getattr(value, "viewpoints", value), "viewpoints")
+
+
+def _detection_points(value) -> tuple[np.ndarray, list[str]]:
+    """The ``detections`` input: objects with ``category`` and ``position_W`` (Detection,
+    ObjectNode); those without a position are skipped."""
+    located = [d for d in value if getattr(d, "position_W", None) is not None]
+    points = _point_array([np.asarray(d.position_W, dtype=float).ravel()[:3] for d in located],
+                          "detections")
+    return points, [str(d.category) for d in located]
+
+
+def _at_height(points: np.ndarray, z: float) -> np.ndarray:
+    """(N, 3): 2D points lifted to ``z``; 3D points kept."""
+    if points.shape[1] == 3:
+        return points
+    return np.column_stack([points, np.full(len(points), z)])
+
+
+class NavigationVisualizer(LeafSystem):
+    """Draws CLUE's maps and navigation markers in a Meshcat it is given.
+
+    .. pydrake_system::
+
+        name: NavigationVisualizer
+        input_ports:
+        - v_target
+        - v_room
+        - v_object
+        - v_sem
+        - geometric_map
+        - frontiers
+        - goal
+        - path
+        - detections
+        - viewpoints
+
+    Every input is optional: an unconnected one is not drawn.
+
+    - v_target, v_room, v_object, v_sem: GridLayer float32 value maps (cells never seen
+      hold 0 and are not drawn), under ``<prefix>/maps/<name>``.
+    - geometric_map: GridLayer uint8 UNKNOWN/FREE/OCCUPIED, under ``<prefix>/maps/geometric_map``.
+    - frontiers: np.ndarray (N, 2) world xy, under ``<prefix>/frontiers``.
+    - goal: a (2,) or (3,) vector (x, y, ...; abstract, or a vector port when built with
+      ``goal_size``), a NavGoal, a FrontierChoice or a PlannedPath (its goal), under
+      ``<prefix>/goal``.
+    - path: np.ndarray (M, 2) or a PlannedPath, under ``<prefix>/path``.
+    - detections: list of Detection (or ObjectNode) with ``position_W``, coloured by
+      category, under ``<prefix>/detections``.
+    - viewpoints: np.ndarray (K, 2), a Candidate or a Navigator, under ``<prefix>/viewpoints``.
+
+    Publishes every tick (``publish_period`` at ``publish_offset``) and on forced
+    publish; maps are re-drawn every ``map_period_ticks`` ticks (``keyframe_period_ticks``
+    while recording) and only when their coarse colours changed. Like Drake's
+    MeshcatVisualizer it keeps what it last sent as members, so use one context per
+    visualizer at a time.
+    """
+
+    def __init__(self, *, meshcat: Meshcat, params: NavigationVisualizerParams | None = None,
+                 goal_size: int | None = None):
+        super().__init__()
+        self.set_name("navigation_visualizer")
+        self._params = params or NavigationVisualizerParams()
+        self._params.validate()
+        self._meshcat = meshcat
+        self._map_ports = {name: self.DeclareAbstractInputPort(name, AbstractValue.Make(None))
+                           for name in MAP_LAYERS}
+        self._frontiers = self.DeclareAbstractInputPort("frontiers", AbstractValue.Make(None))
+        self._goal = (self.DeclareVectorInputPort("goal", goal_size) if goal_size
+                      else self.DeclareAbstractInputPort("goal", AbstractValue.Make(None)))
+        self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(None))
+        self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make(None))
+        self._viewpoints = self.DeclareAbstractInputPort("viewpoints", AbstractValue.Make(None))
+        self.DeclarePeriodicPublishEvent(self._params.publish_period, self._params.publish_offset,
+                                         self._on_tick)
+        self.DeclareForcedPublishEvent(self._on_forced)
+        if self._params.delete_on_initialization_event:
+            self.DeclareInitializationPublishEvent(self._on_initialize)
+        self._recording = False
+        self._tracks: dict[str, _Track] = {}
+        self._shown_layer: int | None = None
+        self._reset_tracks()
+        slider = self._params.slider
+        if slider and slider not in meshcat.GetSliderNames():
+            meshcat.AddSlider(slider, 0, len(MAP_LAYERS) - 1, 1,
+                              MAP_LAYERS.index(self._params.initial_layer))
+
+    # --- recording (Meshcat's own recording, which Drake's MeshcatVisualizer on the
+    # same Meshcat records into too: start it once, here) ---
+
+    def StartRecording(self, *, frames_per_second: float = 64.0,
+                       set_visualizations_while_recording: bool = True) -> None:
+        """Starts Meshcat's recording (discarding any earlier one) and keeps every map
+        snapshot and marker version from now on; MeshcatVisualizer's robot poses on the
+        same Meshcat are recorded too, so do not also call its StartRecording (a second
+        start would discard what was recorded so far)."""
+        self._meshcat.StartRecording(frames_per_second, set_visualizations_while_recording)
+        self._recording = True
+
+    def StopRecording(self) -> None:
+        self._meshcat.StopRecording()
+        self._recording = False
+
+    @property
+    def is_recording(self) -> bool:
+        return self._recording
+
+    def Delete(self) -> None:
+        """Removes everything this visualizer drew."""
+        self._meshcat.Delete(self._params.prefix)
+        self._reset_tracks()
+
+    def layer_path(self, name: str) -> str:
+        """The Meshcat path of a map layer (its current object is a child of it)."""
+        return f"{self._params.prefix}/maps/{name}"
+
+    # --- events ---
+
+    def _reset_tracks(self) -> None:
+        self._tracks = {name: _Track(self.layer_path(name)) for name in MAP_LAYERS}
+        self._tracks.update({name: _Track(f"{self._params.prefix}/{name}") for name in MARKER_PORTS})
+        self._shown_layer = None
+
+    def _on_initialize(self, context) -> EventStatus:
+        self.Delete()
+        return EventStatus.Succeeded()
+
+    def _on_forced(self, context) -> EventStatus:
+        self._draw(context, maps_due=True)
+        return EventStatus.Succeeded()
+
+    def _on_tick(self, context) -> EventStatus:
+        p = self._params
+        tick = int(round((context.get_time() - p.publish_offset) / p.publish_period))
+        period = p.keyframe_period_ticks if self._recording else p.map_period_ticks
+        self._draw(context, maps_due=tick % period == 0)
+        return EventStatus.Succeeded()
+
+    def _draw(self, context, *, maps_due: bool) -> None:
+        t = context.get_time()
+        self._choose_layer()
+        if maps_due:
+            for i, (name, port) in enumerate(self._map_ports.items()):
+                if port.HasValue(context):
+                    self._draw_map(name, i, port.Eval(context), t)
+        p = self._params
+        if self._frontiers.HasValue(context):
+            points = _point_array(self._frontiers.Eval(context), "frontiers")
+            self._draw_markers("frontiers", _at_height(points, p.marker_z), p.frontier_radius,
+                               p.frontier_rgb, t)
+        if self._goal.HasValue(context):
+            goal = self._goal.Eval(context)
+            points = _goal_point(goal)
+            self._draw_markers("goal", _at_height(points, p.goal_z), p.goal_radius, p.goal_rgb, t)
+        if self._viewpoints.HasValue(context):
+            points = _viewpoint_points(self._viewpoints.Eval(context))
+            self._draw_markers("viewpoints", _at_height(points, p.marker_z), p.viewpoint_radius,
+                               p.viewpoint_rgb, t)
+        if self._detections.HasValue(context):
+            points, categories = _detection_points(self._detections.Eval(context))
+            rgb = np.array([category_rgb(c) for c in categories]).reshape(-1, 3)
+            self._draw_markers("detections", points, p.detection_radius, rgb, t,
+                               extra_key=tuple(categories))
+        if self._path.HasValue(context):
+            self._draw_path(_path_points(self._path.Eval(context)), t)
+
+    def _choose_layer(self) -> None:
+        """Shows the map layer the slider picks (the initial one without a slider)."""
+        p = self._params
+        index = MAP_LAYERS.index(p.initial_layer)
+        if p.slider:
+            index = int(round(self._meshcat.GetSliderValue(p.slider)))
+        if index != self._shown_layer:
+            for i, name in enumerate(MAP_LAYERS):
+                self._meshcat.SetProperty(self.layer_path(name), "visible", i == index)
+            self._shown_layer = index
+
+    def _draw_map(self, name: str, index: int, layer, t: float) -> None:
+        if not isinstance(layer, GridLayer):
+            raise ValueError(f"NavigationVisualizer: input '{name}' must be a GridLayer, "
+                             f"got {type(layer).__name__}")
+        coloring = self._params.coloring
+        cells = (geometric_map_colors(layer, coloring) if name == "geometric_map"
+                 else value_map_colors(layer, coloring))
+        z = coloring.z + index * self._params.layer_z_step
+        self._show(self._tracks[name], (cells.spec, cells.keys),
+                   lambda: self._mesh_sender(cells.mesh(z)), t)
+
+    def _draw_markers(self, name: str, points: np.ndarray, radius: float, rgb, t: float,
+                      extra_key=()) -> None:
+        self._show(self._tracks[name], (np.round(points, 3), extra_key),
+                   lambda: self._mesh_sender(markers_mesh(points, radius, rgb)), t)
+
+    def _draw_path(self, points: np.ndarray, t: float) -> None:
+        p = self._params
+        vertices = _at_height(points[:, :2], p.marker_z).T.copy()
+
+        def sender():
+            if len(points) < 2:
+                return None
+            return lambda path: self._meshcat.SetLine(path, vertices, p.path_line_width,
+                                                      Rgba(*p.path_rgba))
+
+        self._show(self._tracks["path"], np.round(points, 3), sender, t)
+
+    def _mesh_sender(self, mesh: ColorMesh):
+        if mesh.is_empty:
+            return None
+        return lambda path: self._meshcat.SetTriangleColorMesh(path, mesh.vertices, mesh.faces,
+                                                               mesh.colors)
+
+    def _show(self, track: _Track, key, make_sender, t: float) -> None:
+        """If ``key`` differs from what the track shows, replaces the track's object by
+        a new version drawn by ``make_sender()(path)`` (a None sender: nothing to draw).
+        While recording, the old version stays in the file and the animation switches
+        from it to the new one at ``t``."""
+        if track.key is not None and _same(track.key, key):
+            return
+        m = self._meshcat
+        send = make_sender()
+        new = None
+        if send is not None:
+            new = f"{track.path}/{track.version}"
+            track.version += 1
+            send(new)
+        if self._recording:
+            if new is not None:
+                m.SetProperty(new, "visible", False, 0.0)
+                m.SetProperty(new, "visible", True, t)
+            if track.current is not None:
+                if not track.current_recorded:  # drawn before the recording: shown from its start
+                    m.SetProperty(track.current, "visible", True, 0.0)
+                m.SetProperty(track.current, "visible", False, t)
+        elif track.current is not None:
+            m.Delete(track.current)
+        track.current, track.current_recorded, track.key = new, self._recording, key
+
+
+def AddNavigationVisualizer(*, builder: DiagramBuilder, meshcat: Meshcat,
+                            ports: dict[str, OutputPort],
+                            params: NavigationVisualizerParams | None = None,
+                            name: str = "navigation_visualizer") -> NavigationVisualizer:
+    """Adds a :class:`NavigationVisualizer` named ``name`` and connects ``ports``, a dict
+    from its input names (MAP_LAYERS and MARKER_PORTS) to output ports; the others stay
+    unconnected and are not drawn. A vector-valued ``goal`` port gets a vector input."""
+    unknown = sorted(set(ports) - set(MAP_LAYERS) - set(MARKER_PORTS))
+    if unknown:
+        raise ValueError(f"AddNavigationVisualizer: unknown port name(s) {unknown}; "
+                         f"known: {list(MAP_LAYERS + MARKER_PORTS)}")
+    goal = ports.get("goal")
+    goal_size = (goal.size() if goal is not None and goal.get_data_type() == PortDataType.kVectorValued
+                 else None)
+    visualizer = NavigationVisualizer(meshcat=meshcat, params=params, goal_size=goal_size)
+    visualizer.set_name(name)
+    builder.AddSystem(visualizer)
+    for port_name, output in ports.items():
+        builder.Connect(output, visualizer.GetInputPort(port_name))
+    return visualizer
