@@ -39,6 +39,18 @@ def read_results(out_dir) -> list[dict]:
     return rows
 
 
+def drop_torn_tail(path) -> None:
+    """Cuts a last line without its newline (a writer killed mid-write on a filesystem
+    without atomic appends), so the next append starts on a line of its own."""
+    path = Path(path)
+    if not path.exists() or path.stat().st_size == 0:
+        return
+    data = path.read_bytes()
+    if not data.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+
+
 def _run_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     from clue_drake.sim.episode import run_benchmark_pair
 
@@ -52,6 +64,7 @@ def run_benchmark(episodes: list[EpisodeSpec], methods: list[str], out_dir, *, w
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     results_path = out_dir / RESULTS_FILE
+    drop_torn_tail(results_path)
     done = {pair_key(r["episode_id"], r["method"]) for r in read_results(out_dir)}
     todo = [(e, m) for e in episodes for m in methods if pair_key(e.episode_id, m) not in done]
     t0 = time.time()

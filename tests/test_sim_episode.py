@@ -1,0 +1,126 @@
+"""Scenarios, whole closed-loop episodes on a small house, and the benchmark runner."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from clue_drake.eval.benchmark import RESULTS_FILE, read_results, run_benchmark
+from clue_drake.eval.episodes import EpisodeSpec, load_episodes, save_episodes
+from clue_drake.sim.diagram import build_clue_diagram
+from clue_drake.sim.episode import run_episode
+from clue_drake.sim.scenario import PRESETS, Scenario, load_scenario, preset_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+TWO_ROOMS = REPO / "clue_drake" / "data" / "houses" / "two_rooms.json"
+
+
+def small_scenario(method="clue", target="toilet", seed=0, max_steps=40) -> Scenario:
+    s = preset_scenario(method)
+    s.house.file = str(TWO_ROOMS)
+    s.target, s.seed, s.max_steps = target, seed, max_steps
+    s.perception.seed = seed
+    return s
+
+
+def test_every_shipped_scenario_loads_and_builds_with_named_systems():
+    files = sorted((REPO / "diagrams").glob("*.yaml"))
+    assert files, "no scenarios in diagrams/"
+    for f in files:
+        scenario = load_scenario(f)
+        clue = build_clue_diagram(scenario)
+        names = {s.get_name() for s in clue.diagram.GetSystems()}
+        for required in ("scene_graph", "jackal_camera", "diff_drive_base", "perception",
+                         "depth_projection", "value_map_integrator", "object_cue_layer",
+                         "semantic_fusion"):
+            assert required in names, (f.name, required)
+
+
+def test_scenario_file_is_strict_and_names_the_bad_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("method: clue\nmapping: {resolution: 0.05, colour: red}\n")
+    with pytest.raises(ValueError, match=r"bad\.yaml.*colour"):
+        load_scenario(bad)
+    bad.write_text("method: warp_drive\n")
+    with pytest.raises(ValueError, match="warp_drive"):
+        load_scenario(bad)
+
+
+def test_presets_set_the_method_and_file_keys_override(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("method: vlfm\nfusion: {mode: fixed, w_room: 0.2, w_object: 0.8}\n")
+    s = load_scenario(f)
+    assert s.method == "vlfm" and s.fusion.mode == "fixed" and s.fusion.w_room == 0.2
+    assert s.exploration.navigation.verification.enabled is False
+    assert s.value_map.confidence_floor == 0.25  # VLFM's update rule
+    clue = load_scenario(f, method="clue")  # the benchmark's override wins
+    assert clue.fusion.mode == "adaptive" and clue.exploration.navigation.verification.enabled
+    assert preset_scenario("fixed_05_05").fusion.w_object == 0.5
+    assert set(PRESETS) >= {"clue", "vlfm", "apexnav", "rooms_only", "objects_only",
+                            "fixed_05_05", "target_only", "clue_apexnav_switch"}
+
+
+def test_unknown_target_and_missing_category_fail_clearly():
+    with pytest.raises(ValueError, match="xyzzy"):
+        build_clue_diagram(small_scenario(target="xyzzy"))
+    with pytest.raises(ValueError, match="refrigerator"):
+        build_clue_diagram(small_scenario(target="refrigerator"))
+
+
+def test_budget_ends_the_episode_as_timeout_without_stop():
+    r = run_episode(small_scenario(max_steps=5))
+    assert r["steps"] == 5 and r["end_reason"] == "timeout"
+    assert r["agent_stop_reason"] == "budget"
+    assert r["success"] == 0.0 and r["spl"] == 0.0
+    # The spin turns in place first: almost no distance driven.
+    assert r["path_length"] < 0.05
+    # Every stage that runs during the initial spin reports its time per tick (fusion
+    # and frontiers are read only once the agent explores).
+    assert {"render", "perception", "depth_projection", "value_map", "geometric_map",
+            "frontier_planner", "verifier", "path_follower", "tick_total"} <= set(r["stage_ms"])
+    assert all(v >= 0 for v in r["stage_ms"].values())
+
+
+def test_whole_episode_finds_the_toilet_in_the_small_house():
+    r = run_episode(small_scenario(max_steps=500))
+    assert r["end_reason"] == "success", r
+    assert r["success"] == 1.0 and r["distance_to_goal"] <= 0.2
+    # SPL exactly as Habitat defines it, from the episode's own numbers.
+    assert r["spl"] == pytest.approx(r["start_distance"] / max(r["start_distance"], r["path_length"]))
+    assert 0 < r["steps"] < 500
+
+
+def test_same_seed_same_metrics():
+    a = run_episode(small_scenario(target="bed", seed=3, max_steps=30))
+    b = run_episode(small_scenario(target="bed", seed=3, max_steps=30))
+    keys = ("success", "spl", "soft_spl", "distance_to_goal", "path_length", "steps", "final_pose")
+    assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
+
+
+def test_benchmark_resumes_without_losing_or_repeating_pairs(tmp_path):
+    scenario = tmp_path / "tiny.yaml"
+    scenario.write_text("method: clue\nmax_steps: 3\n")
+    episodes = [EpisodeSpec(f"e{i}", 0, "toilet", [1.625, 7.925, 0.0], i, 5.0) for i in range(2)]
+    path = tmp_path / "episodes.json"
+    save_episodes(episodes, path)
+    assert load_episodes(path) == episodes
+    out = tmp_path / "out"
+    first = run_benchmark(episodes[:1], ["clue"], out, scenario_path=str(scenario), progress=False)
+    assert first["pairs_run"] == 1
+    # A torn last line, as a killed writer could leave: ignored, and nothing else lost.
+    with open(out / RESULTS_FILE, "a") as f:
+        f.write('{"episode_id": "e1", "meth')
+    second = run_benchmark(episodes, ["clue", "vlfm"], out, scenario_path=str(scenario),
+                           progress=False)
+    assert second["pairs_skipped"] == 1 and second["pairs_run"] == 3
+    rows = read_results(out)
+    assert sorted((r["episode_id"], r["method"]) for r in rows) == [
+        ("e0", "clue"), ("e0", "vlfm"), ("e1", "clue"), ("e1", "vlfm")]
+    assert all(r["end_reason"] == "timeout" and r["steps"] == 3 for r in rows)
+
+
+def test_bad_episode_file_names_the_field(tmp_path):
+    p = tmp_path / "e.json"
+    p.write_text(json.dumps({"version": 1, "episodes": [{"episode_id": "a"}]}))
+    with pytest.raises(ValueError, match=r"episodes\[0\]"):
+        load_episodes(p)
