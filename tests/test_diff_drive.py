@@ -7,12 +7,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from clue_drake.core.grid import GridLayer, GridSpec
-from clue_drake.systems.diff_drive import (
-    DiffDriveBase,
-    DiffDriveBaseParams,
-    FreeSpace,
-    integrate_unicycle,
-)
+from clue_drake.core.kinematics import FreeSpace, integrate_unicycle
+from clue_drake.systems.diff_drive import DiffDriveBase, DiffDriveBaseParams
 
 
 def _sim(base, command):

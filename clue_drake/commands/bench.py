@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib
-import importlib.util
 import json
 
 BENCHMARKS = {
@@ -17,8 +16,6 @@ def register(sub):
     p = sub.add_parser("bench", help="micro-benchmarks that print their figures")
     bsub = p.add_subparsers(dest="bench", metavar="BENCH", required=True)
     for name, help_text in BENCHMARKS.items():
-        if importlib.util.find_spec(f"clue_drake.bench.{name}") is None:
-            continue  # TODO(integration): remove once every benchmark module exists
         bp = bsub.add_parser(name, help=help_text)
         bp.add_argument("--json", action="store_true", help="print only the JSON figures")
         module = importlib.import_module(f"clue_drake.bench.{name}")
