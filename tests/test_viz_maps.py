@@ -7,8 +7,8 @@ from pydrake.common.yaml import yaml_load_typed
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.viz.map_colors import (ColorMesh, MapColoring, category_rgb, downsample_codes,
                                        downsample_values, geometric_map_colors, geometric_map_mesh,
-                                       grid_runs_mesh, markers_mesh, value_map_colors,
-                                       value_map_mesh)
+                                       grid_runs_mesh, markers_mesh, ribbon_mesh, srgb_to_linear,
+                                       value_map_colors, value_map_mesh)
 
 # viridis at the middles of 4 levels: (k + 0.5) / 4
 VIRIDIS_4 = np.array([[0.278826, 0.175490, 0.483397],
@@ -37,6 +37,14 @@ def test_downsample_pads_a_ragged_edge_with_unseen_cells():
     coarse = downsample_values(GridLayer(spec, data), 0.1)
     assert coarse.spec.shape == (2, 3)
     np.testing.assert_allclose(coarse.data, [[np.nan] * 3, [np.nan, np.nan, 0.7]], rtol=1e-6)
+
+
+def test_far_gaussian_tails_count_as_unobserved():
+    spec = GridSpec((0.0, 0.0), 0.2, (1, 3))
+    layer = GridLayer(spec, np.array([[0.3, 5e-4, 0.0]], dtype=np.float32))
+    np.testing.assert_array_equal(value_map_colors(layer, MapColoring(levels=4)).keys, [[2, -1, -1]])
+    np.testing.assert_array_equal(value_map_colors(layer, MapColoring(levels=4, min_visible=0)).keys,
+                                  [[3, 0, -1]])
 
 
 def test_downsample_codes_keeps_obstacles():
@@ -132,6 +140,24 @@ def test_markers_are_octahedra_around_each_point():
     np.testing.assert_allclose(second.max(axis=1), [3.2, 4.2, 0.7])
     np.testing.assert_allclose(mesh.colors, np.tile([[1.0], [0.5], [0.0]], 12))
     assert markers_mesh(np.zeros((0, 3)), 0.2, [1, 0, 0]).is_empty
+
+
+def test_path_ribbon_has_one_quad_per_segment():
+    points = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.0, 2.0]])  # a repeated point
+    mesh = ribbon_mesh(points, 0.2, 0.05, [1.0, 0.0, 1.0])
+    quads = mesh.vertices.T.reshape(2, 4, 3)
+    np.testing.assert_allclose(quads[0, :, :2], [[0, -0.1], [1, -0.1], [1, 0.1], [0, 0.1]], atol=1e-12)
+    np.testing.assert_allclose(quads[1, :, :2], [[1.1, 0], [1.1, 2], [0.9, 2], [0.9, 0]], atol=1e-12)
+    np.testing.assert_allclose(quads[..., 2], 0.05)
+    v = mesh.vertices.T
+    a, b, c = (v[mesh.faces[i]] for i in range(3))
+    assert np.all(np.cross(b - a, c - a)[:, 2] > 0)
+    assert ribbon_mesh(points[:1], 0.2, 0.05, [1, 0, 1]).is_empty
+
+
+def test_srgb_to_linear():
+    np.testing.assert_allclose(srgb_to_linear([0.0, 0.02, 0.5, 1.0]), [0.0, 0.0015480, 0.2140411, 1.0],
+                               atol=1e-7)
 
 
 def test_concatenate_offsets_faces():

@@ -7,8 +7,12 @@ mesh with per-vertex colours in the layout ``Meshcat.SetTriangleColorMesh`` take
 (vertices 3xN, faces 3xM, colours 3xN). Only observed cells are drawn.
 
 Which cells are observed: a value map starts at 0 and a cell holds 0 until a view
-updates it (``core/value_map.py``), so a value map's observed cells are its finite,
-non-zero ones; the geometric map's are those not ``UNKNOWN``.
+updates it (``core/value_map.py``), so a value map's observed cells are its finite ones
+of magnitude at least ``min_visible`` (which also drops v_object's far Gaussian tails,
+eq. 4, evaluated out to 4 sigma); the geometric map's are those not ``UNKNOWN``.
+
+Colours are sRGB, as matplotlib gives them; :func:`srgb_to_linear` converts them for
+renderers that treat vertex colours as linear (three.js, so Meshcat).
 
 To keep meshes (and recordings) small, colours are quantised to ``levels`` steps and
 each row's runs of cells with the same colour become one quad; a quad has its own four
@@ -41,6 +45,8 @@ class MapColoring:
     """value shown at the colormap's low end; None: the lowest observed value."""
     vmax: float | None = None
     """value shown at the colormap's high end; None: the highest observed value."""
+    min_visible: float = 1e-3
+    """value-map cells of smaller magnitude count as unobserved (scores are ~0.1-0.4)."""
     free_rgb: list[float] = field(default_factory=lambda: [0.80, 0.86, 0.80])
     """colour of FREE cells of the geometric map."""
     occupied_rgb: list[float] = field(default_factory=lambda: [0.20, 0.20, 0.28])
@@ -50,6 +56,8 @@ class MapColoring:
         """Raises ValueError naming a bad field."""
         if not self.cell_size > 0:
             raise ValueError(f"MapColoring.cell_size must be > 0, got {self.cell_size}")
+        if not self.min_visible >= 0:
+            raise ValueError(f"MapColoring.min_visible must be >= 0, got {self.min_visible}")
         if not np.isfinite(self.z):
             raise ValueError(f"MapColoring.z must be finite, got {self.z}")
         if int(self.levels) != self.levels or self.levels < 2:
@@ -111,15 +119,16 @@ def _coarse_spec(spec: GridSpec, f: int) -> GridSpec:
     return GridSpec(spec.origin, spec.resolution * f, (-(-spec.rows // f), -(-spec.cols // f)))
 
 
-def downsample_values(layer: GridLayer, cell_size: float) -> GridLayer:
-    """Block means of a value map's observed (finite, non-zero) cells over blocks of
-    ``round(cell_size / resolution)`` cells; NaN where a block saw nothing. The coarse
-    grid keeps the lower-left origin (the last row/column may overhang the map)."""
+def downsample_values(layer: GridLayer, cell_size: float, min_visible: float = 0.0) -> GridLayer:
+    """Block means of a value map's observed cells (finite, non-zero and of magnitude at
+    least ``min_visible``) over blocks of ``round(cell_size / resolution)`` cells; NaN
+    where a block saw nothing. The coarse grid keeps the lower-left origin (the last
+    row/column may overhang the map)."""
     data = np.asarray(layer.data, dtype=np.float32)
     if data.ndim != 2:
         raise ValueError(f"downsample_values: a value map must be 2D, got shape {data.shape}")
     f = _factor(layer.spec, cell_size)
-    observed = np.isfinite(data) & (data != 0)
+    observed = np.isfinite(data) & (data != 0) & (np.abs(data) >= min_visible)
     sums = _blocks(np.where(observed, data, np.float32(0)), f, np.float32(0)).sum(axis=(1, 3))
     counts = np.count_nonzero(_blocks(observed, f, False), axis=(1, 3))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -194,7 +203,7 @@ def value_map_colors(layer: GridLayer, coloring: MapColoring | None = None) -> C
     shows the colormap's middle; blocks that saw nothing are not drawn."""
     coloring = coloring or MapColoring()
     coloring.validate()
-    coarse = downsample_values(layer, coloring.cell_size)
+    coarse = downsample_values(layer, coloring.cell_size, coloring.min_visible)
     values = coarse.data
     levels = int(coloring.levels)
     palette = matplotlib.colormaps[coloring.colormap]((np.arange(levels) + 0.5) / levels)[:, :3]
@@ -251,6 +260,37 @@ def markers_mesh(points: np.ndarray, radius: float, rgb) -> ColorMesh:
     faces = (_OCTAHEDRON_FACES[None] + 6 * np.arange(n)[:, None, None]).reshape(-1, 3).T
     colors = np.repeat(rgb, 6, axis=0).T
     return ColorMesh(vertices, faces.astype(np.int32), colors)
+
+
+def ribbon_mesh(points: np.ndarray, width: float, z: float, rgb) -> ColorMesh:
+    """A polyline (M, 2) as a flat ribbon of ``width`` at height ``z``, one quad per
+    segment (WebGL draws lines one pixel wide whatever width is asked, so a path drawn
+    as a line is hard to see)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    p, q = points[:-1], points[1:]
+    d = q - p
+    length = np.linalg.norm(d, axis=1)
+    keep = length > 1e-9
+    p, q, d, length = p[keep], q[keep], d[keep], length[keep]
+    n = len(p)
+    if n == 0:
+        return ColorMesh.empty()
+    left = np.column_stack([-d[:, 1], d[:, 0]]) / length[:, None] * (width / 2)
+    corners = np.stack([p - left, q - left, q + left, p + left], axis=1).reshape(-1, 2)
+    vertices = np.vstack([corners.T, np.full(4 * n, float(z))])
+    base = 4 * np.arange(n)
+    faces = np.stack([np.stack([base, base + 1, base + 2], axis=1),
+                      np.stack([base, base + 2, base + 3], axis=1)], axis=1).reshape(-1, 3).T
+    colors = np.tile(np.asarray(rgb, dtype=float).reshape(3, 1), 4 * n)
+    return ColorMesh(vertices, faces.astype(np.int32), colors)
+
+
+def srgb_to_linear(rgb: np.ndarray) -> np.ndarray:
+    """sRGB colour components in [0, 1] to linear light (IEC 61966-2-1), what three.js
+    expects of vertex colours; sent unconverted, colours look washed out and dark
+    viridis purple turns magenta."""
+    rgb = np.asarray(rgb, dtype=float)
+    return np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
 
 
 def category_rgb(category: str, colormap: str = "tab20") -> np.ndarray:

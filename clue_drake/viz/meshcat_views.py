@@ -21,13 +21,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import Meshcat, Rgba
+from pydrake.geometry import Meshcat
 from pydrake.systems.framework import (DiagramBuilder, EventStatus, LeafSystem, OutputPort,
                                        PortDataType)
 
 from clue_drake.core.grid import GridLayer
 from clue_drake.viz.map_colors import (ColorMesh, MapColoring, category_rgb,
-                                       geometric_map_colors, markers_mesh, value_map_colors)
+                                       geometric_map_colors, markers_mesh, ribbon_mesh,
+                                       srgb_to_linear, value_map_colors)
 
 MAP_LAYERS = ("v_target", "v_room", "v_object", "v_sem", "geometric_map")
 """The map input ports, in slider order (slider value i shows MAP_LAYERS[i])."""
@@ -46,7 +47,7 @@ class NavigationVisualizerParams:
     and before the episode runner's stop at T + 5 ms."""
     map_period_ticks: int = 1
     """live: maps are re-drawn at most every k ticks (markers every tick)."""
-    keyframe_period_ticks: int = 5
+    keyframe_period_ticks: int = 10
     """recording: a map snapshot at most every k ticks (each is kept in the file)."""
     prefix: str = "/clue"
     """Meshcat path under which everything is drawn."""
@@ -62,23 +63,24 @@ class NavigationVisualizerParams:
     """(m) each map layer this much above the previous one."""
     marker_z: float = 0.1
     """(m) height of 2D markers (frontiers, viewpoints) and of the path."""
-    frontier_radius: float = 0.08
+    frontier_radius: float = 0.12
     frontier_rgb: list[float] = field(default_factory=lambda: [1.0, 0.55, 0.0])
     goal_radius: float = 0.15
     goal_z: float = 0.3
     """(m) height of the goal marker."""
     goal_rgb: list[float] = field(default_factory=lambda: [0.9, 0.1, 0.1])
-    viewpoint_radius: float = 0.1
+    viewpoint_radius: float = 0.15
     viewpoint_rgb: list[float] = field(default_factory=lambda: [0.1, 0.4, 1.0])
     detection_radius: float = 0.12
     """detections are coloured by category."""
-    path_rgba: list[float] = field(default_factory=lambda: [0.9, 0.1, 0.9, 1.0])
-    path_line_width: float = 3.0
+    path_rgb: list[float] = field(default_factory=lambda: [0.9, 0.1, 0.9])
+    path_width: float = 0.06
+    """(m) the path is drawn as a flat ribbon this wide."""
 
     def validate(self) -> None:
         """Raises ValueError naming a bad field."""
         for name in ("publish_period", "frontier_radius", "goal_radius", "viewpoint_radius",
-                     "detection_radius", "path_line_width"):
+                     "detection_radius", "path_width"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"NavigationVisualizerParams.{name} must be > 0, got {getattr(self, name)}")
         for name in ("map_period_ticks", "keyframe_period_ticks"):
@@ -92,10 +94,10 @@ class NavigationVisualizerParams:
         if self.initial_layer not in MAP_LAYERS:
             raise ValueError(f"NavigationVisualizerParams.initial_layer must be one of {MAP_LAYERS}, "
                              f"got {self.initial_layer!r}")
-        for name, n in (("frontier_rgb", 3), ("goal_rgb", 3), ("viewpoint_rgb", 3), ("path_rgba", 4)):
+        for name in ("frontier_rgb", "goal_rgb", "viewpoint_rgb", "path_rgb"):
             c = np.asarray(getattr(self, name), dtype=float)
-            if c.shape != (n,) or np.any(c < 0) or np.any(c > 1):
-                raise ValueError(f"NavigationVisualizerParams.{name} must be {n} values in [0, 1], "
+            if c.shape != (3,) or np.any(c < 0) or np.any(c > 1):
+                raise ValueError(f"NavigationVisualizerParams.{name} must be 3 values in [0, 1], "
                                  f"got {getattr(self, name)}")
         self.coloring.validate()
 
@@ -356,21 +358,14 @@ class NavigationVisualizer(LeafSystem):
 
     def _draw_path(self, points: np.ndarray, t: float) -> None:
         p = self._params
-        vertices = _at_height(points[:, :2], p.marker_z).T.copy()
-
-        def sender():
-            if len(points) < 2:
-                return None
-            return lambda path: self._meshcat.SetLine(path, vertices, p.path_line_width,
-                                                      Rgba(*p.path_rgba))
-
-        self._show(self._tracks["path"], np.round(points, 3), sender, t)
+        self._show(self._tracks["path"], np.round(points, 3), lambda: self._mesh_sender(
+            ribbon_mesh(points[:, :2], p.path_width, p.marker_z, p.path_rgb)), t)
 
     def _mesh_sender(self, mesh: ColorMesh):
         if mesh.is_empty:
             return None
-        return lambda path: self._meshcat.SetTriangleColorMesh(path, mesh.vertices, mesh.faces,
-                                                               mesh.colors)
+        colors = srgb_to_linear(mesh.colors)
+        return lambda path: self._meshcat.SetTriangleColorMesh(path, mesh.vertices, mesh.faces, colors)
 
     def _show(self, track: _Track, key, make_sender, t: float) -> None:
         """If ``key`` differs from what the track shows, replaces the track's object by
