@@ -47,7 +47,7 @@ def test_mermaid_has_every_system_and_connection():
         "flowchart LR",
         '  s0["source<br/><i>ConstantVectorSource</i>"]',
         '  s1["adder<br/><i>Adder</i>"]',
-        '  subgraph s2["inner<br/><i>Diagram</i>"]',
+        '  subgraph s2["inner (Diagram)"]',
         '    s3["first_pass<br/><i>PassThrough</i>"]',
         '    s4["second_pass<br/><i>PassThrough</i>"]',
         "  end",
@@ -85,6 +85,13 @@ def test_dot_names_the_systems(tmp_path):
         assert name in text
     shallow = export_graph(_diagram(), tmp_path / "g1.gv", max_depth=1).read_text()
     assert "name=inner" in shallow and "name=first_pass" not in shallow
+
+
+def test_dot_edges_come_in_a_stable_order():
+    # Drake orders edges by memory address; each run of edge lines is sorted.
+    dot = "digraph {\ns9:y0:e -> s2:u0:w\ns10:y0:e -> s2:u1:w\nsubgraph {\nb -> c\na -> c\n}\n}\n"
+    assert graph._stable_dot(dot) == ("digraph {\ns10:y0:e -> s2:u1:w\ns9:y0:e -> s2:u0:w\n"
+                                      "subgraph {\na -> c\nb -> c\n}\n}\n")
 
 
 @pytest.mark.skipif(not HAS_DOT, reason="Graphviz's dot is not installed")

@@ -42,6 +42,7 @@ def test_downsample_pads_a_ragged_edge_with_unseen_cells():
 def test_far_gaussian_tails_count_as_unobserved():
     spec = GridSpec((0.0, 0.0), 0.2, (1, 3))
     layer = GridLayer(spec, np.array([[0.3, 5e-4, 0.0]], dtype=np.float32))
+    # by default 5e-4 is a tail: one value left, a constant map, the middle colour
     np.testing.assert_array_equal(value_map_colors(layer, MapColoring(levels=4)).keys, [[2, -1, -1]])
     np.testing.assert_array_equal(value_map_colors(layer, MapColoring(levels=4, min_visible=0)).keys,
                                   [[3, 0, -1]])

@@ -2,8 +2,8 @@
 systems and the connections between their ports), exported as Graphviz DOT, SVG or PNG,
 or as a Mermaid flowchart that renders on GitHub and in Markdown previews.
 
-DOT comes from Drake (``GetGraphvizString``); SVG and PNG from it through Graphviz's
-``dot`` program; Mermaid is built directly from the Diagram's API (``GetSystems``,
+DOT comes from Drake (``GetGraphvizString``, edges put in a stable order); SVG and PNG
+from it through Graphviz's ``dot`` program; Mermaid is built directly from the Diagram's API (``GetSystems``,
 ``connection_map`` and the exported ports' locators), so it follows the same depth rule:
 ``max_depth`` 0 draws the whole diagram as one block, 1 its subsystems with nested
 diagrams as blocks, None everything.
@@ -85,7 +85,9 @@ class _MermaidWriter:
             order[system.GetSystemPathname()] = i
             self._depth[system.GetSystemPathname()] = depth + 1
             if self._expanded(system):
-                self.lines.append(f'{indent}subgraph {self._id(system)}["{self._title(system)}"]')
+                # One line: Mermaid draws a two-line subgraph title over its first node.
+                title = f"{_label(system.get_name())} ({_label(_type_name(system))})"
+                self.lines.append(f'{indent}subgraph {self._id(system)}["{title}"]')
                 self._body(system, indent + "  ")
                 self.lines.append(f"{indent}end")
             else:
@@ -141,6 +143,21 @@ def mermaid_graph(diagram: Diagram, max_depth: int | None = None) -> str:
     return "\n".join(_MermaidWriter(diagram, max_depth).lines) + "\n"
 
 
+def _stable_dot(dot_source: str) -> str:
+    """Drake's DOT with each run of edge lines sorted: Drake lists edges in the order of
+    a map keyed by memory addresses, so the same diagram would give different files
+    (and diffs) from run to run."""
+    lines, out, run = dot_source.splitlines(), [], []
+    for line in lines + [""]:
+        if " -> " in line:
+            run.append(line)
+            continue
+        out += sorted(run)
+        run = []
+        out.append(line)
+    return "\n".join(out[:-1]) + ("\n" if dot_source.endswith("\n") else "")
+
+
 def _dot_program() -> str:
     dot = shutil.which("dot")
     if dot is None:
@@ -189,7 +206,7 @@ def export_graph(diagram: Diagram, path, *, max_depth: int | None = None) -> Pat
     if suffix == ".mmd":
         atomic_write_text(path, mermaid_graph(diagram, max_depth))
         return path
-    dot_source = diagram.GetGraphvizString(max_depth=max_depth)
+    dot_source = _stable_dot(diagram.GetGraphvizString(max_depth=max_depth))
     if suffix in (".dot", ".gv"):
         atomic_write_text(path, dot_source)
     elif suffix == ".svg":
