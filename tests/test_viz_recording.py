@@ -255,8 +255,20 @@ def test_recording_keeps_keyframes_and_saves_a_self_contained_html(fresh, tmp_pa
 
 
 def test_external_resources_finds_what_a_page_would_load():
-    page = ('<script src="https://cdn.example/a.js"></script><link rel=stylesheet href=//f.example/x.css>'
-            '<a href="https://help.example/">help</a><style>b{background:url(http://i.example/b.png)}</style>'
-            '<script>fetch("data:application/octet-binary;base64,AAAA"); import("https://m.example/y.js")</script>')
+    page = ('<script src="https://cdn.example/a.js"></script>'
+            '<link rel=stylesheet href=//f.example/x.css><a href="https://help.example/">help</a>'
+            '<style>b{background:url(http://i.example/b.png)}</style><script>'
+            'fetch("data:application/octet-binary;base64,AAAA"); import("https://m.example/y.js")</script>')
     assert external_resources(page) == ["//f.example/x.css", "http://i.example/b.png",
                                         "https://cdn.example/a.js", "https://m.example/y.js"]
+
+
+def test_params_load_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    params = yaml_load_typed(schema=NavigationVisualizerParams, data=(
+        "{map_period_ticks: 3, slider: '', coloring: {cell_size: 0.1, vmax: 0.5}, goal_rgb: [0, 1, 0]}"))
+    params.validate()
+    assert (params.map_period_ticks, params.coloring.cell_size, params.coloring.vmax) == (3, 0.1, 0.5)
+    with pytest.raises(ValueError, match="keyframe_period_ticks"):
+        NavigationVisualizerParams(keyframe_period_ticks=0).validate()

@@ -88,9 +88,11 @@ class NavigationVisualizerParams:
             if int(value) != value or value < 1:
                 raise ValueError(f"NavigationVisualizerParams.{name} must be an integer >= 1, got {value}")
         if not self.publish_offset >= 0:
-            raise ValueError(f"NavigationVisualizerParams.publish_offset must be >= 0, got {self.publish_offset}")
+            raise ValueError(f"NavigationVisualizerParams.publish_offset must be >= 0, "
+                             f"got {self.publish_offset}")
         if not self.prefix.startswith("/") or self.prefix.endswith("/"):
-            raise ValueError(f"NavigationVisualizerParams.prefix must start and not end with '/', got {self.prefix!r}")
+            raise ValueError(f"NavigationVisualizerParams.prefix must start and not end with '/', "
+                             f"got {self.prefix!r}")
         if self.initial_layer not in MAP_LAYERS:
             raise ValueError(f"NavigationVisualizerParams.initial_layer must be one of {MAP_LAYERS}, "
                              f"got {self.initial_layer!r}")
