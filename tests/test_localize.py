@@ -1,4 +1,5 @@
-"""Mask + depth -> world centre of the largest DBSCAN cluster, and the rejections."""
+"""Mask + depth -> world centre and extent of the largest DBSCAN cluster, and the
+rejections."""
 
 import math
 
@@ -8,6 +9,7 @@ import pytest
 from clue_drake.perception.localize import (
     LocalizeParams,
     backproject,
+    localize_cluster,
     localize_detections,
     localize_mask,
 )
@@ -63,12 +65,27 @@ def test_nan_zero_and_inf_depth_ignored():
     np.testing.assert_allclose(centre, [3.0, 2.0, 0.88], atol=0.05)
 
 
+def test_mask_cut_by_the_border_is_localised_on_its_visible_part():
+    # A face 2 m ahead in rows 40..69, columns 0..29, cut by the left border. Eroding
+    # by 2 px keeps the border side (OpenCV pads erosion with the maximum): rows 42..67
+    # and columns 0..27 remain, 728 points (all kept, < max_points). The mean column is
+    # 13.5, 66 px left of the principal point, and left is world +y (optical x = -y).
+    depth = scene()
+    depth[40:70, 0:30] = 2.0
+    mask = np.zeros((H, W), bool)
+    mask[40:70, 0:30] = True
+    centre, extent, why = localize_cluster(mask, depth, K, X_WC)
+    assert why == "ok"
+    np.testing.assert_allclose(centre, [3.0, 2.0 + 66 / K.fx * 2.0, 0.88 + (K.cy - 54.5) / K.fy * 2.0],
+                               atol=1e-6)
+    # Column offsets 0.5, 1.5 .. 13.5 px from the centre, each on 1/14 of the points:
+    # the 90 % quantile lies in the 13th group, 12.5 px = 12.5 * 2 m / fx.
+    assert extent == pytest.approx(12.5 * 2.0 / K.fx, abs=1e-6)
+
+
 def test_rejections():
     mask = np.zeros((H, W), bool)
     mask[40:80, 60:100] = True
-    edge = np.zeros((H, W), bool)
-    edge[40:80, 0:30] = True
-    assert localize_mask(edge, scene(), K, X_WC) == (None, "edge")
     assert localize_mask(mask, np.full((H, W), 0.3, np.float32), K, X_WC) == (None, "too close")
     assert localize_mask(mask, np.full((H, W), 6.0, np.float32), K, X_WC) == (None, "too far")
     mostly_too_close = scene()
@@ -86,16 +103,20 @@ def test_localize_detections_fills_position_and_reason():
     frame = Frame(rgb=np.zeros((H, W, 3), np.uint8), depth=depth, X_WC=X_WC, intrinsics=K)
     good = np.zeros((H, W), bool)
     good[40:80, 60:100] = True
-    cut = np.zeros((H, W), bool)
-    cut[0:20, 60:100] = True
+    far = np.zeros((H, W), bool)
+    far[0:20, 60:100] = True  # the wall 4.5 m away, beyond max_distance = 4 m
     dets = [Detection("chair", 0.6, (60, 40, 100, 80), good),
-            Detection("tv", 0.5, (60, 0, 100, 20), cut),
+            Detection("tv", 0.5, (60, 0, 100, 20), far),
             Detection("bed", 0.4, (60.0, 40.0, 100.0, 80.0))]  # no mask: its box is used
-    out = localize_detections(dets, frame)
-    assert [d.extras["localize"] for d in out] == ["ok", "edge", "ok"]
+    out = localize_detections(dets, frame, LocalizeParams(max_distance=4.0))
+    assert [d.extras["localize"] for d in out] == ["ok", "too far", "ok"]
     np.testing.assert_allclose(out[0].position_W, [3.0, 2.0, 0.88], atol=0.05)
     np.testing.assert_allclose(out[2].position_W, out[0].position_W, atol=1e-9)
-    assert out[1].position_W is None
+    assert out[1].position_W is None and out[1].extras["extent"] == 0.0
+    # 36 x 36 px after erosion, 1296 points: every 2nd is kept, i.e. the even columns
+    # 62..96, offsets 1, 3 .. 17 px from the centre column 79, each on 1/9 of the points;
+    # the 90 % quantile lies in the top group: 17 px = 17 * 2 m / fx.
+    assert out[0].extras["extent"] == pytest.approx(17 * 2.0 / K.fx, abs=1e-6)
     assert dets[0].position_W is None  # inputs are not modified
 
 

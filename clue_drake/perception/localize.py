@@ -4,9 +4,18 @@ cluster"; §III-F uses the same point for target candidates).
 As VLFM does it: erode the mask (depth at mask edges mixes object and background),
 back-project its valid depth pixels to world points through the intrinsics and X_WC,
 cluster them with Open3D's DBSCAN (eps 0.2 m), keep the largest cluster and report its
-mean. A detection is rejected (no position) when its mask touches the image edge (the
-object is cut, its centre unknown), when too few pixels carry depth, or when the centre
-is nearer than ``min_distance`` or farther than ``max_distance``.
+mean. A detection is rejected (no position) when too few pixels carry depth, or when
+the centre is nearer than ``min_distance`` or farther than ``max_distance``.
+
+Masks cut by the image border are localised like any other, unlike VLFM, which drops
+masks near the left/right border: the centre of the visible part still lies on the
+object, which is all that a top-down map, a verification viewpoint or an approach
+needs, and the alternative loses big or near objects altogether. A camera 0.88 m up
+with a 63 deg vertical FoV cuts every object standing closer than 1.46 m at the bottom
+border, and a couch or bed seen from 2 m fills the 79 deg width; in closed-loop runs
+nearly every sighting of a couch was such a cut mask. ``extras["extent"]`` gives the
+horizontal size of the cluster so that consumers can associate two partial views of
+one large object (their centres lie up to the object's size apart).
 
 ``min_distance`` is 0.5 m, not VLFM's 1 m: 0.5 m is the depth sensor's minimum range
 (Habitat's 0.5-5.0 m), so anything nearer has no depth anyway, and CLUE's verification
@@ -44,17 +53,20 @@ class LocalizeParams:
     """Reject a centre nearer to the camera than this (m); see the module docstring."""
     max_distance: float = 5.0
     """Reject a centre farther than this (m): the depth sensor's maximum range."""
-    edge_margin_px: int = 1
-    """A mask with a pixel within this many pixels of the image border is edge-cut."""
+    extent_quantile: float = 0.9
+    """``extras["extent"]`` is this quantile of the cluster points' horizontal distances
+    from its centre (m): the cluster's radius, robust to a few stray points."""
 
     def __post_init__(self):
         self.validate()
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field (YAML loading skips __post_init__)."""
-        for name in ("erode_px", "edge_margin_px"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"LocalizeParams.{name}: must be >= 0, got {getattr(self, name)!r}")
+        if self.erode_px < 0:
+            raise ValueError(f"LocalizeParams.erode_px: must be >= 0, got {self.erode_px!r}")
+        if not 0 <= self.extent_quantile <= 1:
+            raise ValueError(f"LocalizeParams.extent_quantile: must be in [0, 1], got "
+                             f"{self.extent_quantile!r}")
         for name in ("dbscan_eps", "min_points", "max_points", "max_distance"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"LocalizeParams.{name}: must be > 0, got {getattr(self, name)!r}")
@@ -82,27 +94,27 @@ def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics, X_WC: np.ndarra
     return p_C @ X_WC[:3, :3].T + X_WC[:3, 3]
 
 
-def touches_edge(mask: np.ndarray, margin_px: int) -> bool:
-    """Whether ``mask`` has a pixel within ``margin_px`` of the image border."""
-    m = max(margin_px, 0)
-    if m == 0:
-        return False
-    return bool(mask[:m].any() or mask[-m:].any() or mask[:, :m].any() or mask[:, -m:].any())
-
-
 def localize_mask(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
                   X_WC: np.ndarray, params: LocalizeParams | None = None
                   ) -> tuple[np.ndarray | None, str]:
     """Centre (3,) in the world of the largest DBSCAN cluster of ``mask``'s depth points,
-    and "ok"; or None and why it was rejected ("edge", "no depth", "no cluster",
-    "too close", "too far")."""
+    and "ok"; or None and why it was rejected ("no depth", "no cluster", "too close",
+    "too far"). :func:`localize_cluster` also gives the cluster's extent."""
+    centre, _, why = localize_cluster(mask, depth, intrinsics, X_WC, params)
+    return centre, why
+
+
+def localize_cluster(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics,
+                     X_WC: np.ndarray, params: LocalizeParams | None = None
+                     ) -> tuple[np.ndarray | None, float, str]:
+    """(centre, extent, why): :func:`localize_mask`'s centre and reason, and the
+    cluster's horizontal radius in metres (``extent_quantile`` of its points'
+    distances from the centre in xy; 0 when rejected)."""
     p = params or LocalizeParams()
     p.validate()
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != depth.shape[:2]:
         raise ValueError(f"localize_mask: mask shape {mask.shape} != depth shape {depth.shape[:2]}")
-    if touches_edge(mask, p.edge_margin_px):
-        return None, "edge"
     if p.erode_px > 0:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * p.erode_px + 1,) * 2)
         eroded = cv2.erode(mask.astype(np.uint8), kernel).astype(bool)
@@ -110,28 +122,30 @@ def localize_mask(mask: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrins
             mask = eroded
     points = backproject(depth, intrinsics, X_WC, mask)
     if len(points) < p.min_points or len(points) < p.min_valid_fraction * mask.sum():
-        return None, "no depth"
+        return None, 0.0, "no depth"
     if len(points) > p.max_points:
         points = points[:: -(-len(points) // p.max_points)]
     cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
     labels = np.asarray(cloud.cluster_dbscan(eps=p.dbscan_eps, min_points=p.min_points))
     if not (labels >= 0).any():
-        return None, "no cluster"
-    largest = np.bincount(labels[labels >= 0]).argmax()
-    centre = points[labels == largest].mean(axis=0)
+        return None, 0.0, "no cluster"
+    cluster = points[labels == np.bincount(labels[labels >= 0]).argmax()]
+    centre = cluster.mean(axis=0)
     distance = float(np.linalg.norm(centre - X_WC[:3, 3]))
     if distance < p.min_distance:
-        return None, "too close"
+        return None, 0.0, "too close"
     if distance > p.max_distance:
-        return None, "too far"
-    return centre, "ok"
+        return None, 0.0, "too far"
+    extent = float(np.quantile(np.hypot(*(cluster[:, :2] - centre[:2]).T), p.extent_quantile))
+    return centre, extent, "ok"
 
 
 def localize_detections(detections: list[Detection], frame: Frame,
                         params: LocalizeParams | None = None) -> list[Detection]:
-    """Copies of ``detections`` with ``position_W`` set (None where rejected) and
-    ``extras["localize"]`` saying "ok" or why not. A detection without a mask uses its
-    box as the mask."""
+    """Copies of ``detections`` with ``position_W`` set (None where rejected),
+    ``extras["localize"]`` saying "ok" or why not and ``extras["extent"]`` the cluster's
+    horizontal radius (m; 0 where rejected). A detection without a mask uses its box as
+    the mask."""
     out = []
     h, w = frame.depth.shape[:2]
     for det in detections:
@@ -141,7 +155,8 @@ def localize_detections(detections: list[Detection], frame: Frame,
             x0, y0, x1, y1 = det.box
             rows = slice(max(int(y0), 0), min(int(np.ceil(y1)), h))
             mask[rows, max(int(x0), 0):min(int(np.ceil(x1)), w)] = True
-        position, why = localize_mask(mask, frame.depth, frame.intrinsics, frame.X_WC, params)
+        position, extent, why = localize_cluster(mask, frame.depth, frame.intrinsics,
+                                                 frame.X_WC, params)
         out.append(dataclasses.replace(det, position_W=position,
-                                       extras={**det.extras, "localize": why}))
+                                       extras={**det.extras, "localize": why, "extent": extent}))
     return out
