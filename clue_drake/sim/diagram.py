@@ -62,6 +62,7 @@ class ClueDiagram:
     mapping: MappingSystems
     exploration: ExplorationHandles
     meshcat: Meshcat | None = None
+    visualizer: object | None = None  # viz.meshcat_views.NavigationVisualizer with meshcat
 
     @property
     def target_category(self) -> str:
@@ -143,17 +144,23 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         robot_state=base.GetOutputPort("state"), command=base.GetInputPort("command"))
 
     if meshcat is not None:
+        from clue_drake.viz.house_view import look_at_house
+
+        look_at_house(meshcat, house)
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
             role=Role.kIllustration, publish_period=scenario.tick_period))
-        from clue_drake.viz.meshcat_views import AddNavigationVisualizer
+        from clue_drake.viz.meshcat_views import AddNavigationVisualizer, NavigationVisualizerParams
 
-        AddNavigationVisualizer(builder=builder, meshcat=meshcat, ports=navigation_ports(
-            mapping, exploration, perception))
+        visualizer = AddNavigationVisualizer(
+            builder=builder, meshcat=meshcat, ports=navigation_ports(mapping, exploration, perception),
+            params=NavigationVisualizerParams(publish_period=scenario.tick_period))
+    else:
+        visualizer = None
 
     diagram = builder.Build()
     diagram.set_name(f"clue_{scenario.method}")
     return ClueDiagram(diagram, scenario, house, gt, knowledge, lookup, start, jackal, base,
-                       perception, mapping, exploration, meshcat)
+                       perception, mapping, exploration, meshcat, visualizer)
 
 
 def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,
@@ -167,5 +174,7 @@ def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,
         "geometric_map": mapping.depth_projection.GetOutputPort("geometric_map"),
         "frontiers": mapping.depth_projection.GetOutputPort("frontiers"),
         "path": exploration.planner.GetOutputPort("path"),
+        "goal": exploration.planner.GetOutputPort("path"),
+        "viewpoints": exploration.verifier.GetOutputPort("navigator"),
         "detections": perception.GetOutputPort("detections"),
     }

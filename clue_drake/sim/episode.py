@@ -101,12 +101,13 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
     if record_path is not None:
         if meshcat is None:
             raise ValueError("run_episode: record_path needs a meshcat to record into")
-        meshcat.StartRecording(set_visualizations_while_recording=True)
+        # Through the visualizer: it also keyframes the maps into Meshcat's one recording.
+        clue.visualizer.StartRecording()
     out = simulate(clue, progress=progress, realtime_rate=realtime_rate)
     if record_path is not None:
         from clue_drake.viz.recording import save_recording_html
 
-        meshcat.StopRecording()
+        clue.visualizer.StopRecording()
         save_recording_html(meshcat, record_path)
 
     gt, category = clue.ground_truth, clue.target_category

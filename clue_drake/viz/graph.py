@@ -11,16 +11,14 @@ diagrams as blocks, None everything.
 
 from __future__ import annotations
 
-import os
 import re
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 from pydrake.systems.framework import Diagram, System
 
-from clue_drake.util.io import atomic_write_text
+from clue_drake.util.io import atomic_write_bytes, atomic_write_text
 
 FORMATS = (".dot", ".gv", ".svg", ".png", ".mmd")
 """File name endings :func:`export_graph` writes."""
@@ -176,25 +174,6 @@ def _render_dot(dot_source: str, fmt: str) -> bytes:
     return result.stdout
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Like :func:`clue_drake.util.io.atomic_write_text`, for binary files."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def export_graph(diagram: Diagram, path, *, max_depth: int | None = None) -> Path:
     """Writes the diagram's graph to ``path`` in the format its ending names: ``.dot``
     / ``.gv`` (Graphviz source), ``.svg`` or ``.png`` (rendered by ``dot``), ``.mmd``
@@ -212,5 +191,5 @@ def export_graph(diagram: Diagram, path, *, max_depth: int | None = None) -> Pat
     elif suffix == ".svg":
         atomic_write_text(path, _render_dot(dot_source, "svg").decode())
     else:
-        _atomic_write_bytes(path, _render_dot(dot_source, "png"))
+        atomic_write_bytes(path, _render_dot(dot_source, "png"))
     return path

@@ -19,6 +19,14 @@ from clue_drake.world.house import House
 from clue_drake.world.scene import add_house
 
 
+def look_at_house(meshcat: Meshcat, house: House) -> None:
+    """Points Meshcat's camera down at the whole house from above its south side."""
+    xmin, ymin, xmax, ymax = house.bounds
+    cx, cy, size = (xmin + xmax) / 2, (ymin + ymax) / 2, max(xmax - xmin, ymax - ymin)
+    meshcat.SetCameraPose(camera_in_world=[cx, cy - 0.7 * size, 1.1 * size],
+                          target_in_world=[cx, cy, 0.0])
+
+
 def show_house(house: House, *, seconds: float = 0.0, meshcat: Meshcat | None = None) -> str:
     """Draws ``house`` once in ``meshcat`` (a new one bound to localhost if None),
     prints and returns its URL, then keeps serving for ``seconds``."""
@@ -32,6 +40,7 @@ def show_house(house: House, *, seconds: float = 0.0, meshcat: Meshcat | None = 
     diagram = builder.Build()
     diagram.set_name("house_view")
     diagram.ForcedPublish(diagram.CreateDefaultContext())
+    look_at_house(meshcat, house)
     url = meshcat.web_url()
     print(f"house in Meshcat: {url}")
     if seconds > 0:
