@@ -28,17 +28,19 @@ def code_cells(nb) -> list:
 @pytest.fixture(scope="module")
 def kernel_dir(tmp_path_factory):
     """A kernel spec of its own, found only by the manager the test builds: this
-    interpreter (the venv's), the short switch, the inline plot backend and an empty
-    IPython profile, whatever the user's Jupyter or IPython set-up holds."""
+    interpreter (the venv's), the short switch, the inline plot backend, an empty
+    IPython profile whatever the user's Jupyter or IPython set-up holds, and a temp
+    folder under pytest's own (the ablation's output folder lands there)."""
     root = tmp_path_factory.mktemp("kernels")
     spec = root / "python3"
     spec.mkdir()
+    (root / "tmp").mkdir()
     (spec / "kernel.json").write_text(json.dumps({
         "argv": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
         "display_name": "clue-drake test kernel", "language": "python",
         "env": {"CLUE_DRAKE_SHORT": "1",
                 "MPLBACKEND": "module://matplotlib_inline.backend_inline",
-                "IPYTHONDIR": str(root / "ipython")}}))
+                "IPYTHONDIR": str(root / "ipython"), "TMPDIR": str(root / "tmp")}}))
     return root
 
 
