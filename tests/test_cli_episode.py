@@ -1,0 +1,38 @@
+"""`clue-drake episode run` as a user calls it: JSON metrics, a recorded HTML replay,
+clear errors for bad input."""
+
+import json
+from pathlib import Path
+
+from clue_drake.cli import main
+from clue_drake.viz.recording import external_resources
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO = str(REPO / "diagrams" / "clue.yaml")
+TWO_ROOMS = str(REPO / "clue_drake" / "data" / "houses" / "two_rooms.json")
+
+
+def test_episode_run_prints_json_and_records_a_self_contained_replay(tmp_path, capsys):
+    html = tmp_path / "episode.html"
+    assert main(["episode", "run", "--scenario", SCENARIO, "--house", TWO_ROOMS,
+                 "--target", "sofa", "--seed", "2", "--max-steps", "12", "--json",
+                 "--record", str(html)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["target"] == "sofa" and result["target_category"] == "couch"
+    assert result["target_estimated"] is True  # open vocabulary, resolved to couch
+    assert result["steps"] == 12 and result["end_reason"] == "timeout"
+    assert result["house_file"] == TWO_ROOMS
+    text = html.read_text()
+    assert len(text) > 1_000_000  # Meshcat's viewer is inlined
+    assert external_resources(text) == []
+
+
+def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
+    assert main(["episode", "run", "--scenario", SCENARIO, "--house", TWO_ROOMS,
+                 "--target", "quantum flux capacitor"]) == 2
+    assert "quantum flux capacitor" in capsys.readouterr().err
+    broken = tmp_path / "house.json"
+    broken.write_text('{"version": 1, "rooms": []}')
+    assert main(["episode", "run", "--scenario", SCENARIO, "--house", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "house.json" in err and err.count("\n") == 1
