@@ -28,7 +28,12 @@ from pathlib import Path
 from clue_drake.core.entropy import normalized_entropy
 from clue_drake.knowledge import open_vocab, prompts
 from clue_drake.knowledge.rooms import ROOM_TYPES
-from clue_drake.knowledge.schema import KnowledgeSchemaError, TargetKnowledge, is_valid_name
+from clue_drake.knowledge.schema import (
+    KnowledgeSchemaError,
+    TargetKnowledge,
+    check_fields,
+    is_valid_name,
+)
 from clue_drake.util.io import atomic_write_text
 
 FORMAT = "clue-drake-knowledge"
@@ -190,14 +195,7 @@ def _copy(k: TargetKnowledge) -> TargetKnowledge:
 def _parse_entry(name, raw, templates: dict[str, str], source: str) -> TargetKnowledge:
     if not is_valid_name(name):
         raise KnowledgeSchemaError(source, str(name), "(name)", f"{name!r} is not a lower-case name with single spaces")
-    if not isinstance(raw, dict):
-        raise KnowledgeSchemaError(source, name, "(entry)", f"expected a JSON object, got {type(raw).__name__}")
-    for f in ENTRY_FIELDS:
-        if f not in raw:
-            raise KnowledgeSchemaError(source, name, f, "missing")
-    extra = sorted(set(raw) - set(ENTRY_FIELDS))
-    if extra:
-        raise KnowledgeSchemaError(source, name, extra[0], f"unexpected field (allowed: {', '.join(ENTRY_FIELDS)})")
+    check_fields(raw, ENTRY_FIELDS, source=source, name=name)
     if not isinstance(raw["model"], str) or not raw["model"].strip():
         raise KnowledgeSchemaError(source, name, "model", "must name the model that answered")
     answer = {f: raw[f] for f in ("p_room", "contextual_room", "contextual_objects")}

@@ -43,6 +43,19 @@ def is_valid_name(name) -> bool:
     return isinstance(name, str) and bool(_NAME_RE.match(name))
 
 
+def check_fields(raw, fields: tuple[str, ...], *, source: str, name: str) -> None:
+    """``raw`` is a JSON object with exactly ``fields``, else a KnowledgeSchemaError
+    naming the entry and the first missing or unexpected field."""
+    if not isinstance(raw, dict):
+        raise KnowledgeSchemaError(source, name, "(entry)", f"expected a JSON object, got {type(raw).__name__}")
+    for f in fields:
+        if f not in raw:
+            raise KnowledgeSchemaError(source, name, f, "missing")
+    extra = sorted(set(raw) - set(fields))
+    if extra:
+        raise KnowledgeSchemaError(source, name, extra[0], f"unexpected field (allowed: {', '.join(fields)})")
+
+
 @dataclass
 class TargetKnowledge:
     """``p_room`` is P(room | target) over :data:`clue_drake.knowledge.rooms.ROOM_TYPES`
@@ -77,14 +90,7 @@ class TargetKnowledge:
         ``raw`` must be a dict with exactly the keys p_room, contextual_room and
         contextual_objects; every problem raises :class:`KnowledgeSchemaError`.
         """
-        if not isinstance(raw, dict):
-            raise KnowledgeSchemaError(source, name, "(entry)", f"expected a JSON object, got {type(raw).__name__}")
-        for f in ANSWER_FIELDS:
-            if f not in raw:
-                raise KnowledgeSchemaError(source, name, f, "missing")
-        extra = sorted(set(raw) - set(ANSWER_FIELDS))
-        if extra:
-            raise KnowledgeSchemaError(source, name, extra[0], f"unexpected field (allowed: {', '.join(ANSWER_FIELDS)})")
+        check_fields(raw, ANSWER_FIELDS, source=source, name=name)
         for f in ("p_room", "contextual_objects"):
             if not isinstance(raw[f], dict):
                 raise KnowledgeSchemaError(source, name, f, f"expected a JSON object, got {type(raw[f]).__name__}")
