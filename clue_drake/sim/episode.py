@@ -18,6 +18,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from clue_drake.core.entropy import normalized_entropy
 from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.eval.metrics import episode_metrics
 from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
@@ -110,6 +111,14 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
         clue.visualizer.StopRecording()
         save_recording_html(meshcat, record_path)
 
+    result = score_episode(clue, out)
+    result["build_s"] = round(build_s, 3)
+    return result
+
+
+def score_episode(clue: ClueDiagram, out: dict) -> dict:
+    """Habitat metrics and diagnostics of a finished :func:`simulate` run."""
+    scenario = clue.scenario
     gt, category = clue.ground_truth, clue.target_category
     start_distance = gt.distance_to_goal(clue.start[:2], category)
     final_xy = out["trajectory"][-1][:2]
@@ -126,8 +135,6 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
         end_reason = "timeout"
     else:
         end_reason = out["stop_reason"]
-    from clue_drake.core.entropy import normalized_entropy
-
     k = clue.knowledge
     return {
         "method": scenario.method,
@@ -146,7 +153,6 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
         "end_reason": end_reason,
         "contacts": out["contacts"],
         "stage_ms": {n: round(v, 3) for n, v in out["stage_ms"].items()},
-        "build_s": round(build_s, 3),
         "wall_time_s": round(out["wall_time_s"], 3),
     }
 
