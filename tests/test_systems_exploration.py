@@ -139,7 +139,12 @@ class ScriptedDetector(LeafSystem):
             side_ok = from_bearings is None or any(
                 abs((seen_from - b + 180) % 360 - 180) <= 30 for b in from_bearings)
             if np.linalg.norm(offset) <= 3.0 and abs(heading_error) <= math.radians(35) and side_ok:
-                out.append(Detection(category, 0.8, (0, 0, 1, 1), position_W=np.array([*xy, 0.4])))
+                # The localiser's cluster: the box's sides (0.4 m box, points every 5 cm).
+                t = np.arange(-0.2, 0.2 + 1e-9, 0.05)
+                side = np.column_stack([t, np.full_like(t, 0.2)])
+                surface = np.asarray(xy) + np.vstack([side, -side, side[:, ::-1], -side[:, ::-1]])
+                out.append(Detection(category, 0.8, (0, 0, 1, 1), position_W=np.array([*xy, 0.4]),
+                                     extras={"points_xy": surface}))
         output.set_value(out)
 
 

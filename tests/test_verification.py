@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
+from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
 from clue_drake.core.verification import (GoalKind, NavigationParams, Navigator, NavMode, StopReason,
                                           VerificationParams, ViewOutcome, classify_view,
@@ -26,8 +26,18 @@ def house():
     return GridLayer(spec, codes)
 
 
+def box_surface(xy, half=0.2):
+    """Points every 5 cm on the sides of a 0.4 m box centred at ``xy``: what the
+    localiser reports as a detection's cluster (``extras["points_xy"]``)."""
+    t = np.arange(-half, half + 1e-9, 0.05)
+    side = np.column_stack([t, np.full_like(t, half)])
+    pts = np.vstack([side, -side, side[:, ::-1], -side[:, ::-1]])
+    return np.asarray(xy, float) + pts
+
+
 def det(category, xy, confidence=0.8):
-    return Detection(category, confidence, (0, 0, 1, 1), position_W=np.array([xy[0], xy[1], 0.4]))
+    return Detection(category, confidence, (0, 0, 1, 1), position_W=np.array([xy[0], xy[1], 0.4]),
+                     extras={"points_xy": box_surface(xy)})
 
 
 def seen(pose, xy=TARGET_XY, max_range=3.0, half_fov=math.radians(35)):
@@ -133,13 +143,46 @@ def test_two_of_three_views_accept_early_with_default_rule():
         == {"viewpoint 1/3", "viewpoint 2/3"}
 
 
-def test_viewpoints_without_a_path_count_as_misses():
+def test_viewpoints_without_a_path_are_replaced_then_the_candidate_is_deferred():
+    # A viewpoint the agent cannot get to says nothing about the candidate (it used to
+    # count as a MISS, which rejected real targets first seen across unmapped floor).
     nav, pose = explore_start()
-    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY)] if seen(p) else [], pose, 10, path=False)
-    # The planner answers about a viewpoint on the next tick: each is asked for once,
-    # then missed; after two misses acceptance (2 of 3) is out of reach.
-    assert [g.label for g in goals[:3]] == ["viewpoint 1/3", "viewpoint 2/3", "frontier"]
-    assert [e[1] for e in nav.events] == ["candidate", "reject"] and nav.mode == NavMode.EXPLORE
+    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY)] if seen(p) else [], pose, 70, path=False)
+    # The planner answers about a viewpoint on the next tick: each is asked for once and
+    # replaced by one at a bearing >= 60 deg from those tried; after the 4th fails
+    # (max_viewpoint_failures = 3) the candidate is deferred, not rejected.
+    assert [g.label for g in goals[:5]] == ["viewpoint 1/3"] * 4 + ["frontier"]
+    tried = np.array([g.point for g in goals[:4]])
+    bearings = np.degrees(np.arctan2(*(tried - TARGET_XY).T[::-1]))
+    assert min(abs((a - b + 180) % 360 - 180) for i, a in enumerate(bearings) for b in bearings[i + 1:]) >= 60 - 1e-6
+    assert nav.rejected == []
+    # Deferred at tick 5 for defer_ticks = 60: the same toilet is a candidate again at 66
+    # (and deferred again 4 ticks later).
+    assert [(t, e) for t, e, _ in nav.events] == [(1, "candidate"), (5, "defer"), (66, "candidate"), (70, "defer")]
+    assert all(g.kind == GoalKind.FRONTIER for g in goals[4:65])
+
+
+def test_a_candidate_without_reachable_viewpoints_is_sought_then_deferred():
+    # Only a strip y in [3.5, 4.5), x in [0.1, 1.7) is seen floor; every viewpoint
+    # (1.5-2.2 m from the target, so x >= 1.8) lies on unknown floor.
+    spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
+    geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
+    geo.data[70:90, 2:34] = FREE
+    pose = np.array([1.0, 4.0, 0.0])
+    field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
+    nav = Navigator("toilet", NavigationParams())
+    nav.mode = NavMode.EXPLORE
+    step = lambda p: nav.step(pose=p, detections=[det("toilet", TARGET_XY)], reachability=lambda: field,
+                              geo=geo, frontier_available=True)
+    goal = step(pose)
+    # It drives to the reachable cell nearest the candidate: the strip's last column
+    # (centre x = 1.675), on the target's row.
+    assert goal.kind == GoalKind.POINT and goal.label == "seek"
+    np.testing.assert_allclose(goal.point, [1.675, 4.0], atol=0.026)
+    # Standing there with still no viewpoint in reach, it defers the candidate.
+    goal = step(np.array([*goal.point, 0.0]))
+    assert goal.kind == GoalKind.FRONTIER and [e for _, e, _ in nav.events] == ["candidate", "defer"]
+    assert nav.rejected == [] and len(nav.deferred) == 1
 
 
 def test_single_detection_acceptance_when_verification_is_off():
@@ -163,9 +206,12 @@ def test_stop_reasons_budget_no_frontier_stuck():
     goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30)
     assert len(goals) == 21 and nav.stop_reason == StopReason.BUDGET
     nav = Navigator("toilet")
-    goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30, frontier=False)
-    # 12 spin ticks; the spin's end tick and the next 2 find no frontier: stop on the 3rd.
-    assert len(goals) == 15 and nav.stop_reason == StopReason.NO_FRONTIER
+    goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 40, frontier=False)
+    # 12 spin ticks; the spin's end tick (13) and the next 2 find no frontier; instead of
+    # stopping, tick 15 starts the last look around (ticks 15..26), then ticks 27, 28
+    # and 29 find no frontier: stop on the 29th.
+    assert [g.label for g in goals[12:16]] == ["frontier", "frontier", "spin 1/12", "spin 2/12"]
+    assert len(goals) == 29 and nav.stop_reason == StopReason.NO_FRONTIER
     nav = Navigator("toilet")
     goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30, stuck_at=5)
     assert len(goals) == 6 and nav.stop_reason == StopReason.STUCK
@@ -177,9 +223,13 @@ def test_stop_reasons_budget_no_frontier_stuck():
 def test_viewpoints_are_reachable_with_distinct_bearings():
     geo, params = house(), PlanningParams()
     field = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.5, 4.0))
-    vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams())
+    # Known by its centre only, the box hides it: every sight line ends on a side of
+    # the box, 0.175 m (3.5 cells) from the centre, beyond the 0.1 m surface tolerance.
+    assert select_viewpoints(TARGET_XY, field, geo, VerificationParams()).shape == (0, 2)
+    vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams(), candidate_points=box_surface(TARGET_XY))
     assert vps.shape == (3, 2)
-    assert np.allclose(np.linalg.norm(vps - TARGET_XY, axis=1), 1.8)  # the first radius tried
+    # The first radius tried, 1.5 m, out from the box's side 0.2 m from its centre.
+    assert np.allclose(np.linalg.norm(vps - TARGET_XY, axis=1), 0.2 + 1.5)
     assert field.is_reachable(vps).all()
     bearings = np.degrees(np.arctan2(*(vps - TARGET_XY).T[::-1]))
     assert bearings[0] == pytest.approx(180)  # the nearest to the agent first

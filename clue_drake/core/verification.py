@@ -4,29 +4,53 @@ multi-view verification (§IV-C), approach and stop (§III-A).
 States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPED.
 
 - INIT_SPIN: an in-place rotation of ``spin_steps`` x ``spin_step`` (VLFM: 12 x 30 deg)
-  before the first decision.
+  before the first decision, and once more before giving up for want of frontiers
+  (a last look around: the target may stand beside the agent, out of the views that
+  the frontiers led it to).
 - EXPLORE: the frontier planner drives; a detection of the target class with
-  confidence >= tau_c and a localised position (and not near a rejected candidate)
-  makes a candidate.
-- VERIFY: the agent visits k reachable viewpoints at distance about r_v (1.8 m) around the
-  candidate, at bearings at least ``min_bearing_separation`` apart, each in turn; at
-  each it turns to face the candidate and then, over the next ``observe_ticks``
-  ticks (after ``settle_ticks`` more), classifies the view: AGREE when a target-class
-  detection lies within r_assoc of the candidate, else DISAGREE when another class does
-  (the votes per class are kept), else MISS. A viewpoint not reached within its timeout,
-  or that the planner finds no path to, counts as a MISS. With k' viewpoints found (k' <= k) and m' = min(m, k'), the
-  candidate is accepted as soon as agree >= m' and agree >= rho k', and rejected as
-  soon as that can no longer happen; a rejected position is remembered and later
-  detections within ``rejection_radius`` of it are ignored. Agreeing detections refine
-  the candidate's position (running mean). With ``enabled = False`` a single detection
-  is accepted at once (VLFM/ApexNav-style), so presets can switch verification off.
+  confidence >= tau_c and a localised position (and not near a rejected or, for a
+  while, a deferred candidate) makes a candidate.
+- VERIFY: the agent takes up to k views of the candidate from viewpoints about r_v
+  (1.5 m) out from its seen surface, at bearings at least ``min_bearing_separation``
+  apart. Each viewpoint is chosen when it is needed, on the map of that moment: the
+  nearest (by path length) reachable point with a line of sight whose bearing is far
+  enough from those already tried. At each it turns to face the candidate and then,
+  over the next ``observe_ticks`` ticks (after ``settle_ticks`` more), sweeping its
+  heading by +-``observe_sweep`` so that each tick is a new image, classifies the
+  view: AGREE
+  when a target-class detection lies near the candidate (some point of its localised
+  cluster within r_assoc of some point of the candidate's, so partial views of one
+  large object associate), else DISAGREE when another class does (the votes per
+  class are kept), else MISS. A viewpoint must see the candidate: its sight line to
+  the candidate's centre crosses seen floor only, up to the candidate's seen surface
+  (its points); an unknown cell may hide a wall. A viewpoint the agent cannot get to
+  (the planner finds no path, or it is not reached within its timeout), or from
+  which the map built on arrival shows the candidate hidden, is no evidence about
+  the candidate: another one is chosen, up to ``max_viewpoint_failures`` times. While no viewpoint is reachable yet
+  (a candidate seen from afar, across unseen floor) the agent drives towards the
+  candidate ("seek") and looks again every tick. The candidate is accepted as soon as
+  agree >= m' and agree >= rho k' (k' = k while views remain to be taken, m' =
+  min(m, k')), and rejected as soon as that can no longer happen; when no further
+  viewpoint can be found, k' is the number of views taken. Rejection needs at least
+  ``min_reject_views`` views that saw the candidate and did not agree (one miss is
+  the detector's 10-40 % miss rate, not evidence); with fewer it is deferred. A rejected position is
+  remembered and later detections within ``rejection_radius`` of it are ignored. A
+  candidate that could not be viewed at all is deferred, not rejected: it is ignored
+  for ``defer_ticks`` only, so the real target is not lost to a map that was too
+  small when it was first seen. Agreeing detections refine the candidate's position
+  (running mean). With ``enabled = False`` a single detection is accepted at once
+  (VLFM/ApexNav-style), so presets can switch verification off.
 - APPROACH: drive to the reachable cell nearest the accepted position (for an object
-  that is an obstacle on the map, that is its edge plus the agent radius) and stop
-  there or once within ``stop_distance`` of the position. Habitat scores success by
-  distance to view points within 1.0 m of the object, so stopping this close to the
-  object (0.7 m from its centre, or right at its reachable edge) lands inside them.
+  that is an obstacle on the map, that is its edge plus the agent radius), re-chosen
+  every tick as the map grows, and stop there or once within ``stop_distance`` of the
+  position. Habitat scores success by distance to view points within 1.0 m of the
+  object, so stopping this close to the object (0.7 m from its centre, or right at its
+  reachable edge) lands inside them. While no reachable cell lies within
+  ``approach_snap_radius`` of the target, the agent drives to the reachable cell
+  nearest it instead (the map grows on the way).
 - STOPPED, with a :class:`StopReason`: "success" (the agent called stop by an accepted
-  target), "no_frontier" (nothing left to explore for ``no_frontier_patience`` ticks),
+  target), "no_frontier" (nothing left to explore for ``no_frontier_patience`` ticks,
+  before and after the last look around),
   "budget" (T ticks used), "stuck" (the follower gave up recovering).
 """
 
@@ -38,8 +62,9 @@ from typing import Callable, Sequence
 
 import numpy as np
 import skimage.draw
+from scipy.spatial import cKDTree
 
-from clue_drake.core.grid import OCCUPIED, GridLayer
+from clue_drake.core.grid import FREE, GridLayer
 from clue_drake.core.path_following import wrap_angle
 from clue_drake.core.planning import DistanceField
 from clue_drake.perception.types import Detection
@@ -78,6 +103,7 @@ class ViewOutcome(str, enum.Enum):
 
 
 class VerifyPhase(str, enum.Enum):
+    SEEK = "seek"  # no viewpoint reachable yet: drive towards the candidate
     TRAVEL = "travel"
     FACE = "face"
     OBSERVE = "observe"
@@ -104,26 +130,31 @@ class VerificationParams:
     """tau_c: a target-class detection at least this confident makes a candidate."""
     view_confidence: float = 0.3
     """tau_v: detections at least this confident count at a viewpoint."""
-    association_radius: float = 0.8
-    """r_assoc (m): a detection this close (in xy) to the candidate is about it."""
+    association_radius: float = 0.5
+    """r_assoc (m): a detection is about the candidate when a point of its localised
+    cluster (``extras["points_xy"]``, else its centre) lies within this of a point of
+    the candidate's (in xy). Between point sets, not centres, so 0.5 m: partial
+    views of a 2 m couch have centres a metre apart but overlapping points."""
     num_viewpoints: int = 3
-    """k: viewpoints visited around a candidate."""
-    viewpoint_radii: list[float] = field(default_factory=lambda: [1.8, 1.5, 2.2])
-    """r_v (m): distances from the candidate tried for a viewpoint, in order. A camera
-    0.88 m up with a 63 deg vertical FoV (640x480, 79 deg HFOV) sees the floor only
-    from 1.46 m on, so an object is whole in view, and its mask clear of the image
-    edge that localisation rejects, from about 1.5 m."""
+    """k: views taken of a candidate."""
+    viewpoint_radii: list[float] = field(default_factory=lambda: [1.5, 1.8, 1.2])
+    """r_v (m): distances tried for a viewpoint, in order, out from the candidate's
+    seen surface along each bearing (its points' extent that way, so a 2 m couch gets
+    the same clearance as a plant). A camera 0.88 m up with a 63 deg vertical FoV
+    (640x480, 79 deg HFOV) sees from the floor at 1.46 m to 1.8 m up at 1.5 m, so an
+    object is whole in view there; a mask cut by the border is found less often."""
     bearing_samples: int = 36
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
     """(rad) viewpoints' bearings from the candidate differ at least this much."""
-    line_of_sight_margin: float = 0.5
-    """(m) the last stretch of the sight line, inside the object, is not checked for
-    occupied cells."""
+    surface_tolerance: float = 0.1
+    """(m) a sight line may end at a non-free cell this close to one of the
+    candidate's points (its seen surface); two cells, so a wall 0.15 m behind a TV
+    still blocks."""
     accept_fraction: float = 0.6
     """rho: accept when agreeing views >= rho k' ..."""
     min_agree: int = 2
-    """m: ... and >= m (capped at the number of viewpoints found)."""
+    """m: ... and >= m (capped at the number of views k')."""
     viewpoint_tolerance: float = 0.3
     """(m) a viewpoint (or the approach point) counts as reached within this."""
     face_tolerance: float = 0.2
@@ -132,12 +163,31 @@ class VerificationParams:
     """Extra ticks waited after the tick that found the agent facing the candidate;
     detections are read from the next tick on, which come from an image taken while
     facing whether perception is direct-feedthrough or latched one tick."""
-    observe_ticks: int = 1
-    """Ticks a view is observed; any agreeing tick makes it AGREE."""
+    observe_ticks: int = 2
+    """Ticks a view is observed; any agreeing tick makes it AGREE. A detector gives
+    the same answer on the same image, so each tick turns the camera a little
+    (``observe_sweep``): two ticks halve a 20-50 % per-image miss rate at one tick's
+    cost, while a look-alike confused 5-10 % of the time rarely agrees twice in 3 views."""
+    observe_sweep: float = 0.15
+    """(rad) the heading alternates facing +- this while observing (within the 0.2
+    rad face tolerance, the candidate stays near the image centre)."""
+    min_reject_views: int = 2
+    """Views that saw the candidate and did not agree needed to reject it."""
     viewpoint_timeout_ticks: int = 40
-    """A viewpoint not reached in this many ticks counts as a MISS."""
+    """A viewpoint not reached in this many ticks is given up (another is chosen)."""
+    max_viewpoint_failures: int = 3
+    """Viewpoints given up (no path, timeout, hidden on arrival) before the candidate
+    is decided on the views taken (or deferred, with none)."""
+    max_candidate_points: int = 2000
+    """The candidate keeps at most this many cluster points (an even stride)."""
+    seek_timeout_ticks: int = 40
+    """Ticks spent driving towards a candidate that has no reachable viewpoint yet
+    before it is deferred."""
     rejection_radius: float = 1.0
     """(m) detections this close to a rejected candidate are ignored."""
+    defer_ticks: int = 60
+    """Detections within ``rejection_radius`` of a deferred candidate are ignored for
+    this many ticks."""
 
     def __post_init__(self):
         self.validate()
@@ -153,6 +203,9 @@ class VerificationParams:
             raise ValueError(f"VerificationParams.min_agree must be >= 1, got {self.min_agree}")
         if len(self.viewpoint_radii) == 0 or min(self.viewpoint_radii) <= 0:
             raise ValueError(f"VerificationParams.viewpoint_radii must be positive, got {self.viewpoint_radii}")
+        for name in ("max_viewpoint_failures", "seek_timeout_ticks", "defer_ticks", "min_reject_views"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
 
 
 @dataclass
@@ -170,7 +223,8 @@ class NavigationParams:
     stop_distance: float = 0.7
     """(m) APPROACH stops within this of the accepted position (see module doc)."""
     approach_snap_radius: float = 2.0
-    """(m) the approach point is the reachable cell nearest the target within this."""
+    """(m) a reachable cell this close to the target is a place to stop at; farther,
+    the agent drives to it to see more, faces the target, and stops only then."""
     approach_timeout_ticks: int = 60
     """An approach not finished in this many ticks stops where it is."""
     no_frontier_patience: int = 3
@@ -195,21 +249,36 @@ def _xy(detection: Detection) -> np.ndarray | None:
     return np.asarray(detection.position_W, dtype=float).reshape(-1)[:2]
 
 
-def classify_view(detections: Sequence[Detection], candidate_xy, target: str,
-                  params: VerificationParams) -> tuple[ViewOutcome, Counter, list[np.ndarray]]:
+def _points(detection: Detection) -> np.ndarray:
+    """(M, 2) xy of the detection's localised cluster; its centre when none is given."""
+    pts = detection.extras.get("points_xy")
+    if pts is None or len(pts) == 0:
+        return _xy(detection)[None]
+    return np.asarray(pts, dtype=float).reshape(-1, 2)
+
+
+def _near(points: np.ndarray, tree: cKDTree, radius: float) -> bool:
+    """Whether some of ``points`` lies within ``radius`` of the tree's points."""
+    d, _ = tree.query(points, k=1, distance_upper_bound=radius + 1e-9)
+    return bool(np.isfinite(d).any())
+
+
+def classify_view(detections: Sequence[Detection], candidate_points, target: str,
+                  params: VerificationParams) -> tuple[ViewOutcome, Counter, list[Detection]]:
     """One view of a candidate: its outcome, the votes per class of the detections near
-    it, and the positions of the agreeing detections."""
+    it (a cluster point within r_assoc of one of ``candidate_points`` (K, 2)), and the
+    agreeing detections."""
+    tree = cKDTree(np.asarray(candidate_points, dtype=float).reshape(-1, 2))
     votes: Counter = Counter()
     agreeing = []
     for det in detections:
-        p = _xy(det)
-        if p is None or det.confidence < params.view_confidence:
+        if det.position_W is None or det.confidence < params.view_confidence:
             continue
-        if np.linalg.norm(p - candidate_xy) > params.association_radius:
+        if not _near(_points(det), tree, params.association_radius):
             continue
         votes[det.category] += 1
         if det.category == target:
-            agreeing.append(p)
+            agreeing.append(det)
     if agreeing:
         return ViewOutcome.AGREE, votes, agreeing
     return (ViewOutcome.DISAGREE if votes else ViewOutcome.MISS), votes, agreeing
@@ -228,35 +297,54 @@ def verification_decision(outcomes: Sequence[ViewOutcome], num_views: int,
     return None
 
 
-def _line_of_sight(geo: GridLayer, a, b, margin: float) -> bool:
-    """No occupied cell on the segment from ``a`` to ``b`` short of ``margin`` before b."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    length = np.linalg.norm(b - a)
-    if length <= margin:
-        return True
-    b = a + (b - a) * (length - margin) / length
-    (r0, c0), (r1, c1) = [tuple(int(v) for v in geo.spec.world_to_cell(p)) for p in (a, b)]
+def sees(geo: GridLayer, xy, candidate_xy, surface: cKDTree, tolerance: float) -> bool:
+    """Whether the map shows the candidate from ``xy``: the segment to the candidate's
+    centre crosses seen floor (FREE cells) only, or its first other cell lies within
+    ``tolerance`` of the candidate's seen surface (the points in ``surface``)."""
+    (r0, c0), (r1, c1) = [tuple(int(v) for v in geo.spec.world_to_cell(np.asarray(p, float)[:2]))
+                          for p in (xy, candidate_xy)]
     rr, cc = skimage.draw.line(r0, c0, r1, c1)
-    inside = geo.spec.contains(rr, cc)
-    return not np.any(geo.data[rr[inside], cc[inside]] == OCCUPIED)
+    if not geo.spec.contains(rr, cc).all():
+        return False
+    blocked = np.flatnonzero(geo.data[rr, cc] != FREE)
+    if blocked.size == 0:
+        return True
+    first = geo.spec.cell_to_world(rr[blocked[0]], cc[blocked[0]])
+    return surface.query(first, k=1)[0] <= tolerance + 1e-9
+
+
+def _bearing(candidate_xy, xy) -> float:
+    d = np.asarray(xy, float)[:2] - np.asarray(candidate_xy, float)[:2]
+    return math.atan2(d[1], d[0])
 
 
 def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLayer,
-                      params: VerificationParams) -> np.ndarray:
+                      params: VerificationParams, avoid_bearings: Sequence[float] = (),
+                      candidate_points=None) -> np.ndarray:
     """Up to k viewpoints (K, 2) around the candidate, in visiting order.
 
-    For each sampled bearing the first radius of ``viewpoint_radii`` whose point is
-    reachable from the agent (``distance_field``) with a line of sight to the candidate gives
-    that bearing's point. The nearest (by path length) goes first; the next ones are
-    chosen greedily to be as far in bearing from those already chosen as possible,
-    at least ``min_bearing_separation`` away; then they are ordered nearest-neighbour
-    from the first."""
+    For each sampled bearing at least ``min_bearing_separation`` from every one of
+    ``avoid_bearings`` (viewpoints already tried), the first radius of
+    ``viewpoint_radii`` (out from the candidate's seen surface, ``candidate_points``
+    (K, 2), default its centre: from the centre by the points' extent along the
+    bearing plus r_v) whose point is reachable from the agent (``distance_field``)
+    and :func:`sees` the candidate gives that bearing's point. The nearest (by
+    path length) goes first; the next ones are chosen greedily to be as far in bearing
+    from those already chosen as possible, at least ``min_bearing_separation`` away;
+    then they are ordered nearest-neighbour from the first."""
     c = np.asarray(candidate_xy, dtype=float)[:2]
+    surface_xy = c[None] if candidate_points is None else np.asarray(candidate_points, float).reshape(-1, 2)
+    surface = cKDTree(surface_xy)
+    sep = params.min_bearing_separation - 1e-9
     bearings, points = [], []
     for b in np.arange(params.bearing_samples) * 2 * math.pi / params.bearing_samples:
+        if any(abs(wrap_angle(b - a)) < sep for a in avoid_bearings):
+            continue
+        u = np.array([math.cos(b), math.sin(b)])
+        extent = max(float(np.max((surface_xy - c) @ u)), 0.0)
         for r in params.viewpoint_radii:
-            p = c + r * np.array([math.cos(b), math.sin(b)])
-            if distance_field.is_reachable(p)[0] and _line_of_sight(geo, p, c, params.line_of_sight_margin):
+            p = c + (extent + r) * u
+            if distance_field.is_reachable(p)[0] and sees(geo, p, c, surface, params.surface_tolerance):
                 bearings.append(b)
                 points.append(p)
                 break
@@ -269,7 +357,7 @@ def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLaye
         gap = np.min(np.abs([[wrap_angle(b - bearings[j]) for j in chosen] for b in bearings]), axis=1)
         gap[chosen] = -1
         best = int(np.lexsort((cost, -gap))[0])
-        if gap[best] < params.min_bearing_separation - 1e-9:
+        if gap[best] < sep:
             break
         chosen.append(best)
     order = [chosen.pop(0)]
@@ -281,16 +369,28 @@ def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLaye
     return points[order]
 
 
+def nearest_reachable(distance_field: DistanceField, xy) -> np.ndarray:
+    """World centre of the reachable cell nearest to ``xy`` (in a straight line)."""
+    rows, cols, _ = distance_field.snap(xy, math.inf)
+    return distance_field.spec.cell_to_world(rows[0], cols[0])
+
+
 @dataclass
 class Candidate:
-    """A target candidate under verification."""
+    """A target candidate under verification. ``points`` (M, 2) are the xy of its
+    localised clusters (the first detection's and every agreeing one's);
+    ``viewpoints`` (K, 2) the viewpoints tried so far, the current one last (empty
+    while seeking); ``bearings`` their bearings from the candidate."""
 
     position: np.ndarray
     confidence: float
-    viewpoints: np.ndarray
-    view_index: int = 0
-    phase: VerifyPhase = VerifyPhase.TRAVEL
+    points: np.ndarray
+    viewpoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    bearings: list = field(default_factory=list)
+    failures: int = 0
+    phase: VerifyPhase = VerifyPhase.SEEK
     phase_ticks: int = 0
+    seek_ticks: int = 0
     current: ViewOutcome = ViewOutcome.MISS
     outcomes: list = field(default_factory=list)
     votes: Counter = field(default_factory=Counter)
@@ -302,7 +402,8 @@ class Navigator:
     """The episode's state machine; call :meth:`step` once a tick.
 
     Plain data (deep-copied into and out of a Drake abstract state). ``events`` logs
-    the decisions (candidate made / accepted / rejected, stop) for reports."""
+    the decisions (candidate made / accepted / rejected / deferred, stop) for reports;
+    ``deferred`` holds (position, tick until which it is ignored)."""
 
     target: str
     params: NavigationParams = field(default_factory=NavigationParams)
@@ -311,8 +412,10 @@ class Navigator:
     tick: int = 0
     spin_done: int = 0
     spin_heading: float | None = None
+    looked_around: bool = False
     candidate: Candidate | None = None
     rejected: list = field(default_factory=list)
+    deferred: list = field(default_factory=list)
     accepted: np.ndarray | None = None
     approach_point: np.ndarray | None = None
     approach_ticks: int = 0
@@ -327,8 +430,8 @@ class Navigator:
         distance field from the agent (called only when a candidate needs viewpoints
         or an approach point); ``frontier_available`` says whether the planner found a
         reachable frontier and ``path_available`` whether it found a path to last
-        tick's goal (a viewpoint with no path counts as a MISS at once instead of
-        waiting out its timeout); ``stuck`` that the follower gave up."""
+        tick's goal (a viewpoint with no path is given up at once instead of waiting
+        out its timeout); ``stuck`` that the follower gave up."""
         pose = np.asarray(pose, dtype=float)
         if self.mode != NavMode.STOPPED:
             if stuck:
@@ -348,12 +451,17 @@ class Navigator:
                 return goal
             self.no_frontier_ticks = 0 if frontier_available else self.no_frontier_ticks + 1
             if self.no_frontier_ticks >= self.params.no_frontier_patience:
+                if not self.looked_around and self.params.spin_steps > 0:
+                    self.looked_around = True
+                    self.mode, self.spin_done, self.spin_heading = NavMode.INIT_SPIN, 0, None
+                    self.no_frontier_ticks = 0
+                    return self._spin(pose)
                 self._stop(StopReason.NO_FRONTIER)
                 return NavGoal(NavMode.STOPPED, GoalKind.STOP, label=self.stop_reason.value)
             return NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER, label="frontier")
         if self.mode == NavMode.VERIFY:
-            return self._verify(pose, detections, reachability, path_available)
-        return self._approach(pose)
+            return self._verify(pose, detections, reachability, geo, path_available)
+        return self._approach(pose, reachability)
 
     # -- states ------------------------------------------------------------------------
 
@@ -361,6 +469,11 @@ class Navigator:
         self.mode = NavMode.STOPPED
         self.stop_reason = reason
         self.events.append((self.tick, "stop", reason.value))
+
+    def _explore(self) -> NavGoal:
+        self.candidate = None
+        self.mode = NavMode.EXPLORE
+        return NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER, label="frontier")
 
     def _spin(self, pose) -> NavGoal | None:
         p = self.params
@@ -384,13 +497,16 @@ class Navigator:
         self.events.append((self.tick, "candidate", position.tolist()))
         if not vp.enabled:
             return self._accept(position, pose, reachability)
-        reach = reachability()
-        viewpoints = select_viewpoints(position, reach, geo, vp)
-        if len(viewpoints) == 0:
-            viewpoints = pose[None, :2].copy()  # cramped: judge from where it stands
-        self.candidate = Candidate(position, float(det.confidence), viewpoints)
+        self.candidate = Candidate(position, float(det.confidence), _points(det))
         self.mode = NavMode.VERIFY
-        return self._verify(pose, [], reachability)
+        return self._next_viewpoint(pose, reachability, geo)
+
+    def _ignored(self, p) -> bool:
+        """Whether ``p`` is near a rejected candidate or a still-deferred one."""
+        r = self.params.verification.rejection_radius
+        self.deferred = [(q, until) for q, until in self.deferred if until >= self.tick]
+        return any(np.linalg.norm(p - q) <= r for q in self.rejected) or \
+            any(np.linalg.norm(p - q) <= r for q, _ in self.deferred)
 
     def _pick_candidate(self, detections, pose) -> Detection | None:
         vp = self.params.verification
@@ -399,82 +515,124 @@ class Navigator:
             p = _xy(det)
             if det.category != self.target or p is None or det.confidence < vp.candidate_confidence:
                 continue
-            if any(np.linalg.norm(p - r) <= vp.rejection_radius for r in self.rejected):
+            if self._ignored(p):
                 continue
             key = (-det.confidence, float(np.linalg.norm(p - pose[:2])))
             if best_key is None or key < best_key:
                 best, best_key = det, key
         return best
 
-    def _verify(self, pose, detections, reachability, path_available=True) -> NavGoal:
+    def _label(self) -> str:
+        c = self.candidate
+        return f"viewpoint {len(c.outcomes) + 1}/{self.params.verification.num_viewpoints}"
+
+    def _next_viewpoint(self, pose, reachability, geo) -> NavGoal:
+        """Choose the next viewpoint on the current map and head there; seek the
+        candidate while none is reachable; decide (or defer) once none is left."""
         c, vp = self.candidate, self.params.verification
-        k = len(c.viewpoints)
-        label = f"viewpoint {c.view_index + 1}/{k}"
+        if c.failures <= vp.max_viewpoint_failures:
+            points = select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
+                                       candidate_points=c.points)
+            if len(points):
+                c.viewpoints = np.vstack([c.viewpoints, points[:1]])
+                c.bearings.append(_bearing(c.position, points[0]))
+                c.phase, c.phase_ticks = VerifyPhase.TRAVEL, 1
+                return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=points[0].copy(), label=self._label())
+            if c.seek_ticks < vp.seek_timeout_ticks:
+                seek = nearest_reachable(reachability(), c.position)
+                if np.linalg.norm(seek - pose[:2]) > vp.viewpoint_tolerance:
+                    c.phase = VerifyPhase.SEEK
+                    c.seek_ticks += 1
+                    return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=seek, label="seek")
+        decision = verification_decision(c.outcomes, len(c.outcomes), vp) if c.outcomes else None
+        return self._decide(decision, pose, reachability)
+
+    def _verify(self, pose, detections, reachability, geo, path_available=True) -> NavGoal:
+        c, vp = self.candidate, self.params.verification
+        if c.phase == VerifyPhase.SEEK:
+            return self._next_viewpoint(pose, reachability, geo)
         c.phase_ticks += 1
         if c.phase == VerifyPhase.TRAVEL:
-            target = c.viewpoints[c.view_index]
+            target = c.viewpoints[-1]
             if np.linalg.norm(pose[:2] - target) > vp.viewpoint_tolerance:
                 # The planner's path status is about last tick's goal: this viewpoint's
                 # from the second tick of travel on.
-                no_path = c.phase_ticks >= 2 and not path_available
-                if no_path or c.phase_ticks > vp.viewpoint_timeout_ticks:
-                    return self._record(ViewOutcome.MISS, pose, reachability)
-                return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=target.copy(), label=label)
+                if not path_available or c.phase_ticks > vp.viewpoint_timeout_ticks:
+                    c.failures += 1
+                    return self._next_viewpoint(pose, reachability, geo)
+                return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=target.copy(), label=self._label())
             c.phase, c.phase_ticks = VerifyPhase.FACE, 1
         facing = math.atan2(*(c.position - pose[:2])[::-1])
         if c.phase == VerifyPhase.FACE:
             if abs(wrap_angle(facing - pose[2])) > vp.face_tolerance:
-                return NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=facing, label=label)
+                return NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=facing, label=self._label())
+            if not sees(geo, pose[:2], c.position, cKDTree(c.points), vp.surface_tolerance):
+                # The map seen from here shows the candidate hidden: no evidence.
+                c.failures += 1
+                return self._next_viewpoint(pose, reachability, geo)
             c.phase, c.phase_ticks, c.current = VerifyPhase.OBSERVE, 0, ViewOutcome.MISS
-            return NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=facing, label=label)
+            return NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=facing + vp.observe_sweep,
+                           label=self._label())
         if c.phase_ticks > vp.settle_ticks:
-            outcome, votes, agreeing = classify_view(detections, c.position, self.target, vp)
+            outcome, votes, agreeing = classify_view(detections, c.points, self.target, vp)
             c.votes.update(votes)
-            for p in agreeing:
+            for det in agreeing:
                 c.samples += 1
-                c.position = c.position + (p - c.position) / c.samples
+                c.position = c.position + (_xy(det) - c.position) / c.samples
+                c.points = np.vstack([c.points, _points(det)])
+            if len(c.points) > vp.max_candidate_points:
+                c.points = c.points[::-(-len(c.points) // vp.max_candidate_points)]
             rank = [ViewOutcome.MISS, ViewOutcome.DISAGREE, ViewOutcome.AGREE]
             c.current = max(c.current, outcome, key=rank.index)
             if c.phase_ticks >= vp.settle_ticks + vp.observe_ticks:
-                return self._record(c.current, pose, reachability)
-        return NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=facing, label=label)
+                c.outcomes.append(c.current)
+                decision = verification_decision(c.outcomes, vp.num_viewpoints, vp)
+                if decision is None:
+                    return self._next_viewpoint(pose, reachability, geo)
+                return self._decide(decision, pose, reachability)
+        # A new image each tick: alternate the heading about the facing direction.
+        sweep = vp.observe_sweep * (1 if c.phase_ticks % 2 == 0 else -1)
+        return NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=facing + sweep, label=self._label())
 
-    def _record(self, outcome: ViewOutcome, pose, reachability) -> NavGoal:
-        c = self.candidate
-        c.outcomes.append(outcome)
-        decision = verification_decision(c.outcomes, len(c.viewpoints), self.params.verification)
+    def _decide(self, decision: str | None, pose, reachability) -> NavGoal:
+        """Accept, reject, or (no decision, or a rejection on too few views against)
+        defer the candidate."""
+        c, vp = self.candidate, self.params.verification
+        against = sum(o != ViewOutcome.AGREE for o in c.outcomes)
+        if decision == "reject" and against < vp.min_reject_views:
+            decision = None
+        self.events.append((self.tick, decision or "defer", c.position.tolist()))
         if decision == "accept":
-            self.events.append((self.tick, "accept", c.position.tolist()))
             return self._accept(c.position, pose, reachability)
         if decision == "reject":
-            self.events.append((self.tick, "reject", c.position.tolist()))
             self.rejected.append(c.position.copy())
-            self.candidate = None
-            self.mode = NavMode.EXPLORE
-            return NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER, label="frontier")
-        c.view_index += 1
-        c.phase, c.phase_ticks = VerifyPhase.TRAVEL, 0
-        return self._verify(pose, [], reachability)
+        else:
+            self.deferred.append((c.position.copy(), self.tick + vp.defer_ticks))
+        return self._explore()
 
     def _accept(self, position, pose, reachability) -> NavGoal:
         self.accepted = np.asarray(position, dtype=float).copy()
-        reach = reachability()
-        rows, cols, ok = reach.snap(self.accepted, self.params.approach_snap_radius)
-        if ok[0]:
-            self.approach_point = reach.spec.cell_to_world(rows[0], cols[0])
+        self.candidate = None
         self.mode = NavMode.APPROACH
         self.approach_ticks = 0
-        return self._approach(pose)
+        return self._approach(pose, reachability)
 
-    def _approach(self, pose) -> NavGoal:
+    def _approach(self, pose, reachability) -> NavGoal:
         p = self.params
         self.approach_ticks += 1
+        # Re-chosen every tick: the map grows on the way and may open a nearer cell.
+        self.approach_point = nearest_reachable(reachability(), self.accepted)
+        close = np.linalg.norm(self.approach_point - self.accepted) <= p.approach_snap_radius
         near = np.linalg.norm(pose[:2] - self.accepted) <= p.stop_distance
-        there = self.approach_point is None or \
-            np.linalg.norm(pose[:2] - self.approach_point) <= p.verification.viewpoint_tolerance
+        there = np.linalg.norm(pose[:2] - self.approach_point) <= p.verification.viewpoint_tolerance
+        if there and not close and self.approach_ticks <= p.approach_timeout_ticks:
+            # Nothing reachable nearer the target on this map: face it (the view may
+            # open a way), and stop once facing it.
+            facing = math.atan2(*(self.accepted - pose[:2])[::-1])
+            if abs(wrap_angle(facing - pose[2])) > p.verification.face_tolerance:
+                return NavGoal(NavMode.APPROACH, GoalKind.ROTATE, heading=facing, label="approach")
         if near or there or self.approach_ticks > p.approach_timeout_ticks:
             self._stop(StopReason.SUCCESS)
             return NavGoal(NavMode.STOPPED, GoalKind.STOP, label=self.stop_reason.value)
         return NavGoal(NavMode.APPROACH, GoalKind.POINT, point=self.approach_point.copy(),
                        label="approach")
-
