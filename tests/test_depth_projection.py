@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from clue_drake.core.depth_projection import (MappingParams, depth_to_world, project_depth,
-                                              valid_depth)
+from clue_drake.core.depth_projection import (MappingParams, depth_to_world, pixel_stride,
+                                              project_depth, valid_depth)
 from clue_drake.core.grid import GridSpec
 from clue_drake.perception.types import CameraIntrinsics
 
@@ -138,3 +138,30 @@ def test_bad_inputs_raise():
         project_depth(np.ones((48, 64), np.float32), down, INTR, SPEC, PARAMS)
     with pytest.raises(ValueError, match="obstacle_height_band"):
         MappingParams(obstacle_height_band=[1.5, 0.15])
+
+
+def test_column_stride_two_barely_changes_a_full_size_frame():
+    # Habitat's 640x480, 79 deg camera before a 1 m panel 1.5 m ahead, a 0.3 m post 3 m
+    # ahead and a back wall at 4.5 m (all tall), over the floor.
+    intr = CameraIntrinsics.from_hfov(640, 480, np.radians(79))
+    # f = 320 / tan(39.5 deg) = 388.4 px: 1.29 cm per pixel at 5 m, 3 cm allows 2; the
+    # tests' 64 px, f = 32 camera (15.6 cm per pixel) projects every pixel.
+    assert pixel_stride(intr, MappingParams()) == 2 and pixel_stride(INTR, PARAMS) == 1
+    xn = (np.arange(640) - intr.cx) / intr.fx
+    cols = np.full(640, 4.5)
+    cols[np.abs(xn * 3.0 - 1.0) <= 0.15] = 3.0
+    cols[np.abs(xn * 1.5) <= 0.5] = 1.5
+    yn = (np.arange(480) - intr.cy) / intr.fy
+    floor = np.where(yn > 0, H / np.where(yn > 0, yn, 1), np.inf)
+    depth = np.minimum(floor[:, None], cols[None, :]).astype(np.float32)
+    X = level_camera(0.0, 0.0, 0.3)
+    fine = project_depth(depth, X, intr, SPEC, MappingParams(max_point_spacing=0.0))
+    coarse = project_depth(depth, X, intr, SPEC, MappingParams())
+    vis_f, vis_c = full(fine, "visible"), full(coarse, "visible")
+    obs_f, obs_c = full(fine, "obstacles"), full(coarse, "obstacles")
+    # Visible cells differ only along the cone's ragged edges: < 1 % of them.
+    assert (vis_f ^ vis_c).sum() < 0.01 * vis_f.sum()
+    # With <= 2.6 cm between columns nearly every 5 cm obstacle cell keeps a point, and
+    # no new cell appears (a subset of the same returns).
+    assert not (obs_c & ~obs_f).any()
+    assert obs_c.sum() >= 0.97 * obs_f.sum()

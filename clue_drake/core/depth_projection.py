@@ -17,6 +17,17 @@ are no returns: not obstacles and not seen. A column with no valid return sees n
 
 Heights are world z with the floor at z = 0. The columns-are-vertical-planes reading
 assumes a camera with no roll (true for the Jackal's level camera and for Habitat's).
+
+Only every n-th column is projected (the last one always, so the FoV keeps its
+edge), n the largest stride that keeps neighbouring projected columns within
+``max_point_spacing`` of each other at ``max_depth``: for Habitat's 640-wide 79 deg
+camera columns lie 1.3 cm apart at 5 m, so n = 2 puts a point at least every 2.6 cm
+across the view, about half a 5 cm cell, for half the work; on frames of a real
+episode a frame loses 6 % of its obstacle cells (far walls seen at a grazing angle,
+seen again from nearer), the map built from 9 frames 1 %, and < 1 % of the visible
+cells change. Rows are all kept: a table
+top seen from 0.88 m up lies at a grazing angle, its rows already ~20 cm apart at 3 m,
+and skipping every other row lost 18 % of the obstacle cells.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
@@ -52,6 +63,8 @@ class MappingParams:
     # Shortest frontier segment kept, as arc length [m]: drops the few-cell slivers a
     # cone edge leaves, keeps the ~0.44 m of a 0.8 m door less two agent radii.
     min_frontier_size: float = 0.3
+    # Spacing [m] at max_depth of the depth columns projected (module docstring); 0: all.
+    max_point_spacing: float = 0.03
 
     def __post_init__(self):
         self.validate()
@@ -75,6 +88,8 @@ class MappingParams:
         for name in ("agent_radius", "min_frontier_size"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"MappingParams.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.max_point_spacing >= 0:
+            raise ValueError(f"MappingParams.max_point_spacing must be >= 0, got {self.max_point_spacing}")
 
     def grid_spec(self) -> GridSpec:
         self.validate()
@@ -129,7 +144,7 @@ def depth_to_world(depth: np.ndarray, X_WC: np.ndarray,
     depth = _check_depth(depth, intrinsics)
     X_WC = _check_pose(X_WC)
     comps = _world_components(np.nan_to_num(depth, nan=0.0, posinf=0.0, neginf=0.0),
-                              X_WC, intrinsics)
+                              X_WC, intrinsics, np.arange(intrinsics.width), np.arange(intrinsics.height))
     return np.stack(comps, axis=-1)
 
 
@@ -149,8 +164,12 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
                          "needs a camera that looks sideways")
     yaw = float(np.arctan2(axis_xy[1], axis_xy[0]))
 
+    s = pixel_stride(intrinsics, params)
+    u = np.unique(np.r_[np.arange(0, intrinsics.width, s), intrinsics.width - 1])
+    v = np.arange(intrinsics.height)
+    depth = depth[:, u]
     valid = valid_depth(depth, params.min_depth, params.max_depth)
-    X, Y, Z = _world_components(np.where(valid, depth, np.float32(0)), X_WC, intrinsics)
+    X, Y, Z = _world_components(np.where(valid, depth, np.float32(0)), X_WC, intrinsics, u, v)
     dx, dy = X - np.float32(cam[0]), Y - np.float32(cam[1])
     d2 = dx * dx + dy * dy  # squared horizontal range; sqrt only per column below
     lo, hi = params.obstacle_height_band
@@ -160,7 +179,7 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
     d_obs = np.where(band, d2, np.float32(np.inf)).min(axis=0)
     d_far = np.where(valid, d2, np.float32(0)).max(axis=0)
     reach = np.sqrt(np.minimum(d_obs, d_far).astype(float))
-    xn = (np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx
+    xn = (u - intrinsics.cx) / intrinsics.fx
     ray_W = R @ np.stack([xn, np.zeros_like(xn), np.ones_like(xn)])  # (3, W) column rays
     bearing = np.arctan2(ray_W[1], ray_W[0])
     ends = cam[:2] + reach[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
@@ -201,12 +220,20 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
                            hfov=intrinsics.hfov)
 
 
-def _world_components(z: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrinsics):
-    """World X, Y, Z (each (H, W) float32) of depth ``z`` (already cleaned of NaN/inf):
-    p_W = R (xn z, yn z, z) + t = z (R0 xn + R1 yn + R2) + t, done per component so no
-    (H, W, 3) temporaries are built."""
-    xn = ((np.arange(intrinsics.width) - intrinsics.cx) / intrinsics.fx).astype(np.float32)
-    yn = ((np.arange(intrinsics.height) - intrinsics.cy) / intrinsics.fy).astype(np.float32)
+def pixel_stride(intrinsics: CameraIntrinsics, params: MappingParams) -> int:
+    """The largest n such that n columns span at most ``max_point_spacing`` at
+    ``max_depth`` (at least 1)."""
+    pixel = params.max_depth / intrinsics.fx
+    return max(1, int(params.max_point_spacing / pixel + 1e-9))
+
+
+def _world_components(z: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrinsics,
+                      u: np.ndarray, v: np.ndarray):
+    """World X, Y, Z (each (len(v), len(u)) float32) of depth ``z`` (already cleaned of
+    NaN/inf) at pixel columns ``u`` and rows ``v``: p_W = R (xn z, yn z, z) + t =
+    z (R0 xn + R1 yn + R2) + t, done per component so no (H, W, 3) temporaries are built."""
+    xn = ((u - intrinsics.cx) / intrinsics.fx).astype(np.float32)
+    yn = ((v - intrinsics.cy) / intrinsics.fy).astype(np.float32)
     R = X_WC[:3, :3].astype(np.float32)
     t = X_WC[:3, 3].astype(np.float32)
     out = []
