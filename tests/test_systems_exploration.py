@@ -11,7 +11,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
-from clue_drake.core.planning import PlannedPath, PlanningParams, traversable_mask
+from clue_drake.core.planning import PlannedPath, PlanningParams, compute_distance_field, traversable_mask
 from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 from clue_drake.perception.types import Detection
 from clue_drake.systems.diff_drive import DiffDriveBase
@@ -71,6 +71,36 @@ def test_frontier_planner_ports():
     Simulator(planner, ctx2).AdvanceTo(0.805)
     assert planner.GetOutputPort("path").Eval(ctx2).is_empty
     assert planner.GetOutputPort("status").Eval(ctx2).tolist() == [2.0, 0.0]
+
+
+def test_frontier_planner_relaxes_margin_and_learnt_points_when_nothing_is_reachable():
+    # A wall across the room at x = 4 with a 0.4 m (8 cell) door at y in [3.8, 4.2):
+    # r_a + margin = 0.23 m closes it, r_a = 0.18 m leaves its 2 middle cells open.
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[76:84, 80:82] = FREE
+    planner = FrontierPlanner()
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("geometric_map").FixValue(ctx, geo)
+    planner.GetInputPort("frontiers").FixValue(ctx, np.array([[6.0, 4.0]]))
+    planner.GetInputPort("v_sem").FixValue(ctx, GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32)))
+    planner.GetInputPort("robot_state").FixValue(ctx, [2.0, 4.0, 0.0])
+    planner.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER))
+    assert not compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=[2.0, 4.0]),
+                                      geo.spec, [2.0, 4.0]).is_reachable([[6.0, 4.0]])[0]
+    after_first_tick(planner, ctx)
+    path = planner.GetOutputPort("path").Eval(ctx)
+    assert planner.GetOutputPort("status").Eval(ctx).tolist() == [1.0, 1.0]
+    assert np.allclose(path.goal, [6.025, 4.025]) and path.length == pytest.approx(4.0, abs=0.1)
+    # A wide-open door with a learnt point in it: the same, for a point goal.
+    geo.data[60:100, 80:82] = FREE
+    planner.GetInputPort("geometric_map").FixValue(ctx, geo)
+    planner.GetInputPort("virtual_obstacles").FixValue(ctx, np.array([[4.05, y] for y in np.arange(3.0, 5.01, 0.2)]))
+    planner.GetInputPort("nav_goal").FixValue(
+        ctx, NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 4.0]), label="viewpoint 1/3"))
+    Simulator(planner, ctx).AdvanceTo(0.405)
+    path = planner.GetOutputPort("path").Eval(ctx)
+    assert path.label == "viewpoint 1/3" and np.allclose(path.goal, [6.025, 4.025])
 
 
 def test_navigation_verifier_ports():

@@ -16,6 +16,7 @@ from the previous tick.
 """
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -116,6 +117,11 @@ class FrontierPlanner(LeafSystem):
     A goal frontier the agent came within ``frontier_reached_radius`` of and that is
     still reported is given up: frontiers within ``goal_match_radius`` of it are
     ignored from then on (it cannot be seen away from where the agent stands).
+
+    Paths keep r_a + safety margin from obstacles and avoid the points the follower
+    ran into. When that leaves no frontier (or the point goal) reachable, the planner
+    plans with r_a alone and without the learnt points for that tick: one learnt point
+    in a door otherwise ends the episode with "no_frontier" in a half-seen house.
     """
 
     def __init__(self, *, planning: PlanningParams | None = None,
@@ -126,6 +132,7 @@ class FrontierPlanner(LeafSystem):
         self._exploration = exploration or ExplorationParams()
         self._planning.validate()
         self._exploration.validate()
+        self._relaxed = dataclasses.replace(self._planning, safety_margin=0.0)
         self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
         self._frontiers = self.DeclareAbstractInputPort("frontiers", AbstractValue.Make(np.zeros((0, 2))))
         self._v_sem = self.DeclareAbstractInputPort("v_sem", AbstractValue.Make(None))
@@ -179,9 +186,18 @@ class FrontierPlanner(LeafSystem):
         if given_up and len(frontiers):
             gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
             frontiers = frontiers[gone > ex.goal_match_radius]
-        traversable = traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual)
-        distances = compute_distance_field(traversable, geo.spec, pose[:2])
+        distances = compute_distance_field(
+            traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual), geo.spec, pose[:2])
         costs = distances.cost_to(frontiers, pl.goal_snap_radius)
+        if (len(frontiers) and not np.isfinite(costs).any()) or \
+                (goal.kind == GoalKind.POINT and not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])):
+            # Nothing reachable: the learnt obstacles or the safety margin may have closed
+            # the only way on (a door); plan with the agent radius alone instead.
+            relaxed = compute_distance_field(traversable_mask(geo, self._relaxed, agent_xy=pose[:2]),
+                                             geo.spec, pose[:2])
+            relaxed_costs = relaxed.cost_to(frontiers, pl.goal_snap_radius)
+            if goal.kind == GoalKind.POINT or np.isfinite(relaxed_costs).any():
+                distances, costs = relaxed, relaxed_costs
         choice, path = prev.choice, PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             v_sem = _grid_layer(self, self._v_sem, context)
