@@ -6,11 +6,12 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
 from clue_drake.core.verification import (GoalKind, NavigationParams, Navigator, NavMode, StopReason,
-                                          VerificationParams, ViewOutcome, classify_view,
+                                          VerificationParams, ViewOutcome, classify_view, sees,
                                           select_viewpoints, verification_decision)
 from clue_drake.perception.types import Detection
 
@@ -223,9 +224,6 @@ def test_stop_reasons_budget_no_frontier_stuck():
 def test_viewpoints_are_reachable_with_distinct_bearings():
     geo, params = house(), PlanningParams()
     field = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.5, 4.0))
-    # Known by its centre only, the box hides it: every sight line ends on a side of
-    # the box, 0.175 m (3.5 cells) from the centre, beyond the 0.1 m surface tolerance.
-    assert select_viewpoints(TARGET_XY, field, geo, VerificationParams()).shape == (0, 2)
     vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams(), candidate_points=box_surface(TARGET_XY))
     assert vps.shape == (3, 2)
     # The first radius tried, 1.5 m, out from the box's side 0.2 m from its centre.
@@ -244,6 +242,28 @@ def test_viewpoints_are_reachable_with_distinct_bearings():
     assert len(vps) == 1 and vps[0][0] < 7.0 and abs(vps[0][1] - 4.0) < 0.25
 
 
+def test_sight_line_ends_at_the_candidates_surface():
+    # The candidate's seen surface: its face at x = 4.3 (points at y 3.8..4.2); the
+    # agent looks from (2, 4) along +x.
+    face = np.column_stack([np.full(9, 4.3), np.linspace(3.8, 4.2, 9)])
+    tree = cKDTree(face)
+    p = VerificationParams()
+    for blocker_x, visible in ((4.15, True),   # a stand 0.15 m in front of the face
+                               (4.05, False),  # a wall 0.25 m in front of it
+                               (None, True)):  # nothing but floor up to the centre
+        geo = house()
+        geo.data[76:84, 76:84] = FREE
+        if blocker_x is not None:
+            col = int(geo.spec.world_to_cell([blocker_x, 4.0])[1])
+            geo.data[60:100, col] = OCCUPIED
+        assert sees(geo, [2.0, 4.0], [4.5, 4.0], tree, p.surface_tolerance) is visible
+    # Unknown floor may hide a wall: the first unknown cell 0.5 m before the face blocks.
+    geo = house()
+    geo.data[76:84, 76:84] = FREE
+    geo.data[60:100, 76] = UNKNOWN  # x in [3.8, 3.85)
+    assert not sees(geo, [2.0, 4.0], [4.5, 4.0], tree, p.surface_tolerance)
+
+
 def test_classify_view_and_decision_rule():
     p = VerificationParams()
     c = np.array([4.0, 4.0])
@@ -251,6 +271,16 @@ def test_classify_view_and_decision_rule():
     outcome, votes, _ = classify_view([det("sink", [4.2, 4.0]), det("toilet", [6.0, 4.0])], c, "toilet", p)
     assert outcome == ViewOutcome.DISAGREE and dict(votes) == {"sink": 1}  # the far toilet is another object
     assert classify_view([det("toilet", [4.0, 4.0], 0.2)], c, "toilet", p)[0] == ViewOutcome.MISS
+    # Two partial views of a 2 m couch along y = 4: the candidate saw x in [3, 4], this
+    # view x in [3.8, 5]; centres 1 m apart, beyond r_assoc = 0.5, but the points overlap.
+    seen = np.column_stack([np.linspace(3.0, 4.0, 21), np.full(21, 4.0)])
+    view = Detection("couch", 0.6, (0, 0, 1, 1), position_W=np.array([4.4, 4.0, 0.4]),
+                     extras={"points_xy": np.column_stack([np.linspace(3.8, 5.0, 25), np.full(25, 4.0)])})
+    assert classify_view([view], seen, "couch", p)[0] == ViewOutcome.AGREE
+    view.extras["points_xy"] = view.extras["points_xy"] + [0.6, 0.0]  # x from 4.4: 0.4 m gap
+    assert classify_view([view], seen, "couch", p)[0] == ViewOutcome.AGREE
+    view.extras["points_xy"] = view.extras["points_xy"] + [0.2, 0.0]  # x from 4.6: 0.6 m gap
+    assert classify_view([view], seen, "couch", p)[0] == ViewOutcome.MISS
     A, D, M = ViewOutcome.AGREE, ViewOutcome.DISAGREE, ViewOutcome.MISS
     assert verification_decision([A], 3, p) is None
     assert verification_decision([A, A], 3, p) == "accept"

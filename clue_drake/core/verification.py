@@ -147,10 +147,12 @@ class VerificationParams:
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
     """(rad) viewpoints' bearings from the candidate differ at least this much."""
-    surface_tolerance: float = 0.1
+    surface_tolerance: float = 0.2
     """(m) a sight line may end at a non-free cell this close to one of the
-    candidate's points (its seen surface); two cells, so a wall 0.15 m behind a TV
-    still blocks."""
+    candidate's points (its seen surface). The map has no heights, so a support in
+    front of the object (a TV stand 0.17 m deeper than its TV) and a wall behind it
+    (0.25 m from a TV's points through the wall) differ only by distance: 0.2 m
+    keeps the first and blocks the second."""
     accept_fraction: float = 0.6
     """rho: accept when agreeing views >= rho k' ..."""
     min_agree: int = 2
