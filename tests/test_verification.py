@@ -186,6 +186,25 @@ def test_a_candidate_without_reachable_viewpoints_is_sought_then_deferred():
     assert nav.rejected == [] and len(nav.deferred) == 1
 
 
+def test_a_rejection_is_reopened_only_from_a_side_its_views_did_not_cover():
+    geo, params = house(), PlanningParams()
+
+    def step(nav, pose):
+        field = compute_distance_field(traversable_mask(geo, params, agent_xy=pose[:2]), geo.spec, pose[:2])
+        return nav.step(pose=np.asarray(pose, float), detections=[det("toilet", TARGET_XY)],
+                        reachability=lambda: field, geo=geo, frontier_available=True)
+
+    nav = Navigator("toilet")
+    nav.mode = NavMode.EXPLORE
+    nav.rejected, nav.rejected_bearings = [TARGET_XY.copy()], [[math.pi]]  # judged from the west
+    # From the south-west (bearing -135 deg from the target, 45 deg from the west view).
+    assert step(nav, (2.5, 2.5, 0.8)).kind == GoalKind.FRONTIER and nav.candidate is None
+    # From the east (bearing 0): a new candidate, whose viewpoints avoid the west.
+    goal = step(nav, (6.5, 4.0, math.pi))
+    assert goal.label == "viewpoint 1/3" and nav.candidate is not None
+    assert abs(math.degrees(math.atan2(*(goal.point - TARGET_XY)[::-1]))) < 120 + 1e-6
+
+
 def test_single_detection_acceptance_when_verification_is_off():
     nav, pose = explore_start()
     nav.params.verification = VerificationParams(enabled=False)
@@ -244,24 +263,19 @@ def test_viewpoints_are_reachable_with_distinct_bearings():
 
 def test_sight_line_ends_at_the_candidates_surface():
     # The candidate's seen surface: its face at x = 4.3 (points at y 3.8..4.2); the
-    # agent looks from (2, 4) along +x.
+    # agent looks from (2, 4) along +x. Cells: x in [0.05 c, 0.05 (c + 1)).
     face = np.column_stack([np.full(9, 4.3), np.linspace(3.8, 4.2, 9)])
     tree = cKDTree(face)
     p = VerificationParams()
-    for blocker_x, visible in ((4.15, True),   # a stand 0.15 m in front of the face
-                               (4.05, False),  # a wall 0.25 m in front of it
-                               (None, True)):  # nothing but floor up to the centre
+    for col, code, visible in ((78, OCCUPIED, True),    # a stand: centre 3.925, 0.375 m in front
+                               (74, OCCUPIED, False),   # another object: 0.575 m in front
+                               (70, UNKNOWN, False),    # unknown floor 0.775 m in front
+                               (None, None, True)):     # nothing but floor up to the centre
         geo = house()
         geo.data[76:84, 76:84] = FREE
-        if blocker_x is not None:
-            col = int(geo.spec.world_to_cell([blocker_x, 4.0])[1])
-            geo.data[60:100, col] = OCCUPIED
+        if col is not None:
+            geo.data[60:100, col] = code
         assert sees(geo, [2.0, 4.0], [4.5, 4.0], tree, p.surface_tolerance) is visible
-    # Unknown floor may hide a wall: the first unknown cell 0.5 m before the face blocks.
-    geo = house()
-    geo.data[76:84, 76:84] = FREE
-    geo.data[60:100, 76] = UNKNOWN  # x in [3.8, 3.85)
-    assert not sees(geo, [2.0, 4.0], [4.5, 4.0], tree, p.surface_tolerance)
 
 
 def test_classify_view_and_decision_rule():

@@ -33,8 +33,13 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   min(m, k')), and rejected as soon as that can no longer happen; when no further
   viewpoint can be found, k' is the number of views taken. Rejection needs at least
   ``min_reject_views`` views that saw the candidate and did not agree (one miss is
-  the detector's 10-40 % miss rate, not evidence); with fewer it is deferred. A rejected position is
-  remembered and later detections within ``rejection_radius`` of it are ignored. A
+  the detector's 10-40 % miss rate, not evidence); with fewer it is deferred. A
+  rejected position is remembered with the bearings of the views that rejected it,
+  and later detections within ``rejection_radius`` of it are ignored unless the agent
+  sees it from a side those views did not cover (``min_bearing_separation`` from all
+  of them): the map has no heights, so a view from behind a wall can pass for a
+  view of an object that stands against it, and the side that can see it then
+  deserves its own verdict (its views avoid the bearings already judged). A
   candidate that could not be viewed at all is deferred, not rejected: it is ignored
   for ``defer_ticks`` only, so the real target is not lost to a map that was too
   small when it was first seen. Agreeing detections refine the candidate's position
@@ -147,12 +152,12 @@ class VerificationParams:
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
     """(rad) viewpoints' bearings from the candidate differ at least this much."""
-    surface_tolerance: float = 0.2
+    surface_tolerance: float = 0.5
     """(m) a sight line may end at a non-free cell this close to one of the
-    candidate's points (its seen surface). The map has no heights, so a support in
-    front of the object (a TV stand 0.17 m deeper than its TV) and a wall behind it
-    (0.25 m from a TV's points through the wall) differ only by distance: 0.2 m
-    keeps the first and blocks the second."""
+    candidate's points (its seen surface). The map has no heights: a TV stand reaches
+    0.4 m in front of its screen, while a wall behind an object may lie 0.25 m from
+    its points, so a view through the wall is possible; rejections are therefore
+    reopened from new sides (module docstring)."""
     accept_fraction: float = 0.6
     """rho: accept when agreeing views >= rho k' ..."""
     min_agree: int = 2
@@ -382,13 +387,15 @@ class Candidate:
     """A target candidate under verification. ``points`` (M, 2) are the xy of its
     localised clusters (the first detection's and every agreeing one's);
     ``viewpoints`` (K, 2) the viewpoints tried so far, the current one last (empty
-    while seeking); ``bearings`` their bearings from the candidate."""
+    while seeking); ``bearings`` their bearings from the candidate (with those judged
+    before, for a reopened rejection); ``observed_bearings`` those of the views taken."""
 
     position: np.ndarray
     confidence: float
     points: np.ndarray
     viewpoints: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     bearings: list = field(default_factory=list)
+    observed_bearings: list = field(default_factory=list)
     failures: int = 0
     phase: VerifyPhase = VerifyPhase.SEEK
     phase_ticks: int = 0
@@ -405,7 +412,9 @@ class Navigator:
 
     Plain data (deep-copied into and out of a Drake abstract state). ``events`` logs
     the decisions (candidate made / accepted / rejected / deferred, stop) for reports;
-    ``deferred`` holds (position, tick until which it is ignored)."""
+    ``deferred`` holds (position, tick until which it is ignored);
+    ``rejected_bearings[i]`` the bearings (rad, from the candidate) of the views that
+    rejected ``rejected[i]``."""
 
     target: str
     params: NavigationParams = field(default_factory=NavigationParams)
@@ -417,6 +426,7 @@ class Navigator:
     looked_around: bool = False
     candidate: Candidate | None = None
     rejected: list = field(default_factory=list)
+    rejected_bearings: list = field(default_factory=list)
     deferred: list = field(default_factory=list)
     accepted: np.ndarray | None = None
     approach_point: np.ndarray | None = None
@@ -492,36 +502,51 @@ class Navigator:
 
     def _candidate_or(self, goal, pose, detections, reachability, geo) -> NavGoal | None:
         """Start on a new candidate if this tick's detections give one, else ``goal``."""
-        det = self._pick_candidate(detections, pose)
-        if det is None:
+        picked = self._pick_candidate(detections, pose)
+        if picked is None:
             return goal
+        det, judged = picked
         position, vp = _xy(det), self.params.verification
         self.events.append((self.tick, "candidate", position.tolist()))
         if not vp.enabled:
             return self._accept(position, pose, reachability)
-        self.candidate = Candidate(position, float(det.confidence), _points(det))
+        self.candidate = Candidate(position, float(det.confidence), _points(det), bearings=list(judged))
         self.mode = NavMode.VERIFY
         return self._next_viewpoint(pose, reachability, geo)
 
-    def _ignored(self, p) -> bool:
-        """Whether ``p`` is near a rejected candidate or a still-deferred one."""
-        r = self.params.verification.rejection_radius
+    def _judged_sides(self, p, pose) -> list | None:
+        """None when ``p`` is to be ignored: near a still-deferred candidate, or near a
+        rejected one seen from a side its views covered. Else the bearings already
+        judged there (empty for a new spot)."""
+        vp = self.params.verification
+        r, sep = vp.rejection_radius, vp.min_bearing_separation - 1e-9
         self.deferred = [(q, until) for q, until in self.deferred if until >= self.tick]
-        return any(np.linalg.norm(p - q) <= r for q in self.rejected) or \
-            any(np.linalg.norm(p - q) <= r for q, _ in self.deferred)
+        if any(np.linalg.norm(p - q) <= r for q, _ in self.deferred):
+            return None
+        judged = []
+        for q, bearings in zip(self.rejected, self.rejected_bearings):
+            if np.linalg.norm(p - q) > r:
+                continue
+            if any(abs(wrap_angle(_bearing(q, pose) - b)) < sep for b in bearings):
+                return None
+            judged.extend(bearings)
+        return judged
 
-    def _pick_candidate(self, detections, pose) -> Detection | None:
+    def _pick_candidate(self, detections, pose) -> tuple[Detection, list] | None:
+        """The most confident candidate-worthy detection (nearest on ties) and the
+        bearings already judged at its spot."""
         vp = self.params.verification
         best, best_key = None, None
         for det in detections:
             p = _xy(det)
             if det.category != self.target or p is None or det.confidence < vp.candidate_confidence:
                 continue
-            if self._ignored(p):
+            judged = self._judged_sides(p, pose)
+            if judged is None:
                 continue
             key = (-det.confidence, float(np.linalg.norm(p - pose[:2])))
             if best_key is None or key < best_key:
-                best, best_key = det, key
+                best, best_key = (det, judged), key
         return best
 
     def _label(self) -> str:
@@ -588,6 +613,7 @@ class Navigator:
             c.current = max(c.current, outcome, key=rank.index)
             if c.phase_ticks >= vp.settle_ticks + vp.observe_ticks:
                 c.outcomes.append(c.current)
+                c.observed_bearings.append(c.bearings[-1])
                 decision = verification_decision(c.outcomes, vp.num_viewpoints, vp)
                 if decision is None:
                     return self._next_viewpoint(pose, reachability, geo)
@@ -608,6 +634,7 @@ class Navigator:
             return self._accept(c.position, pose, reachability)
         if decision == "reject":
             self.rejected.append(c.position.copy())
+            self.rejected_bearings.append(list(c.observed_bearings))
         else:
             self.deferred.append((c.position.copy(), self.tick + vp.defer_ticks))
         return self._explore()
