@@ -92,3 +92,23 @@ def test_update_checks_grid():
                           np.zeros((1, 1), bool), np.zeros(2), 0.0, 1.0)
     with pytest.raises(ValueError, match="not the map grid"):
         gm.update(bad)
+
+
+def test_frontiers_do_not_depend_on_the_unexplored_rest_of_the_map():
+    # The same room in the corner of a 4x larger grid: same frontiers, same places
+    # (frontiers are computed on the explored window only).
+    big = GridSpec((0.0, 0.0), 0.05, (280, 400))
+    codes = np.full(big.shape, UNKNOWN, np.uint8)
+    codes[:70, :100] = room_with_door()
+    for r in (0.0, 0.18):
+        a = extract_frontiers(room_with_door(), SPEC, agent_radius=r, min_size=0.3)
+        b = extract_frontiers(codes, big, agent_radius=r, min_size=0.3)
+        np.testing.assert_allclose(b.points, a.points)
+        np.testing.assert_allclose(b.sizes, a.sizes)
+    # Shifted away from the grid's corner as well.
+    shifted = np.full(big.shape, UNKNOWN, np.uint8)
+    shifted[100:170, 150:250] = room_with_door()
+    b = extract_frontiers(shifted, big, agent_radius=0.18, min_size=0.3)
+    np.testing.assert_allclose(b.points, a.points + [150 * 0.05, 100 * 0.05])
+    assert len(extract_frontiers(np.full(big.shape, UNKNOWN, np.uint8), big, agent_radius=0.18,
+                                 min_size=0.3)) == 0

@@ -1,4 +1,4 @@
-"""Mask + depth -> world centre and extent of the largest DBSCAN cluster, and the
+"""Mask + depth -> world centre and points of the largest DBSCAN cluster, and the
 rejections."""
 
 import math
@@ -68,19 +68,24 @@ def test_nan_zero_and_inf_depth_ignored():
 def test_mask_cut_by_the_border_is_localised_on_its_visible_part():
     # A face 2 m ahead in rows 40..69, columns 0..29, cut by the left border. Eroding
     # by 2 px keeps the border side (OpenCV pads erosion with the maximum): rows 42..67
-    # and columns 0..27 remain, 728 points (all kept, < max_points). The mean column is
-    # 13.5, 66 px left of the principal point, and left is world +y (optical x = -y).
+    # and columns 0..27 remain, 728 pixels; every 2nd row and column is kept (2 =
+    # ceil(sqrt(728 / max_points = 400))): rows 42..66, columns 0..26, 13 x 14 = 182.
+    # The mean column is 13, 66.5 px left of the principal point (left is world +y,
+    # optical x = -y), the mean row 54.
     depth = scene()
     depth[40:70, 0:30] = 2.0
     mask = np.zeros((H, W), bool)
     mask[40:70, 0:30] = True
-    centre, extent, why = localize_cluster(mask, depth, K, X_WC)
+    centre, points, why = localize_cluster(mask, depth, K, X_WC)
     assert why == "ok"
-    np.testing.assert_allclose(centre, [3.0, 2.0 + 66 / K.fx * 2.0, 0.88 + (K.cy - 54.5) / K.fy * 2.0],
+    np.testing.assert_allclose(centre, [3.0, 2.0 + 66.5 / K.fx * 2.0, 0.88 + (K.cy - 54) / K.fy * 2.0],
                                atol=1e-6)
-    # Column offsets 0.5, 1.5 .. 13.5 px from the centre, each on 1/14 of the points:
-    # the 90 % quantile lies in the 13th group, 12.5 px = 12.5 * 2 m / fx.
-    assert extent == pytest.approx(12.5 * 2.0 / K.fx, abs=1e-6)
+    # The kept points of the face: x = 3, y from column 26 (79.5 - 26 = 53.5 px left
+    # of the principal point) to column 0 (79.5 px).
+    assert points.shape == (182, 2) and points.dtype == np.float32
+    np.testing.assert_allclose(points[:, 0], 3.0, atol=1e-6)
+    np.testing.assert_allclose([points[:, 1].min(), points[:, 1].max()],
+                               [2.0 + 53.5 / K.fx * 2.0, 2.0 + 79.5 / K.fx * 2.0], atol=1e-5)
 
 
 def test_rejections():
@@ -112,11 +117,12 @@ def test_localize_detections_fills_position_and_reason():
     assert [d.extras["localize"] for d in out] == ["ok", "too far", "ok"]
     np.testing.assert_allclose(out[0].position_W, [3.0, 2.0, 0.88], atol=0.05)
     np.testing.assert_allclose(out[2].position_W, out[0].position_W, atol=1e-9)
-    assert out[1].position_W is None and out[1].extras["extent"] == 0.0
-    # 36 x 36 px after erosion, 1296 points: every 2nd is kept, i.e. the even columns
-    # 62..96, offsets 1, 3 .. 17 px from the centre column 79, each on 1/9 of the points;
-    # the 90 % quantile lies in the top group: 17 px = 17 * 2 m / fx.
-    assert out[0].extras["extent"] == pytest.approx(17 * 2.0 / K.fx, abs=1e-6)
+    assert out[1].position_W is None and out[1].extras["points_xy"].shape == (0, 2)
+    # 36 x 36 px after erosion, 1296 points: every 2nd row and column is kept, the even
+    # columns 62..96 of the even rows 42..76, 18 x 18 = 324 points spanning 34 px.
+    pts = out[0].extras["points_xy"]
+    assert pts.shape == (324, 2)
+    assert pts[:, 1].max() - pts[:, 1].min() == pytest.approx(34 * 2.0 / K.fx, abs=1e-5)
     assert dets[0].position_W is None  # inputs are not modified
 
 

@@ -154,3 +154,21 @@ def test_bad_map_codes_raise():
         traversable_mask(geo, PlanningParams())
     with pytest.raises(ValueError, match="outside the map"):
         compute_distance_field(np.ones((5, 5), bool), geo.spec, (3.0, 0.1))
+
+
+def test_traversable_mask_does_not_depend_on_the_unexplored_rest_of_the_map():
+    # The room with its wall, an agent in an unknown corner of it and a learnt point, in
+    # the middle of a grid 4x its size and unknown elsewhere: the same mask, shifted
+    # (the work is done on the box around what was seen).
+    small = wall_with_gap()
+    small.data[70:, :10] = UNKNOWN
+    big = GridLayer(GridSpec((-4.0, -3.0), 0.05, (240, 360)), np.full((240, 360), UNKNOWN, np.uint8))
+    big.data[60:140, 80:200] = small.data
+    agent, virtual = (0.3, 3.65), [[1.0, 1.0]]  # its clearance disc inside the small grid
+    for params in (PlanningParams(), PlanningParams(safety_margin=0.0)):
+        t_small = traversable_mask(small, params, agent_xy=agent, virtual_obstacles_xy=virtual)
+        t_big = traversable_mask(big, params, agent_xy=agent, virtual_obstacles_xy=virtual)
+        assert t_big[60:140, 80:200].tolist() == t_small.tolist()
+        assert t_big.sum() == t_small.sum() > 0
+    # Nothing seen and no agent: nothing is traversable.
+    assert not traversable_mask(GridLayer(big.spec, np.zeros((240, 360), np.uint8)), PlanningParams()).any()

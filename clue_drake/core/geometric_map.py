@@ -87,18 +87,38 @@ def navigable_mask(codes: np.ndarray, resolution: float, agent_radius: float) ->
     return free & (dist * resolution > agent_radius)
 
 
+def explored_window(codes: np.ndarray, pad: int) -> tuple[slice, slice] | None:
+    """Slices of the bounding box of the explored (not UNKNOWN) cells grown by ``pad``
+    cells and clipped to the grid; None when nothing is explored. Outside it every
+    cell is UNKNOWN, so map read-outs computed on the window are exact and cost the
+    explored area, not the whole (mostly unseen) map."""
+    rows = np.flatnonzero((codes != UNKNOWN).any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero((codes != UNKNOWN).any(axis=0))
+    return (slice(max(rows[0] - pad, 0), min(rows[-1] + pad + 1, codes.shape[0])),
+            slice(max(cols[0] - pad, 0), min(cols[-1] + pad + 1, codes.shape[1])))
+
+
 def extract_frontiers(codes: np.ndarray, spec: GridSpec, *, agent_radius: float,
                       min_size: float) -> Frontiers:
     """Frontier centres of the code map ``codes`` on ``spec`` (see module docstring)."""
     if codes.shape != tuple(spec.shape):
         raise ValueError(f"extract_frontiers: codes shape {codes.shape} is not the grid's "
                          f"{spec.shape}")
+    # Two unknown cells around the explored box keep its contours and unknown
+    # neighbours exactly as on the whole grid.
+    window = explored_window(codes, pad=2)
+    if window is None:
+        return Frontiers(np.zeros((0, 2)), np.zeros(0))
+    offset = np.array([window[0].start, window[1].start])
+    codes = codes[window]
     nav = navigable_mask(codes, spec.resolution, agent_radius).astype(np.uint8)
     touches_unknown = cv2.dilate((codes == UNKNOWN).astype(np.uint8), np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(nav, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     points, sizes = [], []
     for contour in contours:
-        cells = contour[:, 0, ::-1]  # (row, col) in boundary order
+        cells = contour[:, 0, ::-1]  # (row, col) in boundary order, in the window
         on_frontier = touches_unknown[cells[:, 0], cells[:, 1]].astype(bool)
         for run in _circular_runs(on_frontier):
             path = cells[run].astype(float)
@@ -107,8 +127,8 @@ def extract_frontiers(codes: np.ndarray, spec: GridSpec, *, agent_radius: float,
             length = arc[-1] * spec.resolution
             if length < min_size or len(path) < 2:
                 continue
-            row = np.interp(arc[-1] / 2, arc, path[:, 0])
-            col = np.interp(arc[-1] / 2, arc, path[:, 1])
+            row = np.interp(arc[-1] / 2, arc, path[:, 0]) + offset[0]
+            col = np.interp(arc[-1] / 2, arc, path[:, 1]) + offset[1]
             points.append(spec.cell_to_world(row, col))
             sizes.append(length)
     if not sizes:

@@ -87,8 +87,8 @@ def _check_geometric_map(geo: GridLayer) -> np.ndarray:
     codes = np.asarray(geo.data)
     if codes.ndim != 2:
         raise ValueError(f"geometric map: expected a 2-D code grid, got shape {codes.shape}")
-    bad = ~np.isin(codes, (UNKNOWN, FREE, OCCUPIED))
-    if bad.any():
+    if codes.size and (codes.min() < UNKNOWN or codes.max() > OCCUPIED):
+        bad = (codes < UNKNOWN) | (codes > OCCUPIED)
         raise ValueError(
             f"geometric map: cell codes must be UNKNOWN=0, FREE=1 or OCCUPIED=2; found "
             f"{np.unique(codes[bad])[:5].tolist()}")
@@ -101,22 +101,45 @@ def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
     a learnt ``virtual_obstacles_xy`` point), and not unknown unless allowed or within
     ``start_clearance`` of ``agent_xy``. Returns bool (rows, cols). (An agent whose own
     cell is blocked, pressed against a wall, starts its paths from the nearest
-    traversable cell: see :func:`compute_distance_field`.)"""
+    traversable cell: see :func:`compute_distance_field`.)
+
+    With unknown cells blocked, only the box around the seen cells, the agent's
+    clearance disc and the learnt points can be traversable, so the work is done on
+    that box (grown by the inflation) and the rest of the grid is False."""
     codes = _check_geometric_map(geo)
     spec = geo.spec
-    obstacles = (codes == OCCUPIED).astype(np.uint8)
-    if virtual_obstacles_xy is not None:
-        for p in np.asarray(virtual_obstacles_xy, dtype=float).reshape(-1, 2):
-            obstacles[cells_within(spec, p, params.virtual_obstacle_radius)] = 1
-    kernel = _disc_kernel((params.agent_radius + params.safety_margin) / spec.resolution)
-    near_obstacle = cv2.dilate(obstacles, kernel) > 0
+    virtual = (np.zeros((0, 2)) if virtual_obstacles_xy is None
+               else np.asarray(virtual_obstacles_xy, dtype=float).reshape(-1, 2))
+    inflation = (params.agent_radius + params.safety_margin) / spec.resolution
+    window = (slice(0, spec.rows), slice(0, spec.cols))
+    if not params.unknown_traversable:
+        rows, cols = np.nonzero(codes != UNKNOWN)
+        extra = [virtual] + ([np.asarray(agent_xy, float).reshape(1, 2)[:, :2]] if agent_xy is not None else [])
+        er, ec = spec.world_to_cell(np.vstack(extra)) if sum(len(e) for e in extra) else ([], [])
+        rows, cols = np.concatenate([rows, er]), np.concatenate([cols, ec])
+        if rows.size == 0:
+            return np.zeros(spec.shape, dtype=bool)
+        pad = int(np.ceil(inflation + (params.virtual_obstacle_radius + params.start_clearance)
+                          / spec.resolution)) + 2
+        window = (slice(max(int(rows.min()) - pad, 0), min(int(rows.max()) + pad + 1, spec.rows)),
+                  slice(max(int(cols.min()) - pad, 0), min(int(cols.max()) + pad + 1, spec.cols)))
+    sub = GridSpec((spec.origin[0] + window[1].start * spec.resolution,
+                    spec.origin[1] + window[0].start * spec.resolution), spec.resolution,
+                   (window[0].stop - window[0].start, window[1].stop - window[1].start))
+    sub_codes = codes[window]
+    obstacles = (sub_codes == OCCUPIED).astype(np.uint8)
+    for p in virtual:
+        obstacles[cells_within(sub, p, params.virtual_obstacle_radius)] = 1
+    near_obstacle = cv2.dilate(obstacles, _disc_kernel(inflation)) > 0
     traversable = ~near_obstacle
     if not params.unknown_traversable:
-        unknown = codes == UNKNOWN
+        unknown = sub_codes == UNKNOWN
         if agent_xy is not None:
-            unknown[cells_within(spec, agent_xy, params.start_clearance)] = False
+            unknown[cells_within(sub, agent_xy, params.start_clearance)] = False
         traversable &= ~unknown
-    return traversable
+    out = np.zeros(spec.shape, dtype=bool)
+    out[window] = traversable
+    return out
 
 
 @dataclass
