@@ -144,6 +144,19 @@ def test_two_of_three_views_accept_early_with_default_rule():
         == {"viewpoint 1/3", "viewpoint 2/3"}
 
 
+def test_the_first_view_is_taken_where_the_agent_stands_when_it_can_be():
+    # 1.7 m from the box's west side (x = 3.8): within the viewpoint radii, in sight.
+    detector = lambda pose: [det("toilet", TARGET_XY)] if seen(pose) else []
+    nav = Navigator("toilet")
+    nav.mode = NavMode.EXPLORE
+    goals, _ = run(nav, detector, (2.1, 4.0, 0.5), 120)
+    # Turn to face it at once (no trip), observe, then travel to the second viewpoint.
+    assert goals[0].kind == GoalKind.ROTATE and goals[0].label == "viewpoint 1/3"
+    assert nav.stop_reason == StopReason.SUCCESS
+    trips = [g for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")]
+    assert {g.label for g in trips} == {"viewpoint 2/3"}
+
+
 def test_viewpoints_without_a_path_are_replaced_then_the_candidate_is_deferred():
     # A viewpoint the agent cannot get to says nothing about the candidate (it used to
     # count as a MISS, which rejected real targets first seen across unmapped floor).

@@ -12,9 +12,9 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   while, a deferred candidate) makes a candidate.
 - VERIFY: the agent takes up to k views of the candidate from viewpoints about r_v
   (1.5 m) out from its seen surface, at bearings at least ``min_bearing_separation``
-  apart. Each viewpoint is chosen when it is needed, on the map of that moment: the
-  nearest (by path length) reachable point with a line of sight whose bearing is far
-  enough from those already tried. At each it turns to face the candidate and then,
+  apart. Each viewpoint is chosen when it is needed, on the map of that moment: where
+  the agent stands if that qualifies, else the nearest (by path length) reachable
+  point with a line of sight whose bearing is far enough from those already tried. At each it turns to face the candidate and then,
   over the next ``observe_ticks`` ticks (after ``settle_ticks`` more), sweeping its
   heading by +-``observe_sweep`` so that each tick is a new image, classifies the
   view: AGREE
@@ -142,12 +142,13 @@ class VerificationParams:
     views of a 2 m couch have centres a metre apart but overlapping points."""
     num_viewpoints: int = 3
     """k: views taken of a candidate."""
-    viewpoint_radii: list[float] = field(default_factory=lambda: [1.5, 1.8, 1.2])
+    viewpoint_radii: list[float] = field(default_factory=lambda: [1.5, 1.8, 1.2, 0.9])
     """r_v (m): distances tried for a viewpoint, in order, out from the candidate's
     seen surface along each bearing (its points' extent that way, so a 2 m couch gets
     the same clearance as a plant). A camera 0.88 m up with a 63 deg vertical FoV
     (640x480, 79 deg HFOV) sees from the floor at 1.46 m to 1.8 m up at 1.5 m, so an
-    object is whole in view there; a mask cut by the border is found less often."""
+    object is whole in view there; a mask cut by the border is found less often, yet
+    0.9 m still shows the top of a toilet in a bathroom too small for 1.2 m."""
     bearing_samples: int = 36
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
@@ -558,12 +559,17 @@ class Navigator:
         candidate while none is reachable; decide (or defer) once none is left."""
         c, vp = self.candidate, self.params.verification
         if c.failures <= vp.max_viewpoint_failures:
-            points = select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
-                                       candidate_points=c.points)
+            points = self._here_as_viewpoint(pose, geo)
+            if not len(points):
+                points = select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
+                                           candidate_points=c.points)
             if len(points):
                 c.viewpoints = np.vstack([c.viewpoints, points[:1]])
                 c.bearings.append(_bearing(c.position, points[0]))
                 c.phase, c.phase_ticks = VerifyPhase.TRAVEL, 1
+                if np.linalg.norm(points[0] - pose[:2]) <= vp.viewpoint_tolerance:
+                    c.phase_ticks = 0
+                    return self._verify(pose, [], reachability, geo)  # there already: face it
                 return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=points[0].copy(), label=self._label())
             if c.seek_ticks < vp.seek_timeout_ticks:
                 seek = nearest_reachable(reachability(), c.position)
@@ -574,6 +580,22 @@ class Navigator:
         decision = verification_decision(c.outcomes, len(c.outcomes), vp) if c.outcomes else None
         return self._decide(decision, pose, reachability)
 
+    def _here_as_viewpoint(self, pose, geo) -> np.ndarray:
+        """(1, 2) the agent's own position when it already is a viewpoint (its distance
+        to the candidate's surface within ``viewpoint_radii``, a new bearing, the
+        candidate in sight), else (0, 2): a view taken where the agent stands saves a
+        trip."""
+        c, vp = self.candidate, self.params.verification
+        surface = cKDTree(c.points)
+        distance = surface.query(pose[:2], k=1)[0]
+        bearing = _bearing(c.position, pose[:2])
+        sep = vp.min_bearing_separation - 1e-9
+        if (min(vp.viewpoint_radii) <= distance <= max(vp.viewpoint_radii)
+                and all(abs(wrap_angle(bearing - b)) >= sep for b in c.bearings)
+                and sees(geo, pose[:2], c.position, surface, vp.surface_tolerance)):
+            return pose[None, :2].copy()
+        return np.zeros((0, 2))
+
     def _verify(self, pose, detections, reachability, geo, path_available=True) -> NavGoal:
         c, vp = self.candidate, self.params.verification
         if c.phase == VerifyPhase.SEEK:
@@ -583,8 +605,12 @@ class Navigator:
             target = c.viewpoints[-1]
             if np.linalg.norm(pose[:2] - target) > vp.viewpoint_tolerance:
                 # The planner's path status is about last tick's goal: this viewpoint's
-                # from the second tick of travel on.
-                if not path_available or c.phase_ticks > vp.viewpoint_timeout_ticks:
+                # from the second tick of travel on. A viewpoint the grown map shows
+                # unreachable (an obstacle seen late) is given up at once: the path
+                # would end at its nearest reachable cell, where the agent would wait
+                # out the timeout.
+                if not path_available or c.phase_ticks > vp.viewpoint_timeout_ticks or \
+                        not reachability().is_reachable(target)[0]:
                     c.failures += 1
                     return self._next_viewpoint(pose, reachability, geo)
                 return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=target.copy(), label=self._label())
