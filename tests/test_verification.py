@@ -274,21 +274,30 @@ def test_viewpoints_are_reachable_with_distinct_bearings():
     assert len(vps) == 1 and vps[0][0] < 7.0 and abs(vps[0][1] - 4.0) < 0.25
 
 
-def test_sight_line_ends_at_the_candidates_surface():
+def test_sight_line_ends_at_the_candidates_surface_or_its_solid_support():
     # The candidate's seen surface: its face at x = 4.3 (points at y 3.8..4.2); the
-    # agent looks from (2, 4) along +x. Cells: x in [0.05 c, 0.05 (c + 1)).
+    # agent looks from (2, 4) along +x. Cell column c covers x in [0.05 c, 0.05 (c + 1)).
     face = np.column_stack([np.full(9, 4.3), np.linspace(3.8, 4.2, 9)])
     tree = cKDTree(face)
     p = VerificationParams()
-    for col, code, visible in ((78, OCCUPIED, True),    # a stand: centre 3.925, 0.375 m in front
-                               (74, OCCUPIED, False),   # another object: 0.575 m in front
-                               (70, UNKNOWN, False),    # unknown floor 0.775 m in front
-                               (None, None, True)):     # nothing but floor up to the centre
+
+    def geo_with(cols, code):
         geo = house()
         geo.data[76:84, 76:84] = FREE
-        if col is not None:
-            geo.data[60:100, col] = code
-        assert sees(geo, [2.0, 4.0], [4.5, 4.0], tree, p.surface_tolerance) is visible
+        geo.data[60:100, 86:90] = OCCUPIED  # the object itself, x in [4.3, 4.5)
+        geo.data[60:100, cols] = code
+        return geo
+
+    # A stand 0.4 m deep in front of the face, solid up to it: seen over.
+    assert sees(geo_with(slice(78, 86), OCCUPIED), [2.0, 4.0], [4.4, 4.0], tree, p.surface_tolerance)
+    # A 0.1 m wall 0.15 m in front of the face, floor (seen or not) behind it: hidden.
+    for gap in (FREE, UNKNOWN):
+        geo = geo_with(slice(81, 83), OCCUPIED)
+        geo.data[60:100, 83:86] = gap
+        assert not sees(geo, [2.0, 4.0], [4.4, 4.0], tree, p.surface_tolerance)
+    # Unknown floor before the object may hide a wall: hidden; floor up to it: seen.
+    assert not sees(geo_with(slice(70, 71), UNKNOWN), [2.0, 4.0], [4.4, 4.0], tree, p.surface_tolerance)
+    assert sees(geo_with(slice(0, 0), FREE), [2.0, 4.0], [4.4, 4.0], tree, p.surface_tolerance)
 
 
 def test_classify_view_and_decision_rule():

@@ -21,9 +21,9 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   when a target-class detection lies near the candidate (some point of its localised
   cluster within r_assoc of some point of the candidate's, so partial views of one
   large object associate), else DISAGREE when another class does (the votes per
-  class are kept), else MISS. A viewpoint must see the candidate: its sight line to
-  the candidate's centre crosses seen floor only, up to the candidate's seen surface
-  (its points); an unknown cell may hide a wall. A viewpoint the agent cannot get to
+  class are kept), else MISS. A viewpoint must see the candidate (:func:`sees`): its
+  sight line to the candidate's centre crosses seen floor only, up to the candidate
+  or to a solid support it stands on; an unknown cell may hide a wall. A viewpoint the agent cannot get to
   (the planner finds no path, or it is not reached within its timeout), or from
   which the map built on arrival shows the candidate hidden, is no evidence about
   the candidate: another one is chosen, up to ``max_viewpoint_failures`` times. While no viewpoint is reachable yet
@@ -37,9 +37,9 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   rejected position is remembered with the bearings of the views that rejected it,
   and later detections within ``rejection_radius`` of it are ignored unless the agent
   sees it from a side those views did not cover (``min_bearing_separation`` from all
-  of them): the map has no heights, so a view from behind a wall can pass for a
-  view of an object that stands against it, and the side that can see it then
-  deserves its own verdict (its views avoid the bearings already judged). A
+  of them): the map has no heights, so a view from behind a wall flush with the
+  object can pass for a view of it, and the side that can see it then deserves its
+  own verdict (its views avoid the bearings already judged). A
   candidate that could not be viewed at all is deferred, not rejected: it is ignored
   for ``defer_ticks`` only, so the real target is not lost to a map that was too
   small when it was first seen. Agreeing detections refine the candidate's position
@@ -69,7 +69,7 @@ import numpy as np
 import skimage.draw
 from scipy.spatial import cKDTree
 
-from clue_drake.core.grid import FREE, GridLayer
+from clue_drake.core.grid import FREE, OCCUPIED, GridLayer
 from clue_drake.core.path_following import wrap_angle
 from clue_drake.core.planning import DistanceField
 from clue_drake.perception.types import Detection
@@ -153,12 +153,9 @@ class VerificationParams:
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
     """(rad) viewpoints' bearings from the candidate differ at least this much."""
-    surface_tolerance: float = 0.5
-    """(m) a sight line may end at a non-free cell this close to one of the
-    candidate's points (its seen surface). The map has no heights: a TV stand reaches
-    0.4 m in front of its screen, while a wall behind an object may lie 0.25 m from
-    its points, so a view through the wall is possible; rejections are therefore
-    reopened from new sides (module docstring)."""
+    surface_tolerance: float = 0.1
+    """(m) a sight line reaches the candidate at a cell this close to one of its
+    points (its seen surface); see :func:`sees`."""
     accept_fraction: float = 0.6
     """rho: accept when agreeing views >= rho k' ..."""
     min_agree: int = 2
@@ -306,19 +303,26 @@ def verification_decision(outcomes: Sequence[ViewOutcome], num_views: int,
 
 
 def sees(geo: GridLayer, xy, candidate_xy, surface: cKDTree, tolerance: float) -> bool:
-    """Whether the map shows the candidate from ``xy``: the segment to the candidate's
-    centre crosses seen floor (FREE cells) only, or its first other cell lies within
-    ``tolerance`` of the candidate's seen surface (the points in ``surface``)."""
+    """Whether the map shows the candidate from ``xy``: along the segment to the
+    candidate's centre, seen floor (FREE cells), then, from the first other cell on,
+    an unbroken run of OCCUPIED cells up to its seen surface (a cell within
+    ``tolerance`` of one of the points in ``surface``). The map has no heights, so an
+    object's support (a TV stand, a table under a plant) is told from a wall in front
+    of it by the gap of floor behind the wall: a support is solid up to the object."""
     (r0, c0), (r1, c1) = [tuple(int(v) for v in geo.spec.world_to_cell(np.asarray(p, float)[:2]))
                           for p in (xy, candidate_xy)]
     rr, cc = skimage.draw.line(r0, c0, r1, c1)
     if not geo.spec.contains(rr, cc).all():
         return False
-    blocked = np.flatnonzero(geo.data[rr, cc] != FREE)
+    codes = geo.data[rr, cc]
+    blocked = np.flatnonzero(codes != FREE)
     if blocked.size == 0:
         return True
-    first = geo.spec.cell_to_world(rr[blocked[0]], cc[blocked[0]])
-    return surface.query(first, k=1)[0] <= tolerance + 1e-9
+    i = blocked[0]
+    at_surface = surface.query(geo.spec.cell_to_world(rr[i:], cc[i:]), k=1)[0] <= tolerance + 1e-9
+    if not at_surface.any():
+        return False
+    return bool(np.all(codes[i:i + int(np.argmax(at_surface))] == OCCUPIED))
 
 
 def _bearing(candidate_xy, xy) -> float:
