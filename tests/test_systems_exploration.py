@@ -10,7 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 
-from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
+from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import PlannedPath, PlanningParams, compute_distance_field, traversable_mask
 from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 from clue_drake.perception.types import Detection
@@ -101,6 +101,30 @@ def test_frontier_planner_relaxes_margin_and_learnt_points_when_nothing_is_reach
     Simulator(planner, ctx).AdvanceTo(0.405)
     path = planner.GetOutputPort("path").Eval(ctx)
     assert path.label == "viewpoint 1/3" and np.allclose(path.goal, [6.025, 4.025])
+
+
+def test_frontier_planner_finds_a_gap_too_narrow_for_the_mappings_frontiers():
+    # Seen floor west of a wall at x in [4.0, 4.1) with a 0.4 m gap at y in [3.8, 4.2)
+    # that leads to unseen floor (x >= 4.5). Its frontier, the 2 cells of the gap's
+    # mouth more than r_a from the jambs, is shorter than the mapping's 0.3 m minimum,
+    # so the frontier list is empty; the planner finds it on the map itself.
+    geo = room()
+    geo.data[:, 82:] = UNKNOWN
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[76:84, 80:90] = FREE  # the gap, 0.5 m long
+    geo.data[70:76, 82:90] = OCCUPIED
+    geo.data[84:90, 82:90] = OCCUPIED
+    planner = FrontierPlanner()
+    ctx = planner.CreateDefaultContext()
+    planner.GetInputPort("geometric_map").FixValue(ctx, geo)
+    planner.GetInputPort("frontiers").FixValue(ctx, np.zeros((0, 2)))
+    planner.GetInputPort("v_sem").FixValue(ctx, GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32)))
+    planner.GetInputPort("robot_state").FixValue(ctx, [2.0, 4.0, 0.0])
+    planner.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER))
+    after_first_tick(planner, ctx)
+    assert planner.GetOutputPort("status").Eval(ctx).tolist() == [1.0, 1.0]
+    goal = planner.GetOutputPort("path").Eval(ctx).goal
+    assert 4.4 <= goal[0] <= 4.5 and abs(goal[1] - 4.0) <= 0.05
 
 
 def test_navigation_verifier_ports():

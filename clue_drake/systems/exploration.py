@@ -24,6 +24,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 
 from clue_drake.core.exploration import ExplorationParams, FrontierChoice, choose_frontier, frontier_scores
+from clue_drake.core.geometric_map import extract_frontiers
 from clue_drake.core.grid import GridLayer
 from clue_drake.core.path_following import (Command, FollowerParams, StuckMonitor, StuckParams,
                                             follow_path, turn_towards)
@@ -120,8 +121,12 @@ class FrontierPlanner(LeafSystem):
 
     Paths keep r_a + safety margin from obstacles and avoid the points the follower
     ran into. When that leaves no frontier (or the point goal) reachable, the planner
-    plans with r_a alone and without the learnt points for that tick: one learnt point
-    in a door otherwise ends the episode with "no_frontier" in a half-seen house.
+    plans with r_a alone and without the learnt points for that tick, and if still no
+    frontier is reachable, to the frontiers of any length it finds on the map itself
+    (a gap between two pieces of furniture just wider than the agent gives a frontier
+    shorter than the mapping's minimum): one learnt point in a door, or one such gap,
+    otherwise ends the episode with "no_frontier" in a half-seen house. The
+    ``exploration`` output's indices then refer to the frontiers planned over.
     """
 
     def __init__(self, *, planning: PlanningParams | None = None,
@@ -159,6 +164,13 @@ class FrontierPlanner(LeafSystem):
         s = self._read(context)
         output.SetFromVector([s.reachable_frontiers, 0.0 if s.path.is_empty else 1.0])
 
+    def _without(self, frontiers: np.ndarray, given_up: list) -> np.ndarray:
+        """``frontiers`` less those within ``goal_match_radius`` of a given-up one."""
+        if not given_up or not len(frontiers):
+            return frontiers
+        gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
+        return frontiers[gone > self._exploration.goal_match_radius]
+
     def _frontier_array(self, context) -> np.ndarray:
         f = np.asarray(self._frontiers.Eval(context), dtype=float)
         if f.size == 0:
@@ -182,22 +194,30 @@ class FrontierPlanner(LeafSystem):
                 np.linalg.norm(pose[:2] - prev.path.goal) <= ex.frontier_reached_radius:
             given_up.append(prev.choice.goal.copy())
             heading_for_frontier = False
-        frontiers = self._frontier_array(context)
-        if given_up and len(frontiers):
-            gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
-            frontiers = frontiers[gone > ex.goal_match_radius]
+        frontiers = self._without(self._frontier_array(context), given_up)
         distances = compute_distance_field(
             traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual), geo.spec, pose[:2])
         costs = distances.cost_to(frontiers, pl.goal_snap_radius)
-        if (len(frontiers) and not np.isfinite(costs).any()) or \
-                (goal.kind == GoalKind.POINT and not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])):
+        if goal.kind == GoalKind.POINT:
+            unreachable = not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])
+        else:
+            unreachable = not np.isfinite(costs).any() and (len(frontiers) or goal.kind == GoalKind.FRONTIER)
+        if unreachable:
             # Nothing reachable: the learnt obstacles or the safety margin may have closed
-            # the only way on (a door); plan with the agent radius alone instead.
+            # the only way on (a door), or it is a gap too narrow to give a frontier of
+            # the mapping's minimum size; plan with the agent radius alone and, if need
+            # be, to frontiers of any size.
             relaxed = compute_distance_field(traversable_mask(geo, self._relaxed, agent_xy=pose[:2]),
                                              geo.spec, pose[:2])
-            relaxed_costs = relaxed.cost_to(frontiers, pl.goal_snap_radius)
-            if goal.kind == GoalKind.POINT or np.isfinite(relaxed_costs).any():
-                distances, costs = relaxed, relaxed_costs
+            if goal.kind == GoalKind.POINT:
+                distances, costs = relaxed, relaxed.cost_to(frontiers, pl.goal_snap_radius)
+            else:
+                any_size = extract_frontiers(geo.data, geo.spec, agent_radius=pl.agent_radius, min_size=0.0)
+                for pool in (frontiers, self._without(any_size.points, given_up)):
+                    pool_costs = relaxed.cost_to(pool, pl.goal_snap_radius)
+                    if np.isfinite(pool_costs).any():
+                        frontiers, costs, distances = pool, pool_costs, relaxed
+                        break
         choice, path = prev.choice, PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             v_sem = _grid_layer(self, self._v_sem, context)
