@@ -114,9 +114,10 @@ def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
     window = (slice(0, spec.rows), slice(0, spec.cols))
     if not params.unknown_traversable:
         rows, cols = np.nonzero(codes != UNKNOWN)
-        extra = [virtual] + ([np.asarray(agent_xy, float).reshape(1, 2)[:, :2]] if agent_xy is not None else [])
-        er, ec = spec.world_to_cell(np.vstack(extra)) if sum(len(e) for e in extra) else ([], [])
-        rows, cols = np.concatenate([rows, er]), np.concatenate([cols, ec])
+        points = virtual if agent_xy is None else np.vstack([virtual, np.asarray(agent_xy, float)[:2]])
+        if len(points):
+            er, ec = spec.world_to_cell(points)
+            rows, cols = np.concatenate([rows, er]), np.concatenate([cols, ec])
         if rows.size == 0:
             return np.zeros(spec.shape, dtype=bool)
         pad = int(np.ceil(inflation + (params.virtual_obstacle_radius + params.start_clearance)

@@ -12,39 +12,43 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   while, a deferred candidate) makes a candidate.
 - VERIFY: the agent takes up to k views of the candidate from viewpoints about r_v
   (1.5 m) out from its seen surface, at bearings at least ``min_bearing_separation``
-  apart. Each viewpoint is chosen when it is needed, on the map of that moment: where
-  the agent stands if that qualifies, else the nearest (by path length) reachable
-  point with a line of sight whose bearing is far enough from those already tried. At each it turns to face the candidate and then,
-  over the next ``observe_ticks`` ticks (after ``settle_ticks`` more), sweeping its
-  heading by +-``observe_sweep`` so that each tick is a new image, classifies the
-  view: AGREE
-  when a target-class detection lies near the candidate (some point of its localised
-  cluster within r_assoc of some point of the candidate's, so partial views of one
-  large object associate), else DISAGREE when another class does (the votes per
-  class are kept), else MISS. A viewpoint must see the candidate (:func:`sees`): its
-  sight line to the candidate's centre crosses seen floor only, up to the candidate
-  or to a solid support it stands on; an unknown cell may hide a wall. A viewpoint the agent cannot get to
-  (the planner finds no path, or it is not reached within its timeout), or from
-  which the map built on arrival shows the candidate hidden, is no evidence about
-  the candidate: another one is chosen, up to ``max_viewpoint_failures`` times. While no viewpoint is reachable yet
-  (a candidate seen from afar, across unseen floor) the agent drives towards the
-  candidate ("seek") and looks again every tick. The candidate is accepted as soon as
-  agree >= m' and agree >= rho k' (k' = k while views remain to be taken, m' =
-  min(m, k')), and rejected as soon as that can no longer happen; when no further
-  viewpoint can be found, k' is the number of views taken. Rejection needs at least
-  ``min_reject_views`` views that saw the candidate and did not agree (one miss is
-  the detector's 10-40 % miss rate, not evidence); with fewer it is deferred. A
-  rejected position is remembered with the bearings of the views that rejected it,
-  and later detections within ``rejection_radius`` of it are ignored unless the agent
-  sees it from a side those views did not cover (``min_bearing_separation`` from all
-  of them): the map has no heights, so a view from behind a wall flush with the
-  object can pass for a view of it, and the side that can see it then deserves its
-  own verdict (its views avoid the bearings already judged). A
-  candidate that could not be viewed at all is deferred, not rejected: it is ignored
-  for ``defer_ticks`` only, so the real target is not lost to a map that was too
-  small when it was first seen. Agreeing detections refine the candidate's position
-  (running mean). With ``enabled = False`` a single detection is accepted at once
-  (VLFM/ApexNav-style), so presets can switch verification off.
+  apart.
+
+  *Viewpoints* are chosen one at a time, on the map of that moment: where the agent
+  stands if that qualifies, else the nearest (by path length) reachable point whose
+  bearing is far enough from those already tried and that sees the candidate
+  (:func:`sees`: seen floor up to the candidate, or to a solid support it stands on;
+  an unknown cell may hide a wall). A viewpoint the agent cannot get to (the planner
+  finds no path, the grown map shows it unreachable, or it is not reached within its
+  timeout), or from which the map built on arrival shows the candidate hidden, is no
+  evidence about the candidate: another is chosen, up to ``max_viewpoint_failures``
+  times. While none is reachable yet (a candidate seen from afar, across unseen
+  floor) the agent drives towards the candidate ("seek") and looks again every tick.
+
+  *A view*: the agent faces the candidate and, over the next ``observe_ticks`` ticks
+  (after ``settle_ticks`` more), sweeping its heading by +-``observe_sweep`` so that
+  each tick is a new image, classifies it: AGREE when a target-class detection lies
+  near the candidate (a point of its localised cluster within r_assoc of one of the
+  candidate's, so partial views of one large object associate), else DISAGREE when
+  another class does (the votes per class are kept), else MISS. Agreeing detections
+  refine the candidate's position (running mean).
+
+  *The decision*: accept as soon as agree >= m' and agree >= rho k' (k' = k while
+  views remain to be taken, m' = min(m, k')), reject as soon as that can no longer
+  happen; when no further viewpoint can be found, k' is the number of views taken.
+  Rejection needs at least ``min_reject_views`` views that saw the candidate and did
+  not agree (one miss is the detector's 10-40 % miss rate, not evidence); with fewer,
+  or none at all, the candidate is deferred: ignored for ``defer_ticks`` only, so the
+  real target is not lost to a map that was too small when it was first seen. A
+  rejected position is remembered with the bearings of the views that rejected it;
+  later detections within ``rejection_radius`` of it are ignored unless seen from a
+  side those views did not cover (``min_bearing_separation`` from all of them): the
+  map has no heights, so a view from behind a wall flush with the object can pass for
+  a view of it, and the side that can see it deserves its own verdict (its views
+  avoid the bearings already judged).
+
+  With ``enabled = False`` a single detection is accepted at once (VLFM/ApexNav-style),
+  so presets can switch verification off.
 - APPROACH: drive to the reachable cell nearest the accepted position (for an object
   that is an obstacle on the map, that is its edge plus the agent radius), re-chosen
   every tick as the map grows, and stop there or once within ``stop_distance`` of the
@@ -52,11 +56,12 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   object, so stopping this close to the object (0.7 m from its centre, or right at its
   reachable edge) lands inside them. While no reachable cell lies within
   ``approach_snap_radius`` of the target, the agent drives to the reachable cell
-  nearest it instead (the map grows on the way).
+  nearest it instead (the map grows on the way), and once there faces the target
+  before it stops.
 - STOPPED, with a :class:`StopReason`: "success" (the agent called stop by an accepted
   target), "no_frontier" (nothing left to explore for ``no_frontier_patience`` ticks,
-  before and after the last look around),
-  "budget" (T ticks used), "stuck" (the follower gave up recovering).
+  before and after the last look around), "budget" (T ticks used), "stuck" (the
+  follower gave up recovering).
 """
 
 import enum

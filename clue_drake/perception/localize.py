@@ -51,9 +51,9 @@ class LocalizeParams:
     """DBSCAN core-point count; a mask with fewer valid depth points is rejected."""
     max_points: int = 400
     """About this many points are kept for DBSCAN (every s-th pixel row and column of
-    the mask, unless that would space them more than eps / 2 apart) to bound its cost: Open3D's DBSCAN takes ~5 ms on 1000 points of one
-    object and ~1 ms on 400, which still space a 2 m couch's visible surface about
-    7 cm apart, well inside eps."""
+    the mask, unless that would space them more than eps / 2 apart) to bound its
+    cost: Open3D's DBSCAN takes ~5 ms on 1000 points of one object and ~1 ms on 400,
+    which still space a 2 m couch's visible surface about 7 cm apart."""
     min_valid_fraction: float = 0.25
     """Reject a mask whose pixels carry valid depth less often than this."""
     min_distance: float = 0.5
