@@ -17,6 +17,7 @@ from the previous tick.
 
 import copy
 import dataclasses
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -121,11 +122,11 @@ class FrontierPlanner(LeafSystem):
 
     Paths keep r_a + safety margin from obstacles and avoid the points the follower
     ran into. When that leaves no frontier (or the point goal) reachable, the planner
-    plans with r_a alone and without the learnt points for that tick, and if still no
-    frontier is reachable, to the frontiers of any length it finds on the map itself
-    (a gap between two pieces of furniture just wider than the agent gives a frontier
-    shorter than the mapping's minimum): one learnt point in a door, or one such gap,
-    otherwise ends the episode with "no_frontier" in a half-seen house. The
+    plans for that tick without the learnt points, then also without the margin, and
+    if still no frontier is reachable, to the frontiers of any length it finds on the
+    map itself (a gap between two pieces of furniture just wider than the agent gives
+    a frontier shorter than the mapping's minimum): one learnt point in a door, or one
+    such gap, otherwise ends the episode with "no_frontier" in a half-seen house. The
     ``exploration`` output's indices then refer to the frontiers planned over.
     """
 
@@ -203,20 +204,26 @@ class FrontierPlanner(LeafSystem):
         else:
             unreachable = not np.isfinite(costs).any() and (len(frontiers) or goal.kind == GoalKind.FRONTIER)
         if unreachable:
-            # Nothing reachable: the learnt obstacles or the safety margin may have closed
-            # the only way on (a door), or it is a gap too narrow to give a frontier of
-            # the mapping's minimum size; plan with the agent radius alone and, if need
-            # be, to frontiers of any size.
-            relaxed = compute_distance_field(traversable_mask(geo, self._relaxed, agent_xy=pose[:2]),
-                                             geo.spec, pose[:2])
+            # Nothing reachable: the learnt obstacles may have closed the only way on
+            # (a door), the safety margin a gap just wider than the agent, or the gap
+            # is too narrow to give a frontier of the mapping's minimum length. Relax
+            # in that order, the margin last: the map's obstacles can lie a cell short
+            # of the real ones, and paths without the margin graze them.
+            fields = [compute_distance_field(traversable_mask(geo, params, agent_xy=pose[:2]),
+                                             geo.spec, pose[:2]) for params in (pl, self._relaxed)]
             if goal.kind == GoalKind.POINT:
-                distances, costs = relaxed, relaxed.cost_to(frontiers, pl.goal_snap_radius)
+                ok = [f for f in fields if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
+                distances = (ok or fields[-1:])[0]
+                costs = distances.cost_to(frontiers, pl.goal_snap_radius)
             else:
-                any_size = extract_frontiers(geo.data, geo.spec, agent_radius=pl.agent_radius, min_size=0.0)
-                for pool in (frontiers, self._without(any_size.points, given_up)):
-                    pool_costs = relaxed.cost_to(pool, pl.goal_snap_radius)
-                    if np.isfinite(pool_costs).any():
-                        frontiers, costs, distances = pool, pool_costs, relaxed
+                any_size = self._without(extract_frontiers(geo.data, geo.spec, agent_radius=pl.agent_radius,
+                                                           min_size=0.0).points, given_up)
+                # A frontier point lies on a navigable cell, so it must be reachable
+                # itself (to within a few cells), not snapped across a wall from 1 m.
+                near = 3 * geo.spec.resolution
+                for pool, field in itertools.product((frontiers, any_size), fields):
+                    if np.isfinite(field.cost_to(pool, near)).any():
+                        frontiers, costs, distances = pool, field.cost_to(pool, pl.goal_snap_radius), field
                         break
         choice, path = prev.choice, PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
