@@ -51,7 +51,14 @@ class ExplorationParams:
     """"max" or "median" of v_sem over that disc."""
     semantic_threshold: float = 0.3
     """tau_s: CLUE turns semantic once any frontier score exceeds this. The paper gives
-    no number; it depends on the scorer's scale, so tune it per perception backend."""
+    no number; it depends on the scorer's scale, so tune it per perception backend.
+    With the simulated BLIP-2 (0.12 for a view of nothing relevant) v_sem's background
+    is 0.12 (1 + w_room): 0.13 for chair and potted plant (H ~ 0.9), 0.19 for tv, 0.23
+    for toilet, bed and couch. Over 24 closed-loop episodes the best frontier scored
+    0.24-0.33 (10th-90th percentile) and 0.4-0.7 with the contextual room or the
+    target in view: 0.3 lies above every target's background and below the cues, so
+    a tenth of the view showing the contextual room (f ~ 0.1) or a close correlated
+    object is enough to turn semantic."""
     sigma_threshold: float = 0.015
     """sigma: ApexNav's threshold on the standard deviation of the frontier scores."""
     max_to_mean_threshold: float = 1.10
