@@ -227,6 +227,34 @@ def test_single_detection_acceptance_when_verification_is_off():
     assert nav.stop_reason == StopReason.SUCCESS
 
 
+def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_then_stops():
+    # Seen floor only in a strip x in [0.1, 1.7): the reachable cell nearest the target
+    # (4, 4) is the strip's end (centre x = 1.675), 2.3 m from it, beyond the 2 m
+    # approach_snap_radius: the agent drives there, turns to face the target, stops.
+    spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
+    geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
+    geo.data[70:90, 2:34] = FREE
+    nav = Navigator("toilet", NavigationParams(verification=VerificationParams(enabled=False)))
+    nav.mode = NavMode.EXPLORE
+    pose = np.array([1.0, 4.0, math.pi])
+    kinds = []
+    for _ in range(5):
+        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
+        goal = nav.step(pose=pose, detections=[det("toilet", TARGET_XY)], reachability=lambda: field,
+                        geo=geo, frontier_available=True)
+        kinds.append(goal.kind)
+        if goal.kind == GoalKind.POINT:
+            np.testing.assert_allclose(goal.point, [1.675, 4.0], atol=0.026)
+            pose[:2] = goal.point
+        elif goal.kind == GoalKind.ROTATE:
+            assert goal.heading == pytest.approx(math.atan2(*(TARGET_XY - pose[:2])[::-1]))
+            pose[2] = goal.heading
+        else:
+            break
+    assert kinds == [GoalKind.POINT, GoalKind.ROTATE, GoalKind.STOP]
+    assert nav.stop_reason == StopReason.SUCCESS
+
+
 def test_weak_or_wrong_detections_make_no_candidate():
     nav, pose = explore_start()
     goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY, 0.4), det("sink", TARGET_XY, 0.99),
