@@ -218,6 +218,20 @@ def test_a_rejection_is_reopened_only_from_a_side_its_views_did_not_cover():
     assert abs(math.degrees(math.atan2(*(goal.point - TARGET_XY)[::-1]))) < 120 + 1e-6
 
 
+def test_deferred_candidates_get_another_chance_when_nothing_is_left_to_explore():
+    nav, pose = explore_start()
+    nav.deferred = [(TARGET_XY.copy(), 10 ** 6)]  # deferred for good
+    detector = lambda p: [det("toilet", TARGET_XY)] if seen(p) else []
+    # While frontiers remain the deferred spot is ignored.
+    goals, _ = run(nav, detector, pose, 3)
+    assert all(g.kind == GoalKind.FRONTIER for g in goals) and nav.candidate is None
+    # With none left, the last look around starts and forgets deferrals: facing the
+    # target again (its 12th step comes back round to heading 0) makes a candidate.
+    goals, _ = run(nav, detector, pose, 20, frontier=False)
+    assert nav.deferred == [] and nav.looked_around
+    assert [e for _, e, _ in nav.events][:1] == ["candidate"]
+
+
 def test_single_detection_acceptance_when_verification_is_off():
     nav, pose = explore_start()
     nav.params.verification = VerificationParams(enabled=False)

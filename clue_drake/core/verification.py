@@ -6,7 +6,8 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
 - INIT_SPIN: an in-place rotation of ``spin_steps`` x ``spin_step`` (VLFM: 12 x 30 deg)
   before the first decision, and once more before giving up for want of frontiers
   (a last look around: the target may stand beside the agent, out of the views that
-  the frontiers led it to).
+  the frontiers led it to; deferred candidates are forgotten then, so that one seen
+  again is verified again).
 - EXPLORE: the frontier planner drives; a detection of the target class with
   confidence >= tau_c and a localised position (and not near a rejected or, for a
   while, a deferred candidate) makes a candidate.
@@ -474,7 +475,8 @@ class Navigator:
             self.no_frontier_ticks = 0 if frontier_available else self.no_frontier_ticks + 1
             if self.no_frontier_ticks >= self.params.no_frontier_patience:
                 if not self.looked_around and self.params.spin_steps > 0:
-                    self.looked_around = True
+                    # Nothing left to explore: deferred candidates get another chance.
+                    self.looked_around, self.deferred = True, []
                     self.mode, self.spin_done, self.spin_heading = NavMode.INIT_SPIN, 0, None
                     self.no_frontier_ticks = 0
                     return self._spin(pose)
