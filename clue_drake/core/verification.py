@@ -138,9 +138,15 @@ class VerificationParams:
     enabled: bool = True
     """False: accept a candidate on its first detection (VLFM/ApexNav-style)."""
     candidate_confidence: float = 0.5
-    """tau_c: a target-class detection at least this confident makes a candidate."""
+    """tau_c: a target-class detection at least this confident makes a candidate. The
+    simulated detector's confidences are N(0.55, 0.12) for a correct detection, 0.42
+    for a look-alike, 0.38 for a hallucination: 0.5 lets through 66 % of the correct
+    ones per frame (the target is seen over many frames) but only 25 % and 16 % of the
+    wrong ones, each of which costs a verification trip."""
     view_confidence: float = 0.3
-    """tau_v: detections at least this confident count at a viewpoint."""
+    """tau_v: detections at least this confident count at a viewpoint: 98 % of the
+    correct ones. A view judges a candidate already made, so it should not miss the
+    target; look-alikes pass too, but agree rarely (5-10 % of images)."""
     association_radius: float = 0.5
     """r_assoc (m): a detection is about the candidate when a point of its localised
     cluster (``extras["points_xy"]``, else its centre) lies within this of a point of
@@ -232,7 +238,10 @@ class NavigationParams:
     max_ticks: int = 500
     """T: step budget (one tick = one step)."""
     stop_distance: float = 0.7
-    """(m) APPROACH stops within this of the accepted position (see module doc)."""
+    """(m) APPROACH stops within this of the accepted position (see module doc): the
+    position is the centre of the object's seen surface, so 0.7 m leaves 0.3 m to
+    Habitat's 1.0 m view-point distance for localisation error and for the object's
+    extent towards the agent."""
     approach_snap_radius: float = 2.0
     """(m) a reachable cell this close to the target is a place to stop at; farther,
     the agent drives to it to see more, faces the target, and stops only then."""
