@@ -81,6 +81,19 @@ def test_clue_geometric_mode_takes_first_frontier_of_open_tsp():
     assert c.index == 2 and not c.kept_previous
 
 
+def test_small_and_large_tours_agree_with_the_exact_one():
+    # Agent at x=0; frontiers at x = 1, 2, 3, -1, -2. Left first: 1 + 1 + 3 + 1 + 1 = 7;
+    # right first: 1 + 1 + 1 + 4 + 1 = 8. Five frontiers are enumerated exactly; with
+    # two more far to the right (x = 6, 7) OR-Tools solves it: left first, 1 + 1 + 3 +
+    # 1 + 1 + 3 + 1 = 11, beats right first, 3 + ... + 9 + 1 = 16.
+    xs = [1.0, 2.0, 3.0, -1.0, -2.0]
+    for extra in ([], [6.0, 7.0]):
+        frontiers = np.array([[x, 0.0] for x in xs + extra])
+        c = choose_frontier(frontiers, [0.1] * len(frontiers), np.abs(frontiers[:, 0]),
+                            euclid_pairs(frontiers), ExplorationParams())
+        assert c.tour == [3, 4, 0, 1, 2] + list(range(5, 5 + len(extra))) and c.index == 3
+
+
 def test_apexnav_geometric_nearest_and_semantic_tsp_over_high_scores():
     p = ExplorationParams(strategy="apexnav")
     frontiers = np.array([[1.0, 0.0], [4.0, 0.0], [0.0, 2.0], [0.0, 3.0]])

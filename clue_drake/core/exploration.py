@@ -31,9 +31,10 @@ import numpy as np
 
 from clue_drake.core.grid import GridLayer
 from clue_drake.core.planning import cells_within
-from clue_drake.core.tsp import open_tour_cost, solve_open_tsp
+from clue_drake.core.tsp import brute_force_open_tsp, open_tour_cost, solve_open_tsp
 
 STRATEGIES = ("clue", "apexnav")
+EXACT_TOUR_NODES = 6  # the agent and up to 5 frontiers: tours enumerated exactly
 REDUCTIONS = ("max", "median")
 SEMANTIC = "semantic"
 GEOMETRIC = "geometric"
@@ -223,7 +224,7 @@ def _tsp_choice(pool, agent_costs, pair_costs, params, previous):
     cost = np.zeros((k + 1, k + 1))
     cost[0, 1:] = agent_costs[pool]
     cost[1:, 1:] = pair_costs(pool)
-    order = solve_open_tsp(cost, solution_limit=params.tsp_solution_limit)
+    order = _open_tour(cost, params)
     tour = [int(pool[i - 1]) for i in order[1:]]
     best = tour[0]
     if previous is None or previous == best:
@@ -233,6 +234,14 @@ def _tsp_choice(pool, agent_costs, pair_costs, params, previous):
     p = int(np.flatnonzero(pool == previous)[0]) + 1
     rest = [i for i in range(k + 1) if i not in (0, p)]
     sub = cost[np.ix_([p, *rest], [p, *rest])]
-    forced = cost[0, p] + open_tour_cost(sub, solve_open_tsp(sub, solution_limit=params.tsp_solution_limit))
+    forced = cost[0, p] + open_tour_cost(sub, _open_tour(sub, params))
     keep = forced - open_tour_cost(cost, order) <= params.distance_hysteresis
     return best, tour, bool(keep)
+
+
+def _open_tour(cost: np.ndarray, params: ExplorationParams) -> list[int]:
+    """The open tour from node 0: exact by enumeration up to ``EXACT_TOUR_NODES`` nodes
+    (at most 120 orders, ~1 ms against 5-7 ms for the routing solver), else OR-Tools."""
+    if len(cost) <= EXACT_TOUR_NODES:
+        return brute_force_open_tsp(cost)
+    return solve_open_tsp(cost, solution_limit=params.tsp_solution_limit)
