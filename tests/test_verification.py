@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
-from clue_drake.core.verification import (GoalKind, NavigationParams, Navigator, NavMode, StopReason,
+from clue_drake.core.verification import (Candidate, GoalKind, NavigationParams, Navigator, NavMode, StopReason,
                                           VerificationParams, ViewOutcome, classify_view, sees,
                                           select_viewpoints, verification_decision)
 from clue_drake.perception.types import Detection
@@ -239,6 +239,24 @@ def test_single_detection_acceptance_when_verification_is_off():
     assert [e[1] for e in nav.events] == ["candidate", "stop"]
     assert goals[0].mode == NavMode.APPROACH and goals[0].label == "approach"
     assert nav.stop_reason == StopReason.SUCCESS
+
+
+def test_after_a_view_with_no_viewpoint_left_the_candidate_is_decided_without_seeking():
+    # The strip map of the seek test; the candidate has had one view already.
+    spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
+    geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
+    geo.data[70:90, 2:34] = FREE
+    pose = np.array([1.0, 4.0, 0.0])
+    field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
+    for outcome, event in ((ViewOutcome.MISS, "defer"), (ViewOutcome.AGREE, "accept")):
+        nav = Navigator("toilet")
+        nav.mode = NavMode.VERIFY
+        nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],
+                                  bearings=[math.pi], observed_bearings=[math.pi])
+        goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo, frontier_available=True)
+        # One view of k' = 1: a miss is too little to reject (min_reject_views = 2),
+        # an agreeing one accepts (m' = min(2, 1) = 1).
+        assert [e for _, e, _ in nav.events] == [event] and goal.label != "seek"
 
 
 def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_then_stops():
