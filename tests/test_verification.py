@@ -10,7 +10,8 @@ from scipy.spatial import cKDTree
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
-from clue_drake.core.verification import (Candidate, GoalKind, NavigationParams, Navigator, NavMode, StopReason,
+from clue_drake.core.verification import (Candidate, GoalKind, NavigationParams, Navigator, NavMode,
+                                          StopReason,
                                           VerificationParams, ViewOutcome, classify_view, sees,
                                           select_viewpoints, verification_decision)
 from clue_drake.perception.types import Detection
@@ -168,11 +169,13 @@ def test_viewpoints_without_a_path_are_replaced_then_the_candidate_is_deferred()
     assert [g.label for g in goals[:5]] == ["viewpoint 1/3"] * 4 + ["frontier"]
     tried = np.array([g.point for g in goals[:4]])
     bearings = np.degrees(np.arctan2(*(tried - TARGET_XY).T[::-1]))
-    assert min(abs((a - b + 180) % 360 - 180) for i, a in enumerate(bearings) for b in bearings[i + 1:]) >= 60 - 1e-6
+    gaps = [abs((a - b + 180) % 360 - 180) for i, a in enumerate(bearings) for b in bearings[i + 1:]]
+    assert min(gaps) >= 60 - 1e-6
     assert nav.rejected == []
     # Deferred at tick 5 for defer_ticks = 60: the same toilet is a candidate again at 66
     # (and deferred again 4 ticks later).
-    assert [(t, e) for t, e, _ in nav.events] == [(1, "candidate"), (5, "defer"), (66, "candidate"), (70, "defer")]
+    assert [(t, e) for t, e, _ in nav.events] == [(1, "candidate"), (5, "defer"),
+                                                  (66, "candidate"), (70, "defer")]
     assert all(g.kind == GoalKind.FRONTIER for g in goals[4:65])
 
 
@@ -253,7 +256,8 @@ def test_after_a_view_with_no_viewpoint_left_the_candidate_is_decided_without_se
         nav.mode = NavMode.VERIFY
         nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],
                                   bearings=[math.pi], observed_bearings=[math.pi])
-        goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo, frontier_available=True)
+        goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo,
+                        frontier_available=True)
         # One view of k' = 1: a miss is too little to reject (min_reject_views = 2),
         # an agreeing one accepts (m' = min(2, 1) = 1).
         assert [e for _, e, _ in nav.events] == [event] and goal.label != "seek"
@@ -271,7 +275,8 @@ def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_
     pose = np.array([1.0, 4.0, math.pi])
     kinds = []
     for _ in range(5):
-        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
+        trav = traversable_mask(geo, PlanningParams(), agent_xy=pose[:2])
+        field = compute_distance_field(trav, spec, pose[:2])
         goal = nav.step(pose=pose, detections=[det("toilet", TARGET_XY)], reachability=lambda: field,
                         geo=geo, frontier_available=True)
         kinds.append(goal.kind)
@@ -316,7 +321,8 @@ def test_stop_reasons_budget_no_frontier_stuck():
 def test_viewpoints_are_reachable_with_distinct_bearings():
     geo, params = house(), PlanningParams()
     field = compute_distance_field(traversable_mask(geo, params), geo.spec, (1.5, 4.0))
-    vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams(), candidate_points=box_surface(TARGET_XY))
+    vps = select_viewpoints(TARGET_XY, field, geo, VerificationParams(),
+                            candidate_points=box_surface(TARGET_XY))
     assert vps.shape == (3, 2)
     # The first radius tried, 1.5 m, out from the box's side 0.2 m from its centre.
     assert np.allclose(np.linalg.norm(vps - TARGET_XY, axis=1), 0.2 + 1.5)
