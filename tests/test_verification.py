@@ -244,23 +244,27 @@ def test_single_detection_acceptance_when_verification_is_off():
     assert nav.stop_reason == StopReason.SUCCESS
 
 
-def test_after_a_view_with_no_viewpoint_left_the_candidate_is_decided_without_seeking():
-    # The strip map of the seek test; the candidate has had one view already.
+def test_after_a_miss_with_no_viewpoint_left_the_candidate_is_decided_without_seeking():
+    # The strip map of the seek test; the candidate has had one view already. After a
+    # miss it is decided at once; after an agreeing view the agent seeks a second one
+    # (until seek_timeout_ticks) before a single view may accept it.
     spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
     geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
     geo.data[70:90, 2:34] = FREE
     pose = np.array([1.0, 4.0, 0.0])
     field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
-    for outcome, event in ((ViewOutcome.MISS, "defer"), (ViewOutcome.AGREE, "accept")):
+    for outcome, seeks, event in ((ViewOutcome.MISS, 0, "defer"), (ViewOutcome.AGREE, 40, "accept")):
         nav = Navigator("toilet")
         nav.mode = NavMode.VERIFY
         nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],
                                   bearings=[math.pi], observed_bearings=[math.pi])
-        goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo,
-                        frontier_available=True)
+        labels = []
+        while nav.mode == NavMode.VERIFY:
+            labels.append(nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo,
+                                   frontier_available=True).label)
         # One view of k' = 1: a miss is too little to reject (min_reject_views = 2),
         # an agreeing one accepts (m' = min(2, 1) = 1).
-        assert [e for _, e, _ in nav.events] == [event] and goal.label != "seek"
+        assert labels.count("seek") == seeks and [e for _, e, _ in nav.events] == [event]
 
 
 def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_then_stops():
