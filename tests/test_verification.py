@@ -244,16 +244,15 @@ def test_single_detection_acceptance_when_verification_is_off():
     assert nav.stop_reason == StopReason.SUCCESS
 
 
-def test_after_a_miss_with_no_viewpoint_left_the_candidate_is_decided_without_seeking():
-    # The strip map of the seek test; the candidate has had one view already. After a
-    # miss it is decided at once; after an agreeing view the agent seeks a second one
-    # (until seek_timeout_ticks) before a single view may accept it.
+def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
+    # The strip map of the seek test; the candidate has had one view already. The
+    # agent seeks another (until seek_timeout_ticks = 40), then decides on that view.
     spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
     geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
     geo.data[70:90, 2:34] = FREE
     pose = np.array([1.0, 4.0, 0.0])
     field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
-    for outcome, seeks, event in ((ViewOutcome.MISS, 0, "defer"), (ViewOutcome.AGREE, 40, "accept")):
+    for outcome, seeks, event in ((ViewOutcome.MISS, 40, "defer"), (ViewOutcome.AGREE, 40, "accept")):
         nav = Navigator("toilet")
         nav.mode = NavMode.VERIFY
         nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],

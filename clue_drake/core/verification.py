@@ -24,8 +24,10 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   timeout), or from which the map built on arrival shows the candidate hidden, is no
   evidence about the candidate: another is chosen, up to ``max_viewpoint_failures``
   times. While none is reachable (a candidate seen from afar, across unseen floor),
-  before the first view or after one that agreed, the agent drives towards the
-  candidate ("seek") and looks again every tick.
+  the agent drives towards the candidate ("seek", ``seek_timeout_ticks`` in all) and
+  looks again every tick; only then are the views taken all there is. (Deciding at
+  once after one view with no viewpoint in reach, rather than seeking a second,
+  lost a real toilet and accepted a false couch over the 24 diagnosis episodes.)
 
   *A view*: the agent faces the candidate and, over the next ``observe_ticks`` ticks
   (after ``settle_ticks`` more), sweeping its heading by +-``observe_sweep`` so that
@@ -592,11 +594,7 @@ class Navigator:
                     c.phase_ticks = 0
                     return self._verify(pose, [], reachability, geo)  # there already: face it
                 return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=points[0].copy(), label=self._label())
-            promising = not c.outcomes or ViewOutcome.AGREE in c.outcomes
-            if promising and c.seek_ticks < vp.seek_timeout_ticks:
-                # Before the first view, or for a second view of one that agreed (one
-                # view alone would accept it); after misses only, driving back towards
-                # the candidate rarely opens a new side and cost ~30 ticks a time.
+            if c.seek_ticks < vp.seek_timeout_ticks:
                 seek = nearest_reachable(reachability(), c.position)
                 if np.linalg.norm(seek - pose[:2]) > vp.viewpoint_tolerance:
                     c.phase = VerifyPhase.SEEK
