@@ -59,7 +59,8 @@ class Perception(LeafSystem):
     - scores: BasicVector, one image-text similarity per prompt, in ``prompts`` order
       (by convention the target prompt first, the contextual-room prompt second).
     - detections: list[Detection] of ``classes`` whose localisation succeeded
-      (``position_W`` set); rejected ones (edge-cut, too near or far) are dropped.
+      (``position_W`` set, the cluster's points in ``extras["points_xy"]``); rejected ones
+      (too near, too far, too little valid depth) are dropped.
 
     Prompts and classes are fixed at construction: a new target means a new diagram
     build, which the episode runner does anyway (knowledge changes with the target).
