@@ -8,6 +8,11 @@ import numpy as np
 from clue_drake.core.grid import GridLayer
 
 
+def wrap_angle(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (float(a) + math.pi) % (2 * math.pi) - math.pi
+
+
 def integrate_unicycle(pose, v: float, omega: float, dt: float) -> np.ndarray:
     """Exact pose after ``dt`` at constant (v, ω) from ``pose`` (x, y, θ): an arc of
     radius v/ω, or a straight line when ω is ~0. θ is wrapped to [-π, π)."""
@@ -19,7 +24,7 @@ def integrate_unicycle(pose, v: float, omega: float, dt: float) -> np.ndarray:
         th1 = th + omega * dt
         x += v / omega * (math.sin(th1) - math.sin(th))
         y -= v / omega * (math.cos(th1) - math.cos(th))
-    th = (th + omega * dt + math.pi) % (2 * math.pi) - math.pi
+    th = wrap_angle(th + omega * dt)
     return np.array([x, y, th])
 
 

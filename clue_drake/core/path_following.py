@@ -20,10 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (float(a) + math.pi) % (2 * math.pi) - math.pi
+from clue_drake.core.kinematics import wrap_angle
 
 
 @dataclass

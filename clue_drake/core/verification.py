@@ -79,7 +79,7 @@ import skimage.draw
 from scipy.spatial import cKDTree
 
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer
-from clue_drake.core.path_following import wrap_angle
+from clue_drake.core.kinematics import wrap_angle
 from clue_drake.core.planning import DistanceField
 from clue_drake.perception.types import Detection
 
