@@ -6,7 +6,7 @@ method: clue
 house: {seed: 0}
 target: toilet
 seed: 0
-tick_period: 0.4
+schedule: {period: 0.4}
 max_steps: 500
 perception:
   backend: simulated

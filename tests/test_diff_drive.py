@@ -9,6 +9,9 @@ from pydrake.systems.analysis import Simulator
 from clue_drake.core.grid import GridLayer, GridSpec
 from clue_drake.core.kinematics import FreeSpace, integrate_unicycle
 from clue_drake.systems.diff_drive import DiffDriveBase, DiffDriveBaseParams
+from clue_drake.systems.schedule import TickSchedule
+
+SCHEDULE = TickSchedule()
 
 
 def _sim(base, command):
@@ -30,7 +33,7 @@ def _wall_mask():
 
 
 def test_straight_line_of_commanded_length():
-    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, initial_pose=(1.0, 2.0, 0.0))
+    base = DiffDriveBase(DiffDriveBaseParams(), schedule=SCHEDULE, initial_pose=(1.0, 2.0, 0.0))
     sim = _sim(base, [0.5, 0.0])
     sim.AdvanceTo(4.0)  # updates at t = 0, 0.4, ..., 3.6: 4.0 s of driving
     # 0.05 s sub-steps: v ramps 0.05, 0.10, ..., 0.50 (1 m/s²) over 10 sub-steps
@@ -44,7 +47,7 @@ def test_straight_line_of_commanded_length():
 
 
 def test_speed_and_acceleration_limits():
-    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4)
+    base = DiffDriveBase(DiffDriveBaseParams(), schedule=SCHEDULE)
     sim = _sim(base, [5.0, 10.0])  # far above the Jackal's 2.0 m/s and 4.0 rad/s
     sim.AdvanceTo(0.4)  # one update of 0.4 s
     v, w = _out(base, sim, base.velocity_output)
@@ -58,7 +61,7 @@ def test_speed_and_acceleration_limits():
 
 
 def test_turns_in_place():
-    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, initial_pose=(1.0, 1.0, 0.0))
+    base = DiffDriveBase(DiffDriveBaseParams(), schedule=SCHEDULE, initial_pose=(1.0, 1.0, 0.0))
     sim = _sim(base, [0.0, 1.0])
     sim.AdvanceTo(4.0)
     # ω ramps 0.15, 0.30, ..., 0.90 (3 rad/s², 6 sub-steps, 0.1575 rad) then 1.0 rad/s
@@ -70,7 +73,7 @@ def test_turns_in_place():
 
 
 def test_cannot_pass_a_wall():
-    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, collision_free=_wall_mask(),
+    base = DiffDriveBase(DiffDriveBaseParams(), schedule=SCHEDULE, collision_free=_wall_mask(),
                          initial_pose=(1.0, 1.0, 0.0))
     sim = _sim(base, [1.0, 0.0])
     xs = []
@@ -86,7 +89,7 @@ def test_cannot_pass_a_wall():
 
 
 def test_slides_along_a_wall():
-    base = DiffDriveBase(DiffDriveBaseParams(), period=0.4, collision_free=_wall_mask(),
+    base = DiffDriveBase(DiffDriveBaseParams(), schedule=SCHEDULE, collision_free=_wall_mask(),
                          initial_pose=(2.5, 0.2, math.pi / 4))
     sim = _sim(base, [0.5, 0.0])
     sim.AdvanceTo(4.0)
@@ -104,8 +107,8 @@ def test_slides_along_a_wall():
 def test_rejects_blocked_or_bad_poses():
     with pytest.raises(ValueError, match="collision-free"):
         DiffDriveBase(collision_free=_wall_mask(), initial_pose=(3.2, 1.0, 0.0))
-    with pytest.raises(ValueError, match="period"):
-        DiffDriveBase(period=0.0)
+    with pytest.raises(ValueError, match="TickSchedule.period"):
+        DiffDriveBase(schedule=TickSchedule(period=0.0))
     with pytest.raises(ValueError, match="max_speed"):
         DiffDriveBaseParams(max_speed=-1.0)
     base = DiffDriveBase(collision_free=_wall_mask(), initial_pose=(1.0, 1.0, 0.0))

@@ -3,12 +3,13 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results, run_benchmark
 from clue_drake.eval.episodes import EpisodeSpec, load_episodes, save_episodes
 from clue_drake.sim.diagram import build_clue_diagram
-from clue_drake.sim.episode import run_episode
+from clue_drake.sim.episode import run_episode, simulate
 from clue_drake.sim.scenario import PRESETS, Scenario, load_scenario, preset_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,6 +80,22 @@ def test_budget_ends_the_episode_as_timeout_without_stop():
     assert {"render", "perception", "depth_projection", "value_map", "geometric_map",
             "frontier_planner", "verifier", "path_follower", "tick_total"} <= set(r["stage_ms"])
     assert all(v >= 0 for v in r["stage_ms"].values())
+
+
+def test_the_verifier_ends_the_run_and_the_logger_keeps_one_pose_per_tick():
+    clue = build_clue_diagram(small_scenario(max_steps=4))
+    ticks = []
+    out = simulate(clue, on_tick=lambda k, context: ticks.append((k, context.get_time())))
+    assert out["steps"] == 4 and out["stop_reason"] == "budget"
+    schedule = clue.scenario.schedule
+    # Four steps: the verifier stopped at t = 4 T (its budget) and ended the run there.
+    assert [k for k, _ in ticks] == [1, 2, 3, 4]
+    assert ticks[-1][1] == pytest.approx(schedule.end_of_tick(4))
+    assert out["trajectory"].shape == (5, 3)  # the pose each tick saw, t = 0 .. 4 T
+    np.testing.assert_array_equal(out["trajectory"][0], clue.start)
+    # The spin turns in place; the last move (at 4 T) is after the last sample.
+    np.testing.assert_allclose(out["trajectory"][:, :2], [clue.start[:2]] * 5, atol=1e-9)
+    assert out["final_pose"][2] != out["trajectory"][-1][2]
 
 
 def test_whole_episode_finds_the_toilet_in_the_small_house():

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 
@@ -17,6 +17,9 @@ from clue_drake.perception.types import Detection
 from clue_drake.systems.diff_drive import DiffDriveBase
 from clue_drake.systems.exploration import (AddExplorationSystems, ExplorationSystemsConfig,
                                             FrontierPlanner, NavigationVerifier, PathFollower)
+from clue_drake.systems.schedule import TickSchedule
+
+SCHEDULE = TickSchedule()
 
 
 def room(size=8.0):
@@ -27,8 +30,8 @@ def room(size=8.0):
 
 
 def after_first_tick(system, context):
-    """Run the lone system's first periodic update (all fire within 4 ms of t = 0)."""
-    Simulator(system, context).AdvanceTo(0.005)
+    """Run the lone system's first periodic update (tick 0)."""
+    Simulator(system, context).AdvanceTo(SCHEDULE.end_of_tick(0))
     return context
 
 
@@ -64,11 +67,11 @@ def test_frontier_planner_ports():
     # A point goal (a verification viewpoint) is planned to as given; a turn needs no path.
     planner.GetInputPort("nav_goal").FixValue(
         ctx2, NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([3.0, 5.0]), label="viewpoint 1/3"))
-    Simulator(planner, ctx2).AdvanceTo(0.405)
+    Simulator(planner, ctx2).AdvanceTo(SCHEDULE.end_of_tick(1))
     path = planner.GetOutputPort("path").Eval(ctx2)
     assert path.label == "viewpoint 1/3" and np.allclose(path.goal, [3.025, 5.025])
     planner.GetInputPort("nav_goal").FixValue(ctx2, NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=1.0))
-    Simulator(planner, ctx2).AdvanceTo(0.805)
+    Simulator(planner, ctx2).AdvanceTo(SCHEDULE.end_of_tick(2))
     assert planner.GetOutputPort("path").Eval(ctx2).is_empty
     assert planner.GetOutputPort("status").Eval(ctx2).tolist() == [2.0, 0.0]
 
@@ -98,7 +101,7 @@ def test_frontier_planner_relaxes_margin_and_learnt_points_when_nothing_is_reach
     planner.GetInputPort("virtual_obstacles").FixValue(ctx, np.array([[4.05, y] for y in np.arange(3.0, 5.01, 0.2)]))
     planner.GetInputPort("nav_goal").FixValue(
         ctx, NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 4.0]), label="viewpoint 1/3"))
-    Simulator(planner, ctx).AdvanceTo(0.405)
+    Simulator(planner, ctx).AdvanceTo(SCHEDULE.end_of_tick(1))
     path = planner.GetOutputPort("path").Eval(ctx)
     assert path.label == "viewpoint 1/3" and np.allclose(path.goal, [6.025, 4.025])
 
@@ -140,11 +143,11 @@ def test_navigation_verifier_ports():
     goal = verifier.GetOutputPort("nav_goal").Eval(ctx)
     assert goal.kind == GoalKind.ROTATE and goal.heading == pytest.approx(math.radians(30))
     verifier.GetInputPort("robot_state").FixValue(ctx, [1.0, 1.0, math.radians(30)])
-    Simulator(verifier, ctx).AdvanceTo(0.405)
+    Simulator(verifier, ctx).AdvanceTo(SCHEDULE.end_of_tick(1))
     assert verifier.GetOutputPort("nav_goal").Eval(ctx).heading == pytest.approx(math.radians(60))
     assert verifier.GetOutputPort("stop").Eval(ctx)[0] == 0
     verifier.GetInputPort("follower_status").FixValue(ctx, [1.0, 0.0, 5.0])  # gave up
-    Simulator(verifier, ctx).AdvanceTo(0.805)
+    Simulator(verifier, ctx).AdvanceTo(SCHEDULE.end_of_tick(2))
     assert verifier.GetOutputPort("mode").Eval(ctx)[0] == NavMode.STOPPED
     assert verifier.GetOutputPort("stop").Eval(ctx)[0] == 1
     assert verifier.GetOutputPort("stop_reason").Eval(ctx) == "stuck"
@@ -162,10 +165,10 @@ def test_path_follower_ports():
     after_first_tick(follower, ctx)
     assert follower.GetOutputPort("command").Eval(ctx).tolist() == [0.5, 0.0]
     follower.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=0.4))
-    Simulator(follower, ctx).AdvanceTo(0.405)
+    Simulator(follower, ctx).AdvanceTo(SCHEDULE.end_of_tick(1))
     assert follower.GetOutputPort("command").Eval(ctx).tolist() == pytest.approx([0.0, 1.0])
     follower.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.STOPPED, GoalKind.STOP))
-    Simulator(follower, ctx).AdvanceTo(0.805)
+    Simulator(follower, ctx).AdvanceTo(SCHEDULE.end_of_tick(2))
     assert follower.GetOutputPort("command").Eval(ctx).tolist() == [0.0, 0.0]
     assert follower.GetOutputPort("status").Eval(ctx).tolist() == [0.0, 0.0, 0.0]
     assert follower.GetOutputPort("blocked_points").Eval(ctx).shape == (0, 2)
@@ -209,14 +212,15 @@ def closed_loop(objects, frontiers, start, seconds):
     geo.data[76:84, 96:104] = OCCUPIED  # bin at (5.0, 4.0)
     builder = DiagramBuilder()
     free = GridLayer(geo.spec, traversable_mask(geo, PlanningParams(safety_margin=0.0)))
-    base = builder.AddNamedSystem("base", DiffDriveBase(period=0.4, collision_free=free, initial_pose=start))
+    base = builder.AddNamedSystem("base", DiffDriveBase(schedule=SCHEDULE, collision_free=free,
+                                                        initial_pose=start))
     detector = builder.AddSystem(ScriptedDetector(objects))
     builder.Connect(base.GetOutputPort("state"), detector.GetInputPort("robot_state"))
     sources = {name: builder.AddNamedSystem(name, ConstantValueSource(AbstractValue.Make(value)))
                for name, value in (("map", geo), ("frontier_list", np.asarray(frontiers, float)),
                                    ("semantics", GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32))))}
     handles = AddExplorationSystems(
-        builder=builder, target="toilet", config=ExplorationSystemsConfig(),
+        builder=builder, target="toilet", config=ExplorationSystemsConfig(), schedule=SCHEDULE,
         geometric_map=sources["map"].get_output_port(), frontiers=sources["frontier_list"].get_output_port(),
         v_sem=sources["semantics"].get_output_port(), detections=detector.GetOutputPort("detections"),
         robot_state=base.GetOutputPort("state"), command=base.GetInputPort("command"))
@@ -224,12 +228,11 @@ def closed_loop(objects, frontiers, start, seconds):
     simulator = Simulator(diagram)
     ctx = simulator.get_mutable_context()
     verifier_ctx = handles.verifier.GetMyContextFromRoot(ctx)
-    stop = handles.verifier.GetOutputPort("stop")
-    t = 0.0
-    while t < seconds and stop.Eval(verifier_ctx)[0] == 0:
-        t += 0.4
-        simulator.AdvanceTo(t)
+    status = simulator.AdvanceTo(seconds)  # the verifier ends it at the end of its stop's tick
     nav = handles.verifier.GetOutputPort("navigator").Eval(verifier_ctx)
+    assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+    assert status.FormatMessage().endswith(f'"{nav.stop_reason.value}"')
+    assert ctx.get_time() == pytest.approx(SCHEDULE.end_of_tick(nav.tick - 1))
     pose = base.GetOutputPort("state").Eval(base.GetMyContextFromRoot(ctx))
     return nav, pose
 

@@ -17,6 +17,7 @@ from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, Model
 from clue_drake.perception.simulated import SimulatedDetector, SimulatedPerceptionParams, SimulatedScorer
 from clue_drake.perception.types import CameraIntrinsics
 from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics
+from clue_drake.systems.schedule import TickSchedule
 from clue_drake.world.labels import LabelInfo, LabelLookup
 
 H, W = 120, 160
@@ -26,6 +27,7 @@ LOOKUP = LabelLookup([LabelInfo(FLOOR, "floor", "floor", "r0", "bedroom"),
                       LabelInfo(CHAIR, "object", "chair", "r0", "bedroom", "chair_0")])
 PROMPTS = ["Seems like there is a chair ahead.", "Seems like there is a bedroom ahead."]
 CLASSES = ["chair", "tv"]
+SCHEDULE = TickSchedule()
 # Optical frame looking along world +x from (1, 2, 0.88): z_C = +x, x_C = -y, y_C = -z.
 R_WC = RotationMatrix(np.array([[0, 0, 1.0], [-1, 0, 0], [0, -1, 0]]))
 X_WB = RigidTransform(R_WC, [1.0, 2.0, 0.88])
@@ -98,16 +100,18 @@ class Counting:
 def test_updates_once_per_tick_just_before_it():
     scorer = Counting(SimulatedScorer(LOOKUP, EXACT))
     system = Perception(scorer=scorer, detector=SimulatedDetector(LOOKUP, EXACT), intrinsics=K,
-                        prompts=PROMPTS, classes=CLASSES, tick_period=0.4)
+                        prompts=PROMPTS, classes=CLASSES, schedule=SCHEDULE)
     simulator = Simulator(system)
     context = simulator.get_mutable_context()
     fix(system, context)
     simulator.Initialize()
     assert scorer.calls == 1  # the initialization event
     with_chair = system.GetOutputPort("scores").Eval(context).copy()
-    simulator.AdvanceTo(0.3985)
+    first = SCHEDULE.offset("perception")
+    assert first == pytest.approx(0.399)  # the tick at 0.4 is served by the update at 0.399
+    simulator.AdvanceTo(first - 5e-4)
     assert scorer.calls == 1
-    simulator.AdvanceTo(0.3995)  # the tick at 0.4 is served by the update at 0.399
+    simulator.AdvanceTo(first + 5e-4)
     assert scorer.calls == 2
     for _ in range(5):  # reading outputs never re-runs the models
         system.GetOutputPort("scores").Eval(context)
@@ -115,7 +119,7 @@ def test_updates_once_per_tick_just_before_it():
     assert scorer.calls == 2
     fix(system, context, chair=False)
     np.testing.assert_array_equal(system.GetOutputPort("scores").Eval(context), with_chair)
-    simulator.AdvanceTo(1.2)  # updates at 0.799 and 1.199
+    simulator.AdvanceTo(first + 2 * SCHEDULE.period + 5e-4)  # updates at 0.799 and 1.199
     assert scorer.calls == 4
     scores = system.GetOutputPort("scores").Eval(context)
     assert scores[0] == pytest.approx(0.12) and scores[1] == pytest.approx(with_chair[1])

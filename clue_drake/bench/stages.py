@@ -155,13 +155,15 @@ def _diagram_tick_ms(frame, params, scores, detections, repeats: int) -> float:
 
     from clue_drake.knowledge.rooms import ROOM_TYPES
     from clue_drake.knowledge.schema import TargetKnowledge
-    from clue_drake.systems.mapping import TICK_PERIOD, AddMappingSystems
+    from clue_drake.systems.mapping import AddMappingSystems
+    from clue_drake.systems.schedule import TickSchedule
 
+    schedule = TickSchedule()
     builder = DiagramBuilder()
     knowledge = TargetKnowledge("bench", {r: 1 / len(ROOM_TYPES) for r in ROOM_TYPES},
                                 ROOM_TYPES[0], {d.category: 0.5 for d in detections})
     ms = AddMappingSystems(builder=builder, intrinsics=frame.intrinsics,
-                           mapping_params=params, knowledge=knowledge)
+                           mapping_params=params, knowledge=knowledge, schedule=schedule)
     inputs = {name: builder.ExportInput(port, name) for name, port in (
         ("depth", ms.depth_projection.GetInputPort("depth_image")),
         ("pose", ms.depth_projection.GetInputPort("camera_pose")),
@@ -184,7 +186,7 @@ def _diagram_tick_ms(frame, params, scores, detections, repeats: int) -> float:
     def one_tick():
         # A fresh image value each tick, as a camera gives: the projection recomputes.
         diagram.get_input_port(inputs["depth"]).FixValue(context, image)
-        simulator.AdvanceTo(context.get_time() + TICK_PERIOD)
+        simulator.AdvanceTo(context.get_time() + schedule.period)
         ms.fusion.GetOutputPort("v_sem").Eval(fusion_ctx)
         ms.depth_projection.GetOutputPort("frontiers").Eval(dp_ctx)
 

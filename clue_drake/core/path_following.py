@@ -175,8 +175,9 @@ class StuckMonitor:
     Each tick call :meth:`update` with the measured pose and the command the follower
     wants; it returns the command to send (the recovery's while recovering)."""
 
-    params: StuckParams = field(default_factory=StuckParams)
-    tick_period: float = 0.4
+    params: StuckParams
+    tick_period: float
+    """(s) the tick :meth:`update` is called on."""
     positions: list = field(default_factory=list)
     commanded: list = field(default_factory=list)
     recovery: list = field(default_factory=list)

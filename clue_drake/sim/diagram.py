@@ -8,9 +8,11 @@
                    └──────────> semantic_fusion (v_sem) <── target_knowledge
     frontier_planner (path) <── navigation_verifier (explore/verify/approach/stop)
     path_follower (v, ω) ──> diff_drive_base (x, y, θ) ──> Jackal geometry ──> scene_graph
+                                               └──> pose_logger
 
-Every system is named; the loop is broken by discrete/abstract state updated on the
-tick, so there is no algebraic loop. LCM is never created; Meshcat only when given.
+Every system is named and acts on the scenario's one :class:`TickSchedule`; the loop is
+broken by discrete/abstract state updated on the tick, so there is no algebraic loop.
+LCM is never created; Meshcat only when given.
 """
 
 import copy
@@ -18,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from clue_drake.core.grid import GridLayer
 from clue_drake.knowledge.loader import KnowledgeBase
@@ -61,6 +64,9 @@ class ClueDiagram:
     perception: Perception
     mapping: MappingSystems
     exploration: ExplorationHandles
+    pose_logger: VectorLogSink
+    """Logs the base's [x, y, θ] once a tick, at t = k T: the pose that tick's stages
+    see (a publish precedes the base's move at the same instant)."""
     meshcat: Meshcat | None = None
     visualizer: object | None = None  # viz.meshcat_views.NavigationVisualizer with meshcat
 
@@ -115,11 +121,12 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     mapping_params = scenario.mapping
     mapping_params.center_xy = [float(start[0]), float(start[1])]  # map centred on the start
 
+    schedule = scenario.schedule
     builder = DiagramBuilder()
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     lookup = add_house(scene_graph, house)
     jackal = AddJackalWithCamera(builder=builder, scene_graph=scene_graph, params=scenario.camera)
-    base = AddDiffDriveBase(builder=builder, params=scenario.base, period=scenario.tick_period,
+    base = AddDiffDriveBase(builder=builder, params=scenario.base, schedule=schedule,
                             collision_free=GridLayer(gt.spec, gt.navigable),
                             initial_pose=tuple(start), pose_input=jackal.pose_input,
                             name="diff_drive_base")
@@ -127,40 +134,44 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     perception = AddPerception(
         builder=builder, camera=jackal.sensor, config=scenario.perception,
         prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
-        classes=classes, lookup=lookup, tick_period=scenario.tick_period)
+        classes=classes, lookup=lookup, schedule=schedule)
     mapping = AddMappingSystems(
         builder=builder, intrinsics=jackal.intrinsics, mapping_params=mapping_params,
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
-        fusion_params=scenario.fusion, tick_period=scenario.tick_period,
+        fusion_params=scenario.fusion, schedule=schedule,
         depth_image=jackal.depth_image, camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(
-        builder=builder, target=category, config=exploration_config,
+        builder=builder, target=category, config=exploration_config, schedule=schedule,
         geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.fusion.GetOutputPort("v_sem"),
         detections=perception.GetOutputPort("detections"),
         robot_state=base.GetOutputPort("state"), command=base.GetInputPort("command"))
+    pose_logger = LogVectorOutput(base.GetOutputPort("state"), builder,
+                                  publish_triggers={TriggerType.kPeriodic},
+                                  publish_period=schedule.period)
+    pose_logger.set_name("pose_logger")
 
     if meshcat is not None:
         from clue_drake.viz.house_view import look_at_house
 
         look_at_house(meshcat, house)
         MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-            role=Role.kIllustration, publish_period=scenario.tick_period))
-        from clue_drake.viz.meshcat_views import AddNavigationVisualizer, NavigationVisualizerParams
+            role=Role.kIllustration, publish_period=schedule.period))
+        from clue_drake.viz.meshcat_views import AddNavigationVisualizer
 
         visualizer = AddNavigationVisualizer(
             builder=builder, meshcat=meshcat, ports=navigation_ports(mapping, exploration, perception),
-            params=NavigationVisualizerParams(publish_period=scenario.tick_period))
+            schedule=schedule)
     else:
         visualizer = None
 
     diagram = builder.Build()
     diagram.set_name(f"clue_{scenario.method}")
     return ClueDiagram(diagram, scenario, house, gt, knowledge, lookup, start, jackal, base,
-                       perception, mapping, exploration, meshcat, visualizer)
+                       perception, mapping, exploration, pose_logger, meshcat, visualizer)
 
 
 def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,

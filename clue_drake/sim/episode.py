@@ -16,17 +16,14 @@ whatever the agent's reason; only the budget ending is not a STOP.
 import time
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorStatus
+from pydrake.systems.framework import EventStatus
 
 from clue_drake.core.entropy import normalized_entropy
 from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.eval.metrics import episode_metrics
 from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
 from clue_drake.sim.scenario import Scenario, load_scenario, preset_scenario
-
-# Events of a tick run from T - 1 ms (perception) to T + 3 ms (path follower):
-# advancing to T + 5 ms applies them all (AdvanceTo(T) would not apply those at T).
-_TICK_SETTLE = 0.005
 
 
 def _median_ms(samples) -> float:
@@ -36,53 +33,58 @@ def _median_ms(samples) -> float:
 def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float = 0.0,
              on_tick=None) -> dict:
     """Runs ``clue`` until the agent stops or the budget is spent; returns the raw
-    outcome (no metrics). ``on_tick(k, context)`` is called after every tick;
-    ``realtime_rate`` > 0 paces the simulation (to watch it in Meshcat)."""
-    scenario = clue.scenario
+    outcome (no metrics). ``on_tick(k, context)`` is called at the end of every tick;
+    ``realtime_rate`` > 0 paces the simulation (to watch it in Meshcat).
+
+    One ``AdvanceTo``: the navigation verifier ends the simulation at the end of the
+    tick it stopped in (it stops itself at the step budget; the horizon two ticks
+    later only guards against one that never does), the pose logger holds the
+    trajectory, and a simulator monitor sees each tick end (progress, wall time)."""
+    scenario, schedule = clue.scenario, clue.scenario.schedule
     simulator = Simulator(clue.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     context = simulator.get_mutable_context()
-    simulator.Initialize()
-    verifier = clue.exploration.verifier
-    base = clue.base
-    vctx = verifier.GetMyContextFromRoot(context)
-    bctx = base.GetMyContextFromRoot(context)
-    trajectory = [base.GetOutputPort("state").Eval(bctx).copy()]
-    tick_wall = []
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=scenario.max_steps, desc=f"{scenario.method}: {clue.target_category}",
                    unit="tick", leave=False)
-    steps, reason = 0, "budget"
-    # The verifier stops at the budget itself; the extra ticks only guard against a
-    # verifier that never does.
-    for k in range(1, scenario.max_steps + 3):
-        t0 = time.perf_counter()
-        simulator.AdvanceTo(k * scenario.tick_period + _TICK_SETTLE)
-        tick_wall.append(time.perf_counter() - t0)
-        steps = k
-        trajectory.append(base.GetOutputPort("state").Eval(bctx).copy())
-        if bar is not None:
-            bar.update()
-        if on_tick is not None:
-            on_tick(k, context)
-        if verifier.GetOutputPort("stop").Eval(vctx)[0] > 0.5:
-            reason = verifier.GetOutputPort("stop_reason").Eval(vctx) or "budget"
-            break
+    tick_ends = [time.perf_counter()]  # wall clock at the start and at each tick's end
+
+    def monitor(root_context):
+        k = len(tick_ends)
+        if root_context.get_time() >= schedule.end_of_tick(k):
+            tick_ends.append(time.perf_counter())
+            if bar is not None:
+                bar.update()
+            if on_tick is not None:
+                on_tick(k, root_context)
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    status = simulator.AdvanceTo(schedule.end_of_tick(scenario.max_steps + 2))
     if bar is not None:
         bar.close()
+    stopped = status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+    steps = schedule.tick_at(context.get_time())
+    verifier, base = clue.exploration.verifier, clue.base
+    reason = (verifier.GetOutputPort("stop_reason").Eval(verifier.GetMyContextFromRoot(context))
+              if stopped else "") or "budget"
+    tick_wall = np.diff(tick_ends)
     stage_ms = {}
     for system in clue.stage_systems():
         for name, samples in getattr(system, "stage_times", {}).items():
             # Per tick: a stage called several times in one tick counts all of them.
             stage_ms[name] = float(np.sum(samples) * 1e3 / max(steps, 1))
     stage_ms["tick_total"] = _median_ms(tick_wall)
+    bctx = base.GetMyContextFromRoot(context)
     return {
         "stop_reason": reason,
         "steps": min(steps, scenario.max_steps),
-        "trajectory": np.array(trajectory),
+        "trajectory": clue.pose_logger.FindLog(context).data().T.copy(),
+        "final_pose": base.GetOutputPort("state").Eval(bctx).copy(),
         "path_length": float(base.GetOutputPort("odometry").Eval(bctx)[0]),
         "contacts": int(base.GetOutputPort("contact_count").Eval(bctx)[0]),
         "stage_ms": stage_ms,
@@ -121,7 +123,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
     scenario = clue.scenario
     gt, category = clue.ground_truth, clue.target_category
     start_distance = gt.distance_to_goal(clue.start[:2], category)
-    final_xy = out["trajectory"][-1][:2]
+    final_xy = out["final_pose"][:2]
     final_distance = gt.distance_to_goal(final_xy, category)
     called_stop = out["stop_reason"] != "budget"
     metrics = episode_metrics(called_stop=called_stop, start_distance=start_distance,
@@ -147,7 +149,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "furnishing_source": clue.house.furnishing_source,
         "seed": scenario.seed,
         "start": [float(v) for v in clue.start],
-        "final_pose": [float(v) for v in out["trajectory"][-1]],
+        "final_pose": [float(v) for v in out["final_pose"]],
         **metrics.as_dict(),
         "agent_stop_reason": out["stop_reason"],
         "end_reason": end_reason,

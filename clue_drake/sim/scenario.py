@@ -40,6 +40,7 @@ from clue_drake.core.value_map import ValueMapParams
 from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.systems.diff_drive import DiffDriveBaseParams
 from clue_drake.systems.exploration import ExplorationSystemsConfig
+from clue_drake.systems.schedule import TickSchedule
 from clue_drake.world.scene import RgbdCameraParams
 
 
@@ -65,8 +66,8 @@ class Scenario:
     min_start_distance: float = 2.0
     seed: int = 0
     """Seeds the start draw and every random choice of perception."""
-    tick_period: float = 0.4
-    """One step (s): 0.5 m/s cruise x 0.4 s = the paper's 0.2 m forward step."""
+    schedule: TickSchedule = field(default_factory=TickSchedule)
+    """The tick every stage acts on, and their order inside it."""
     max_steps: int = 500
     """T: step budget."""
     success_distance: float = 0.2
@@ -90,13 +91,10 @@ class Scenario:
                              f"known: {sorted(PRESETS)}")
         if self.start and len(self.start) != 3:
             raise ValueError(f"Scenario.start: expected [x, y, yaw] or [], got {self.start}")
-        if not self.tick_period > 0 or self.max_steps < 1 or not self.success_distance > 0:
-            raise ValueError("Scenario: tick_period and success_distance must be > 0 and "
-                             f"max_steps >= 1, got {self.tick_period}, {self.success_distance}, "
-                             f"{self.max_steps}")
-        if abs(self.exploration.tick_period - self.tick_period) > 1e-12:
-            raise ValueError("Scenario.exploration.tick_period must equal Scenario.tick_period")
-        for part in (self.camera, self.base, self.perception, self.mapping, self.value_map,
+        if self.max_steps < 1 or not self.success_distance > 0:
+            raise ValueError("Scenario: success_distance must be > 0 and max_steps >= 1, "
+                             f"got {self.success_distance}, {self.max_steps}")
+        for part in (self.schedule, self.camera, self.base, self.perception, self.mapping, self.value_map,
                      self.object_cues, self.fusion, self.exploration):
             part.validate()
 

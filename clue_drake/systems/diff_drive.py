@@ -23,6 +23,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, InputPort, Le
 
 from clue_drake.core.grid import GridLayer
 from clue_drake.core.kinematics import FreeSpace, integrate_unicycle
+from clue_drake.systems.schedule import TickSchedule
 
 
 @dataclass
@@ -65,19 +66,19 @@ class DiffDriveBase(LeafSystem):
     - ``odometry`` (1): path length driven so far (m), the L of SPL.
     - ``contact_count`` (1): number of update periods in which some sub-step was blocked.
 
-    State: one discrete vector [x, y, θ, v, ω, path_length, contacts] updated every
-    ``period`` seconds starting at t = 0 (``Simulator.AdvanceTo(T)`` does not apply the
-    update at exactly T).
+    State: one discrete vector [x, y, θ, v, ω, path_length, contacts] updated at the
+    schedule's "base" phase, every tick starting at t = 0 (``Simulator.AdvanceTo(T)``
+    does not apply the update at exactly T); each update integrates one period.
     """
 
-    def __init__(self, params: DiffDriveBaseParams | None = None, period: float = 0.4,
+    def __init__(self, params: DiffDriveBaseParams | None = None,
+                 schedule: TickSchedule | None = None,
                  collision_free: GridLayer | None = None, initial_pose=(0.0, 0.0, 0.0)):
         super().__init__()
         self.params = params or DiffDriveBaseParams()
         self.params.validate()
-        if not (math.isfinite(period) and period > 0):
-            raise ValueError(f"DiffDriveBase: period must be > 0, got {period!r}")
-        self.period = float(period)
+        schedule = schedule or TickSchedule()
+        self.period = float(schedule.period)
         self._n_sub = max(1, math.ceil(self.period / self.params.substep - 1e-9))
         self._free = FreeSpace(collision_free) if collision_free is not None else None
         self._initial = self._checked_pose(initial_pose)
@@ -86,7 +87,7 @@ class DiffDriveBase(LeafSystem):
         x0 = np.zeros(7)
         x0[[X, Y, THETA]] = self._initial
         self._state_index = self.DeclareDiscreteState(x0)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, schedule.offset("base"), self._update)
         deps = {self.xd_ticket()}
         self.state_output = self.DeclareVectorOutputPort(
             "state", 3, self._slice_out([X, Y, THETA]), prerequisites_of_calc=deps)
@@ -150,12 +151,12 @@ class DiffDriveBase(LeafSystem):
 
 
 def AddDiffDriveBase(*, builder: DiagramBuilder, params: DiffDriveBaseParams | None = None,
-                     period: float = 0.4, collision_free: GridLayer | None = None,
+                     schedule: TickSchedule | None = None, collision_free: GridLayer | None = None,
                      initial_pose=(0.0, 0.0, 0.0), pose_input: InputPort | None = None,
                      name: str = "diff_drive_base") -> DiffDriveBase:
     """Adds a named :class:`DiffDriveBase`; connects its "state" to ``pose_input``
     (e.g. ``JackalHandles.pose_input``) when given."""
-    base = builder.AddNamedSystem(name, DiffDriveBase(params, period, collision_free, initial_pose))
+    base = builder.AddNamedSystem(name, DiffDriveBase(params, schedule, collision_free, initial_pose))
     if pose_input is not None:
         builder.Connect(base.state_output, pose_input)
     return base

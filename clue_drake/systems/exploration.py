@@ -2,17 +2,18 @@
 thin adapters over :mod:`clue_drake.core.exploration`, :mod:`~clue_drake.core.planning`,
 :mod:`~clue_drake.core.verification` and :mod:`~clue_drake.core.path_following`.
 
-All three act on one periodic tick (0.4 s, one paper "step"), in a fixed order a few
-milliseconds after the tick itself, so each reads its upstream's freshly updated state
-within the same tick and perception (which runs on the tick) is already current::
+All three act on the tick, at the phases :class:`~clue_drake.systems.schedule.TickSchedule`
+gives them, after the mapping, so each reads its upstream's freshly updated state
+within the same tick::
 
-    tick + 1 ms  NavigationVerifier  detections, pose, map        -> nav_goal, stop
-    tick + 2 ms  FrontierPlanner     map, frontiers, v_sem, goal  -> path
-    tick + 3 ms  PathFollower        path, nav_goal, pose         -> command [v, omega]
+    verifier  NavigationVerifier  detections, pose, map        -> nav_goal, stop
+    planner   FrontierPlanner     map, frontiers, v_sem, goal  -> path
+    follower  PathFollower        path, nav_goal, pose         -> command [v, omega]
 
 Every output is read from state, so the loop through the base (command -> pose ->
 verifier) has no algebraic loop; the verifier reads the planner's and follower's status
-from the previous tick.
+from the previous tick. Once stopped, the verifier ends the simulation at the end of
+that tick (a termination event), so ``Simulator.AdvanceTo`` returns there.
 """
 
 import copy
@@ -32,17 +33,14 @@ from clue_drake.core.path_following import (Command, FollowerParams, StuckMonito
 from clue_drake.core.planning import (PlannedPath, PlanningParams, compute_distance_field,
                                       path_length_matrix, traversable_mask)
 from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, NavMode, Navigator
+from clue_drake.systems.schedule import TickSchedule
 from clue_drake.util.timing import timed_stage
-
-_TICK_STAGGER = 0.001  # s between the three stages inside one tick
 
 
 @dataclass
 class ExplorationSystemsConfig:
     """Everything the exploration stack needs; loadable with ``yaml_load_typed``."""
 
-    tick_period: float = 0.4
-    """Delta t (s): one decision step (0.5 m/s x 0.4 s = the paper's 0.2 m step)."""
     planning: PlanningParams = field(default_factory=PlanningParams)
     exploration: ExplorationParams = field(default_factory=ExplorationParams)
     navigation: NavigationParams = field(default_factory=NavigationParams)
@@ -55,9 +53,6 @@ class ExplorationSystemsConfig:
     def validate(self) -> None:
         """Raises ValueError on a bad field (also for values loaded from YAML, which
         bypass ``__post_init__``)."""
-        if not self.tick_period > 4 * _TICK_STAGGER:
-            raise ValueError(f"ExplorationSystemsConfig.tick_period must be > {4 * _TICK_STAGGER} s, "
-                             f"got {self.tick_period}")
         for part in (self.planning, self.exploration, self.navigation, self.follower, self.stuck):
             part.validate()
 
@@ -131,9 +126,11 @@ class FrontierPlanner(LeafSystem):
     """
 
     def __init__(self, *, planning: PlanningParams | None = None,
-                 exploration: ExplorationParams | None = None, tick_period: float = 0.4):
+                 exploration: ExplorationParams | None = None,
+                 schedule: TickSchedule | None = None):
         super().__init__()
         self.set_name("frontier_planner")
+        schedule = schedule or TickSchedule()
         self._planning = planning or PlanningParams()
         self._exploration = exploration or ExplorationParams()
         self._planning.validate()
@@ -156,7 +153,8 @@ class FrontierPlanner(LeafSystem):
         self.DeclareAbstractOutputPort(
             "exploration", lambda: AbstractValue.Make(FrontierChoice.none()),
             lambda c, out: out.set_value(self._read(c).choice), prerequisites_of_calc=ticket)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 2 * _TICK_STAGGER, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("planner"),
+                                                    self._update)
 
     def _read(self, context) -> _PlannerState:
         return context.get_abstract_state(self._state).get_value()
@@ -280,9 +278,10 @@ class NavigationVerifier(LeafSystem):
     """
 
     def __init__(self, *, target: str, navigation: NavigationParams | None = None,
-                 planning: PlanningParams | None = None, tick_period: float = 0.4):
+                 planning: PlanningParams | None = None, schedule: TickSchedule | None = None):
         super().__init__()
         self.set_name("navigation_verifier")
+        schedule = schedule or TickSchedule()
         if not target:
             raise ValueError("NavigationVerifier: target category must be a non-empty string")
         self._planning = planning or PlanningParams()
@@ -307,10 +306,20 @@ class NavigationVerifier(LeafSystem):
             "stop_reason", lambda: AbstractValue.Make(""),
             lambda c, out: out.set_value(self._read(c).stop_reason.value), prerequisites_of_calc=ticket)
         self.DeclareStateOutputPort("navigator", self._nav)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, _TICK_STAGGER, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("verifier"),
+                                                    self._update)
+        self.DeclarePeriodicPublishEvent(schedule.period, schedule.offset("end_of_tick"),
+                                         self._end_when_stopped)
 
     def _read(self, context) -> Navigator:
         return context.get_abstract_state(self._nav).get_value()
+
+    def _end_when_stopped(self, context) -> EventStatus:
+        """Ends the simulation at the end of the tick the navigator stopped in."""
+        nav = self._read(context)
+        if nav.mode == NavMode.STOPPED:
+            return EventStatus.ReachedTermination(self, nav.stop_reason.value)
+        return EventStatus.DidNothing()
 
     @timed_stage("verifier")
     def _update(self, context, state):
@@ -364,9 +373,10 @@ class PathFollower(LeafSystem):
     """
 
     def __init__(self, *, follower: FollowerParams | None = None, stuck: StuckParams | None = None,
-                 tick_period: float = 0.4):
+                 schedule: TickSchedule | None = None):
         super().__init__()
         self.set_name("path_follower")
+        schedule = schedule or TickSchedule()
         self._params = follower or FollowerParams()
         stuck = stuck or StuckParams()
         self._params.validate()
@@ -377,7 +387,7 @@ class PathFollower(LeafSystem):
         self._pose = self.DeclareVectorInputPort("robot_state", 3)
         self._command = self.DeclareDiscreteState(2)
         self._state = self.DeclareAbstractState(AbstractValue.Make(
-            StuckMonitor(stuck, tick_period)))
+            StuckMonitor(stuck, schedule.period)))
         ticket = {self.abstract_state_ticket(self._state)}
         self.DeclareStateOutputPort("command", self._command)
         self.DeclareVectorOutputPort("status", 3, self._calc_status, prerequisites_of_calc=ticket)
@@ -385,7 +395,8 @@ class PathFollower(LeafSystem):
             "blocked_points", lambda: AbstractValue.Make(np.zeros((0, 2))),
             lambda c, out: out.set_value(np.asarray(self._read(c).blocked_points, float).reshape(-1, 2)),
             prerequisites_of_calc=ticket)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 3 * _TICK_STAGGER, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("follower"),
+                                                    self._update)
 
     def _read(self, context) -> StuckMonitor:
         return context.get_abstract_state(self._state).get_value()
@@ -424,6 +435,7 @@ class ExplorationHandles:
 
 def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
                           config: ExplorationSystemsConfig | None = None,
+                          schedule: TickSchedule | None = None,
                           geometric_map=None, frontiers=None, v_sem=None, detections=None,
                           robot_state=None, command=None, prefix: str = "") -> ExplorationHandles:
     """Adds FrontierPlanner, NavigationVerifier and PathFollower, wires them together
@@ -433,11 +445,11 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     follower's command to the input port ``command`` (e.g. DiffDriveBase's "command")."""
     config = config or ExplorationSystemsConfig()
     config.validate()
-    tick = config.tick_period
-    planner = FrontierPlanner(planning=config.planning, exploration=config.exploration, tick_period=tick)
+    planner = FrontierPlanner(planning=config.planning, exploration=config.exploration,
+                              schedule=schedule)
     verifier = NavigationVerifier(target=target, navigation=config.navigation,
-                                  planning=config.planning, tick_period=tick)
-    follower = PathFollower(follower=config.follower, stuck=config.stuck, tick_period=tick)
+                                  planning=config.planning, schedule=schedule)
+    follower = PathFollower(follower=config.follower, stuck=config.stuck, schedule=schedule)
     for system in (planner, verifier, follower):
         system.set_name(prefix + system.get_name())
         builder.AddSystem(system)

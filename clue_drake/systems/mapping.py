@@ -3,7 +3,8 @@ projection + geometric map, value maps (eqs. 1-3), contextual-object cues (eqs. 
 the fused semantic value map (eqs. 7-9). Each is a thin adapter over ``clue_drake.core``.
 
 Every map lives in abstract state, updated by one periodic unrestricted-update event
-(the perception/decision tick, 0.4 s by default, first tick at t = 0); map read-outs are
+at the tick schedule's "mapping" phase (:mod:`clue_drake.systems.schedule`: at each
+tick k·T, first tick at t = 0); map read-outs are
 output ports whose only prerequisite is that state, so they are computed once per tick
 and there is no algebraic loop.
 
@@ -37,9 +38,8 @@ from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams
 from clue_drake.core.value_map import ValueMap, ValueMapParams
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics
+from clue_drake.systems.schedule import TickSchedule
 from clue_drake.util.timing import timed_stage
-
-TICK_PERIOD = 0.4  # s; at 0.5 m/s one tick is the paper's 0.2 m step
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -86,8 +86,9 @@ class DepthProjection(LeafSystem):
     """
 
     def __init__(self, *, intrinsics: CameraIntrinsics, params: MappingParams | None = None,
-                 tick_period: float = TICK_PERIOD, X_BD: RigidTransform | None = None):
+                 schedule: TickSchedule | None = None, X_BD: RigidTransform | None = None):
         super().__init__()
+        schedule = schedule or TickSchedule()
         self._intrinsics = intrinsics
         self._params = params or MappingParams()
         self._spec = self._params.grid_spec()
@@ -128,7 +129,7 @@ class DepthProjection(LeafSystem):
             lambda c, out: out.set_value(self._frontier_cache.Eval(c).sizes),
             prerequisites_of_calc=frontier_ticket)
 
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 0.0, self._tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("mapping"), self._tick)
 
     @property
     def spec(self) -> GridSpec:
@@ -184,8 +185,9 @@ class ValueMapIntegrator(LeafSystem):
     """
 
     def __init__(self, *, spec: GridSpec, n_channels: int = 2,
-                 params: ValueMapParams | None = None, tick_period: float = TICK_PERIOD):
+                 params: ValueMapParams | None = None, schedule: TickSchedule | None = None):
         super().__init__()
+        schedule = schedule or TickSchedule()
         if n_channels < 2:
             raise ValueError(f"ValueMapIntegrator: n_channels must be >= 2 (target, "
                              f"contextual room), got {n_channels}")
@@ -210,7 +212,7 @@ class ValueMapIntegrator(LeafSystem):
             "confidence", lambda: _empty_layer(spec, np.float32),
             lambda c, out: out.set_value(GridLayer(spec, _readonly(self._map(c).confidence))),
             prerequisites_of_calc=ticket)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 0.0, self._tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("mapping"), self._tick)
 
     def _map(self, context) -> ValueMap:
         return context.get_abstract_state(self._state).get_value()
@@ -248,8 +250,9 @@ class ObjectCueLayer(LeafSystem):
     """
 
     def __init__(self, *, spec: GridSpec, params: ObjectCueParams | None = None,
-                 tick_period: float = TICK_PERIOD):
+                 schedule: TickSchedule | None = None):
         super().__init__()
+        schedule = schedule or TickSchedule()
         self._spec = spec
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._pose = self.DeclareAbstractInputPort(
@@ -267,7 +270,7 @@ class ObjectCueLayer(LeafSystem):
             "object_nodes", lambda: AbstractValue.Make([]),
             lambda c, out: out.set_value(list(self._cues(c).nodes)),
             prerequisites_of_calc={state_ticket})
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, 0.0, self._tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("mapping"), self._tick)
 
     def _cues(self, context) -> ObjectCueMap:
         return context.get_abstract_state(self._state).get_value()
@@ -358,7 +361,7 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
                       value_map_params: ValueMapParams | None = None,
                       object_cue_params: ObjectCueParams | None = None,
                       fusion_params: FusionParams | None = None,
-                      n_channels: int = 2, tick_period: float = TICK_PERIOD,
+                      n_channels: int = 2, schedule: TickSchedule | None = None,
                       X_BD: RigidTransform | None = None,
                       depth_image: OutputPort | None = None,
                       camera_pose: OutputPort | None = None,
@@ -375,11 +378,11 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     mapping_params = mapping_params or MappingParams()
     spec = mapping_params.grid_spec()
     dp = builder.AddNamedSystem(f"{prefix}depth_projection", DepthProjection(
-        intrinsics=intrinsics, params=mapping_params, tick_period=tick_period, X_BD=X_BD))
+        intrinsics=intrinsics, params=mapping_params, schedule=schedule, X_BD=X_BD))
     vm = builder.AddNamedSystem(f"{prefix}value_map_integrator", ValueMapIntegrator(
-        spec=spec, n_channels=n_channels, params=value_map_params, tick_period=tick_period))
+        spec=spec, n_channels=n_channels, params=value_map_params, schedule=schedule))
     oc = builder.AddNamedSystem(f"{prefix}object_cue_layer", ObjectCueLayer(
-        spec=spec, params=object_cue_params, tick_period=tick_period))
+        spec=spec, params=object_cue_params, schedule=schedule))
     fu = builder.AddNamedSystem(f"{prefix}semantic_fusion", SemanticFusion(
         spec=spec, params=fusion_params))
 

@@ -5,12 +5,12 @@ whichever backend :class:`~clue_drake.perception.factory.PerceptionConfig` picks
 
 Timing. The render and the model inference are expensive, so they run in one periodic
 unrestricted update whose results live in state; the output ports only read state.
-The update runs ``lead`` (1 ms) *before* each tick k·T, plus once at initialization:
-the mapping stages update at k·T and project the depth image of that instant, and the
-robot's pose only changes at ticks, so at every tick the mapping reads scores and
-detections of the very image it projects (with the update at k·T it would pair this
-image's visibility with the previous image's scores). The render at k·T - lead is
-cached and reused by the mapping at k·T.
+The update runs at the schedule's "perception" phase, 1 ms *before* each tick k·T
+(:mod:`clue_drake.systems.schedule`), plus once at initialization: the mapping stages
+update at k·T and project the depth image of that instant, and the robot's pose only
+changes at ticks, so at every tick the mapping reads scores and detections of the very
+image it projects (with the update at k·T it would pair this image's visibility with
+the previous image's scores).
 """
 
 from __future__ import annotations
@@ -26,11 +26,10 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U, R
 from clue_drake.perception.factory import PerceptionConfig, make_perception
 from clue_drake.perception.localize import LocalizeParams, localize_detections
 from clue_drake.perception.types import CameraIntrinsics, Frame, ImageTextScorer, ObjectDetector
+from clue_drake.systems.schedule import TickSchedule
 from clue_drake.world.labels import LabelLookup
 from clue_drake.util.timing import timed_stage
 
-TICK_PERIOD = 0.4  # s; the perception/decision tick (DESIGN.md: 0.2 m at 0.5 m/s)
-LEAD = 0.001  # s; perception updates this long before each tick (module docstring)
 
 
 class Perception(LeafSystem):
@@ -69,10 +68,9 @@ class Perception(LeafSystem):
     def __init__(self, *, scorer: ImageTextScorer, detector: ObjectDetector,
                  intrinsics: CameraIntrinsics, prompts: Sequence[str], classes: Sequence[str],
                  X_BC: RigidTransform | None = None, localize: LocalizeParams | None = None,
-                 tick_period: float = TICK_PERIOD):
+                 schedule: TickSchedule | None = None):
         super().__init__()
-        if not tick_period > 2 * LEAD:
-            raise ValueError(f"Perception: tick_period must be > {2 * LEAD} s, got {tick_period!r}")
+        schedule = schedule or TickSchedule()
         self._scorer, self._detector = scorer, detector
         self._intrinsics = intrinsics
         self._prompts, self._classes = list(prompts), list(classes)
@@ -92,7 +90,8 @@ class Perception(LeafSystem):
         self.DeclareStateOutputPort("detections", self._detections)
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(tick_period, tick_period - LEAD, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("perception"),
+                                                    self._update)
 
     @property
     def prompts(self) -> list[str]:
@@ -153,7 +152,7 @@ def camera_intrinsics(camera: RgbdSensor) -> CameraIntrinsics:
 
 def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: PerceptionConfig,
                   prompts: Sequence[str], classes: Sequence[str],
-                  lookup: LabelLookup | None = None, tick_period: float = TICK_PERIOD,
+                  lookup: LabelLookup | None = None, schedule: TickSchedule | None = None,
                   name: str = "perception") -> Perception:
     """Adds a :class:`Perception` named ``name`` with the backends of ``config`` and
     connects ``camera``'s colour, depth, pose and (simulated backend only) label ports.
@@ -163,7 +162,7 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
         scorer=scorer, detector=detector, intrinsics=camera_intrinsics(camera),
         prompts=prompts, classes=classes,
         X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
-        localize=config.localize, tick_period=tick_period))
+        localize=config.localize, schedule=schedule))
     builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth"))
     builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
     # Each backend gets only the image it reads, so the other is never rendered.

@@ -26,6 +26,7 @@ from pydrake.systems.framework import (DiagramBuilder, EventStatus, LeafSystem, 
                                        PortDataType)
 
 from clue_drake.core.grid import GridLayer
+from clue_drake.systems.schedule import TickSchedule
 from clue_drake.viz.map_colors import (ColorMesh, MapColoring, category_rgb,
                                        geometric_map_colors, markers_mesh, ribbon_mesh,
                                        srgb_to_linear, value_map_colors)
@@ -40,11 +41,6 @@ MARKER_PORTS = ("frontiers", "goal", "path", "detections", "viewpoints")
 class NavigationVisualizerParams:
     """What is drawn, where and how often."""
 
-    publish_period: float = 0.4
-    """(s) the perception/decision tick T."""
-    publish_offset: float = 0.004
-    """(s) publish this long after each tick, once the tick's staged updates (0-3 ms) ran
-    and before the episode runner's stop at T + 5 ms."""
     map_period_ticks: int = 1
     """live: maps are re-drawn at most every k ticks (markers every tick)."""
     keyframe_period_ticks: int = 10
@@ -79,7 +75,7 @@ class NavigationVisualizerParams:
 
     def validate(self) -> None:
         """Raises ValueError naming a bad field."""
-        for name in ("publish_period", "frontier_radius", "goal_radius", "viewpoint_radius",
+        for name in ("frontier_radius", "goal_radius", "viewpoint_radius",
                      "detection_radius", "path_width"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"NavigationVisualizerParams.{name} must be > 0, got {getattr(self, name)}")
@@ -87,9 +83,6 @@ class NavigationVisualizerParams:
             value = getattr(self, name)
             if int(value) != value or value < 1:
                 raise ValueError(f"NavigationVisualizerParams.{name} must be an integer >= 1, got {value}")
-        if not self.publish_offset >= 0:
-            raise ValueError(f"NavigationVisualizerParams.publish_offset must be >= 0, "
-                             f"got {self.publish_offset}")
         if not self.prefix.startswith("/") or self.prefix.endswith("/"):
             raise ValueError(f"NavigationVisualizerParams.prefix must start and not end with '/', "
                              f"got {self.prefix!r}")
@@ -216,7 +209,8 @@ class NavigationVisualizer(LeafSystem):
       category, under ``<prefix>/detections``.
     - viewpoints: np.ndarray (K, 2), a Candidate or a Navigator, under ``<prefix>/viewpoints``.
 
-    Publishes every tick (``publish_period`` at ``publish_offset``) and on forced
+    Publishes every tick (at the schedule's "visualizer" phase, once the tick's
+    stages have acted) and on forced
     publish; maps are re-drawn every ``map_period_ticks`` ticks (``keyframe_period_ticks``
     while recording) and only when their coarse colours changed. Like Drake's
     MeshcatVisualizer it keeps what it last sent as members, so use one context per
@@ -224,7 +218,7 @@ class NavigationVisualizer(LeafSystem):
     """
 
     def __init__(self, *, meshcat: Meshcat, params: NavigationVisualizerParams | None = None,
-                 goal_size: int | None = None):
+                 goal_size: int | None = None, schedule: TickSchedule | None = None):
         super().__init__()
         self.set_name("navigation_visualizer")
         self._params = params or NavigationVisualizerParams()
@@ -238,7 +232,8 @@ class NavigationVisualizer(LeafSystem):
         self._path = self.DeclareAbstractInputPort("path", AbstractValue.Make(None))
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make(None))
         self._viewpoints = self.DeclareAbstractInputPort("viewpoints", AbstractValue.Make(None))
-        self.DeclarePeriodicPublishEvent(self._params.publish_period, self._params.publish_offset,
+        self._schedule = schedule or TickSchedule()
+        self.DeclarePeriodicPublishEvent(self._schedule.period, self._schedule.offset("visualizer"),
                                          self._on_tick)
         self.DeclareForcedPublishEvent(self._on_forced)
         if self._params.delete_on_initialization_event:
@@ -298,7 +293,7 @@ class NavigationVisualizer(LeafSystem):
 
     def _on_tick(self, context) -> EventStatus:
         p = self._params
-        tick = int(round((context.get_time() - p.publish_offset) / p.publish_period))
+        tick = self._schedule.tick_at(context.get_time())
         period = p.keyframe_period_ticks if self._recording else p.map_period_ticks
         self._draw(context, maps_due=tick % period == 0)
         return EventStatus.Succeeded()
@@ -399,6 +394,7 @@ class NavigationVisualizer(LeafSystem):
 def AddNavigationVisualizer(*, builder: DiagramBuilder, meshcat: Meshcat,
                             ports: dict[str, OutputPort],
                             params: NavigationVisualizerParams | None = None,
+                            schedule: TickSchedule | None = None,
                             name: str = "navigation_visualizer") -> NavigationVisualizer:
     """Adds a :class:`NavigationVisualizer` named ``name`` and connects ``ports``, a dict
     from its input names (MAP_LAYERS and MARKER_PORTS) to output ports; the others stay
@@ -410,7 +406,8 @@ def AddNavigationVisualizer(*, builder: DiagramBuilder, meshcat: Meshcat,
     goal = ports.get("goal")
     goal_size = (goal.size() if goal is not None and goal.get_data_type() == PortDataType.kVectorValued
                  else None)
-    visualizer = NavigationVisualizer(meshcat=meshcat, params=params, goal_size=goal_size)
+    visualizer = NavigationVisualizer(meshcat=meshcat, params=params, goal_size=goal_size,
+                                      schedule=schedule)
     visualizer.set_name(name)
     builder.AddSystem(visualizer)
     for port_name, output in ports.items():
