@@ -76,58 +76,19 @@ def test_frontier_planner_ports():
     assert planner.GetOutputPort("status").Eval(ctx2).tolist() == [2.0, 0.0]
 
 
-def test_frontier_planner_relaxes_margin_and_learnt_points_when_nothing_is_reachable():
-    # A wall across the room at x = 4 with a 0.4 m (8 cell) door at y in [3.8, 4.2):
-    # r_a + margin = 0.23 m closes it, r_a = 0.18 m leaves its 2 middle cells open.
+def test_frontier_planner_shares_this_ticks_reachability():
     geo = room()
-    geo.data[:, 80:82] = OCCUPIED
-    geo.data[76:84, 80:82] = FREE
+    geo.data[:, 80:82] = OCCUPIED  # a wall with no door: the east half is cut off
     planner = FrontierPlanner()
     ctx = planner.CreateDefaultContext()
     planner.GetInputPort("geometric_map").FixValue(ctx, geo)
-    planner.GetInputPort("frontiers").FixValue(ctx, np.array([[6.0, 4.0]]))
-    planner.GetInputPort("v_sem").FixValue(ctx, GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32)))
     planner.GetInputPort("robot_state").FixValue(ctx, [2.0, 4.0, 0.0])
-    planner.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER))
-    assert not compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=[2.0, 4.0]),
-                                      geo.spec, [2.0, 4.0]).is_reachable([[6.0, 4.0]])[0]
-    after_first_tick(planner, ctx)
-    path = planner.GetOutputPort("path").Eval(ctx)
-    assert planner.GetOutputPort("status").Eval(ctx).tolist() == [1.0, 1.0]
-    assert np.allclose(path.goal, [6.025, 4.025]) and path.length == pytest.approx(4.0, abs=0.1)
-    # A wide-open door with a learnt point in it: the same, for a point goal.
-    geo.data[60:100, 80:82] = FREE
-    planner.GetInputPort("geometric_map").FixValue(ctx, geo)
-    planner.GetInputPort("virtual_obstacles").FixValue(ctx, np.array([[4.05, y] for y in np.arange(3.0, 5.01, 0.2)]))
-    planner.GetInputPort("nav_goal").FixValue(
-        ctx, NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 4.0]), label="viewpoint 1/3"))
-    Simulator(planner, ctx).AdvanceTo(SCHEDULE.end_of_tick(1))
-    path = planner.GetOutputPort("path").Eval(ctx)
-    assert path.label == "viewpoint 1/3" and np.allclose(path.goal, [6.025, 4.025])
-
-
-def test_frontier_planner_finds_a_gap_too_narrow_for_the_mappings_frontiers():
-    # Seen floor west of a wall at x in [4.0, 4.1) with a 0.4 m gap at y in [3.8, 4.2)
-    # that leads to unseen floor (x >= 4.5). Its frontier, the 2 cells of the gap's
-    # mouth more than r_a from the jambs, is shorter than the mapping's 0.3 m minimum,
-    # so the frontier list is empty; the planner finds it on the map itself.
-    geo = room()
-    geo.data[:, 82:] = UNKNOWN
-    geo.data[:, 80:82] = OCCUPIED
-    geo.data[76:84, 80:90] = FREE  # the gap, 0.5 m long
-    geo.data[70:76, 82:90] = OCCUPIED
-    geo.data[84:90, 82:90] = OCCUPIED
-    planner = FrontierPlanner()
-    ctx = planner.CreateDefaultContext()
-    planner.GetInputPort("geometric_map").FixValue(ctx, geo)
-    planner.GetInputPort("frontiers").FixValue(ctx, np.zeros((0, 2)))
-    planner.GetInputPort("v_sem").FixValue(ctx, GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32)))
-    planner.GetInputPort("robot_state").FixValue(ctx, [2.0, 4.0, 0.0])
-    planner.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER))
-    after_first_tick(planner, ctx)
-    assert planner.GetOutputPort("status").Eval(ctx).tolist() == [1.0, 1.0]
-    goal = planner.GetOutputPort("path").Eval(ctx).goal
-    assert 4.4 <= goal[0] <= 4.5 and abs(goal[1] - 4.0) <= 0.05
+    field = planner.GetOutputPort("reachability").Eval(ctx)
+    expected = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=[2.0, 4.0]),
+                                      geo.spec, [2.0, 4.0])
+    np.testing.assert_array_equal(field.distance, expected.distance)
+    assert field.is_reachable([[3.0, 4.0], [6.0, 4.0]]).tolist() == [True, False]
+    assert planner.GetOutputPort("reachability").Eval(ctx) is field  # cached until map or pose change
 
 
 def test_navigation_verifier_ports():

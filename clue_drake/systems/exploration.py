@@ -17,21 +17,18 @@ that tick (a termination event), so ``Simulator.AdvanceTo`` returns there.
 """
 
 import copy
-import dataclasses
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 
-from clue_drake.core.exploration import ExplorationParams, FrontierChoice, choose_frontier, frontier_scores
-from clue_drake.core.geometric_map import extract_frontiers
+from clue_drake.core.exploration import ExplorationParams, FrontierChoice
+from clue_drake.core.frontier_planner import GoalPlanner, reachability
 from clue_drake.core.grid import GridLayer
 from clue_drake.core.path_following import (Command, FollowerParams, StuckMonitor, StuckParams,
                                             follow_path, turn_towards)
-from clue_drake.core.planning import (PlannedPath, PlanningParams, compute_distance_field,
-                                      path_length_matrix, traversable_mask)
+from clue_drake.core.planning import PlannedPath, PlanningParams
 from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, NavMode, Navigator
 from clue_drake.systems.schedule import TickSchedule
 from clue_drake.util.timing import timed_stage
@@ -72,17 +69,12 @@ def _grid_layer(system: LeafSystem, port, context) -> GridLayer:
     return layer
 
 
-@dataclass
-class _PlannerState:
-    path: PlannedPath
-    choice: FrontierChoice
-    reachable_frontiers: int = 0
-    given_up: list = field(default_factory=list)
-
-
 class FrontierPlanner(LeafSystem):
     """Chooses the goal frontier (CLUE's conditional rule or ApexNav's switch) and plans
-    a path to the navigator's current goal on the inflated geometric map, every tick.
+    a path to the navigator's current goal on the inflated geometric map, every tick:
+    a :class:`~clue_drake.core.frontier_planner.GoalPlanner` in abstract state (its
+    docstring says how frontiers are given up and how planning relaxes when nothing
+    is reachable).
 
     .. pydrake_system::
 
@@ -98,6 +90,7 @@ class FrontierPlanner(LeafSystem):
         - path
         - status
         - exploration
+        - reachability
 
     Inputs: ``geometric_map`` GridLayer of uint8 codes (UNKNOWN/FREE/OCCUPIED);
     ``frontiers`` np.ndarray (N, 2) world xy; ``v_sem`` GridLayer float32 (the fused
@@ -109,20 +102,11 @@ class FrontierPlanner(LeafSystem):
     Outputs: ``path`` PlannedPath (empty when there is nothing to drive to);
     ``status`` [number of reachable frontiers, 1 if the path is non-empty];
     ``exploration`` the last FrontierChoice (mode, scores, costs, tour; its indices
-    refer to the frontiers left after those given up, its ``goal`` is the point).
-
-    A goal frontier the agent came within ``frontier_reached_radius`` of and that is
-    still reported is given up: frontiers within ``goal_match_radius`` of it are
-    ignored from then on (it cannot be seen away from where the agent stands).
-
-    Paths keep r_a + safety margin from obstacles and avoid the points the follower
-    ran into. When that leaves no frontier (or the point goal) reachable, the planner
-    plans for that tick without the learnt points, then also without the margin, and
-    if still no frontier is reachable, to the frontiers of any length it finds on the
-    map itself (a gap between two pieces of furniture just wider than the agent gives
-    a frontier shorter than the mapping's minimum): one learnt point in a door, or one
-    such gap, otherwise ends the episode with "no_frontier" in a half-seen house. The
-    ``exploration`` output's indices then refer to the frontiers planned over.
+    refer to the frontiers planned over, its ``goal`` is the point);
+    ``reachability`` the DistanceField from the robot over the inflated map without
+    learnt obstacles (:func:`~clue_drake.core.frontier_planner.reachability`), a
+    function of the current map and pose computed at most once per tick: the
+    verifier reads it, and so does the planner when it relaxes.
     """
 
     def __init__(self, *, planning: PlanningParams | None = None,
@@ -131,11 +115,8 @@ class FrontierPlanner(LeafSystem):
         super().__init__()
         self.set_name("frontier_planner")
         schedule = schedule or TickSchedule()
-        self._planning = planning or PlanningParams()
-        self._exploration = exploration or ExplorationParams()
-        self._planning.validate()
-        self._exploration.validate()
-        self._relaxed = dataclasses.replace(self._planning, safety_margin=0.0)
+        initial = GoalPlanner(planning or PlanningParams(), exploration or ExplorationParams())
+        self._planning = initial.planning
         self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
         self._frontiers = self.DeclareAbstractInputPort("frontiers", AbstractValue.Make(np.zeros((0, 2))))
         self._v_sem = self.DeclareAbstractInputPort("v_sem", AbstractValue.Make(None))
@@ -143,8 +124,7 @@ class FrontierPlanner(LeafSystem):
         self._nav_goal = self.DeclareAbstractInputPort(
             "nav_goal", AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
         self._virtual = self.DeclareAbstractInputPort("virtual_obstacles", AbstractValue.Make(np.zeros((0, 2))))
-        self._state = self.DeclareAbstractState(AbstractValue.Make(
-            _PlannerState(PlannedPath.empty(), FrontierChoice.none())))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
         ticket = {self.abstract_state_ticket(self._state)}
         self.DeclareAbstractOutputPort(
             "path", lambda: AbstractValue.Make(PlannedPath.empty()),
@@ -153,22 +133,21 @@ class FrontierPlanner(LeafSystem):
         self.DeclareAbstractOutputPort(
             "exploration", lambda: AbstractValue.Make(FrontierChoice.none()),
             lambda c, out: out.set_value(self._read(c).choice), prerequisites_of_calc=ticket)
+        self._reachability = self.DeclareAbstractOutputPort(
+            "reachability", lambda: AbstractValue.Make(None),
+            lambda c, out: out.set_value(reachability(
+                _grid_layer(self, self._geo, c), self._planning, _pose(self, self._pose, c)[:2])),
+            prerequisites_of_calc={self.input_port_ticket(self._geo.get_index()),
+                                   self.input_port_ticket(self._pose.get_index())})
         self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("planner"),
                                                     self._update)
 
-    def _read(self, context) -> _PlannerState:
+    def _read(self, context) -> GoalPlanner:
         return context.get_abstract_state(self._state).get_value()
 
     def _calc_status(self, context, output: BasicVector):
         s = self._read(context)
         output.SetFromVector([s.reachable_frontiers, 0.0 if s.path.is_empty else 1.0])
-
-    def _without(self, frontiers: np.ndarray, given_up: list) -> np.ndarray:
-        """``frontiers`` less those within ``goal_match_radius`` of a given-up one."""
-        if not given_up or not len(frontiers):
-            return frontiers
-        gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(given_up)[None], axis=2), axis=1)
-        return frontiers[gone > self._exploration.goal_match_radius]
 
     def _frontier_array(self, context) -> np.ndarray:
         f = np.asarray(self._frontiers.Eval(context), dtype=float)
@@ -180,67 +159,13 @@ class FrontierPlanner(LeafSystem):
 
     @timed_stage("frontier_planner")
     def _update(self, context, state):
-        pose = _pose(self, self._pose, context)
-        geo = _grid_layer(self, self._geo, context)
-        goal: NavGoal = self._nav_goal.Eval(context)
-        virtual = self._virtual.Eval(context) if self._virtual.HasValue(context) else None
-        prev = self._read(context)
-        given_up = list(prev.given_up)
-        ex, pl = self._exploration, self._planning
-        heading_for_frontier = prev.path.label == "frontier" and prev.choice.goal is not None
-        # A goal frontier the agent reached but that is still there cannot be seen away.
-        if heading_for_frontier and \
-                np.linalg.norm(pose[:2] - prev.path.goal) <= ex.frontier_reached_radius:
-            given_up.append(prev.choice.goal.copy())
-            heading_for_frontier = False
-        frontiers = self._without(self._frontier_array(context), given_up)
-        distances = compute_distance_field(
-            traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual), geo.spec, pose[:2])
-        costs = distances.cost_to(frontiers, pl.goal_snap_radius)
-        if goal.kind == GoalKind.POINT:
-            unreachable = not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])
-        else:
-            unreachable = not np.isfinite(costs).any() and (len(frontiers) or goal.kind == GoalKind.FRONTIER)
-        if unreachable:
-            # Nothing reachable: the learnt obstacles may have closed the only way on
-            # (a door), the safety margin a gap just wider than the agent, or the gap
-            # is too narrow to give a frontier of the mapping's minimum length. Relax
-            # in that order, the margin last: the map's obstacles can lie a cell short
-            # of the real ones, and paths without the margin graze them.
-            fields = [compute_distance_field(traversable_mask(geo, params, agent_xy=pose[:2]),
-                                             geo.spec, pose[:2]) for params in (pl, self._relaxed)]
-            if goal.kind == GoalKind.POINT:
-                ok = [f for f in fields if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
-                distances = (ok or fields[-1:])[0]
-                costs = distances.cost_to(frontiers, pl.goal_snap_radius)
-            else:
-                any_size = self._without(extract_frontiers(geo.data, geo.spec, agent_radius=pl.agent_radius,
-                                                           min_size=0.0).points, given_up)
-                # A frontier point lies on a navigable cell, so it must be reachable
-                # itself (to within a few cells), not snapped across a wall from 1 m.
-                near = 3 * geo.spec.resolution
-                for pool, field in itertools.product((frontiers, any_size), fields):
-                    if np.isfinite(field.cost_to(pool, near)).any():
-                        frontiers, costs, distances = pool, field.cost_to(pool, pl.goal_snap_radius), field
-                        break
-        choice, path = prev.choice, PlannedPath.empty()
-        if goal.kind == GoalKind.FRONTIER:
-            v_sem = _grid_layer(self, self._v_sem, context)
-            scores = frontier_scores(v_sem, frontiers, radius=ex.score_radius, reduction=ex.score_reduction)
-            rows, cols, _ = distances.snap(frontiers, pl.goal_snap_radius)
-            snapped = distances.spec.cell_to_world(rows, cols)
-            previous = prev.choice.goal if heading_for_frontier else None
-            choice = choose_frontier(
-                frontiers, scores, costs,
-                lambda idx: path_length_matrix(distances.traversable, distances.spec, snapped[idx],
-                                               pl.goal_snap_radius, ex.pair_cost_downsample),
-                ex, previous_goal=previous)
-            if choice.index is not None:
-                path = distances.path_to(frontiers[choice.index], pl.goal_snap_radius, label="frontier")
-        elif goal.kind == GoalKind.POINT:
-            path = distances.path_to(goal.point, pl.goal_snap_radius, label=goal.label or "point")
-        state.get_mutable_abstract_state(self._state).set_value(
-            _PlannerState(path, choice, int(np.isfinite(costs).sum()), given_up))
+        planner = copy.deepcopy(self._read(context))
+        planner.step(pose=_pose(self, self._pose, context), geo=_grid_layer(self, self._geo, context),
+                     goal=self._nav_goal.Eval(context), frontiers=self._frontier_array(context),
+                     v_sem=lambda: _grid_layer(self, self._v_sem, context),
+                     virtual_obstacles=self._virtual.Eval(context) if self._virtual.HasValue(context) else None,
+                     reachable=lambda: self._reachability.Eval(context))
+        state.get_mutable_abstract_state(self._state).set_value(planner)
         return EventStatus.Succeeded()
 
 
@@ -256,6 +181,7 @@ class NavigationVerifier(LeafSystem):
         - detections
         - robot_state
         - geometric_map
+        - reachability
         - planner_status
         - follower_status
         output_ports:
@@ -266,8 +192,9 @@ class NavigationVerifier(LeafSystem):
         - navigator
 
     Inputs: ``detections`` list[Detection] of this tick (position_W used, None
-    ignored); ``robot_state`` [x, y, theta]; ``geometric_map`` GridLayer (for viewpoint
-    reachability and line of sight); ``planner_status`` the FrontierPlanner's status
+    ignored); ``robot_state`` [x, y, theta]; ``geometric_map`` GridLayer (for line of
+    sight); ``reachability`` the FrontierPlanner's DistanceField of this tick (read
+    only when a viewpoint must be checked); ``planner_status`` the FrontierPlanner's status
     [reachable frontiers, has path]; ``follower_status`` the PathFollower's status
     [gave up, recovering, recoveries].
 
@@ -278,19 +205,18 @@ class NavigationVerifier(LeafSystem):
     """
 
     def __init__(self, *, target: str, navigation: NavigationParams | None = None,
-                 planning: PlanningParams | None = None, schedule: TickSchedule | None = None):
+                 schedule: TickSchedule | None = None):
         super().__init__()
         self.set_name("navigation_verifier")
         schedule = schedule or TickSchedule()
         if not target:
             raise ValueError("NavigationVerifier: target category must be a non-empty string")
-        self._planning = planning or PlanningParams()
         navigation = navigation or NavigationParams()
-        self._planning.validate()
         navigation.validate()
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._pose = self.DeclareVectorInputPort("robot_state", 3)
         self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
+        self._reachability = self.DeclareAbstractInputPort("reachability", AbstractValue.Make(None))
         self._planner_status = self.DeclareVectorInputPort("planner_status", 2)
         self._follower_status = self.DeclareVectorInputPort("follower_status", 3)
         self._nav = self.DeclareAbstractState(AbstractValue.Make(
@@ -329,16 +255,9 @@ class NavigationVerifier(LeafSystem):
         pose = _pose(self, self._pose, context)
         geo = _grid_layer(self, self._geo, context)
         detections = self._detections.Eval(context)
-        cache = {}
-
-        def reachability():
-            if "field" not in cache:
-                trav = traversable_mask(geo, self._planning, agent_xy=pose[:2])
-                cache["field"] = compute_distance_field(trav, geo.spec, pose[:2])
-            return cache["field"]
-
         planner_status = self._planner_status.Eval(context)
-        goal = nav.step(pose=pose, detections=list(detections), reachability=reachability, geo=geo,
+        goal = nav.step(pose=pose, detections=list(detections),
+                        reachability=lambda: self._reachability.Eval(context), geo=geo,
                         frontier_available=planner_status[0] > 0, path_available=planner_status[1] > 0,
                         stuck=self._follower_status.Eval(context)[0] > 0)
         state.get_mutable_abstract_state(self._nav).set_value(nav)
@@ -439,7 +358,7 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
                           geometric_map=None, frontiers=None, v_sem=None, detections=None,
                           robot_state=None, command=None, prefix: str = "") -> ExplorationHandles:
     """Adds FrontierPlanner, NavigationVerifier and PathFollower, wires them together
-    (goal, path, status, blocked points), and connects whichever outside ports are
+    (goal, path, reachability, status, blocked points), and connects whichever outside ports are
     given: the output ports ``geometric_map``, ``frontiers``, ``v_sem``, ``detections``,
     ``robot_state`` (e.g. DiffDriveBase's "state") to the systems' inputs, and the
     follower's command to the input port ``command`` (e.g. DiffDriveBase's "command")."""
@@ -447,8 +366,7 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     config.validate()
     planner = FrontierPlanner(planning=config.planning, exploration=config.exploration,
                               schedule=schedule)
-    verifier = NavigationVerifier(target=target, navigation=config.navigation,
-                                  planning=config.planning, schedule=schedule)
+    verifier = NavigationVerifier(target=target, navigation=config.navigation, schedule=schedule)
     follower = PathFollower(follower=config.follower, stuck=config.stuck, schedule=schedule)
     for system in (planner, verifier, follower):
         system.set_name(prefix + system.get_name())
@@ -457,6 +375,7 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     builder.Connect(verifier.GetOutputPort("nav_goal"), follower.GetInputPort("nav_goal"))
     builder.Connect(planner.GetOutputPort("path"), follower.GetInputPort("path"))
     builder.Connect(planner.GetOutputPort("status"), verifier.GetInputPort("planner_status"))
+    builder.Connect(planner.GetOutputPort("reachability"), verifier.GetInputPort("reachability"))
     builder.Connect(follower.GetOutputPort("status"), verifier.GetInputPort("follower_status"))
     builder.Connect(follower.GetOutputPort("blocked_points"), planner.GetInputPort("virtual_obstacles"))
     for port, inputs in ((geometric_map, [planner.GetInputPort("geometric_map"),

@@ -1,0 +1,129 @@
+"""The frontier planner's algorithm (paper §IV-A/B), as plain state updated once a tick:
+choose the goal frontier (CLUE's conditional rule or ApexNav's switch) and plan a path
+to the navigator's current goal on the inflated geometric map.
+
+A goal frontier the agent came within ``frontier_reached_radius`` of and that is still
+reported is given up: frontiers within ``goal_match_radius`` of it are ignored from then
+on (it cannot be seen away from where the agent stands).
+
+Paths keep r_a + safety margin from obstacles and avoid the points the follower ran
+into. When that leaves no frontier (or the point goal) reachable, the planner plans for
+that tick without the learnt points, then also without the margin, and if still no
+frontier is reachable, to the frontiers of any length it finds on the map itself (a gap
+between two pieces of furniture just wider than the agent gives a frontier shorter than
+the mapping's minimum): one learnt point in a door, or one such gap, otherwise ends the
+episode with "no_frontier" in a half-seen house.
+"""
+
+import dataclasses
+import itertools
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from clue_drake.core.exploration import ExplorationParams, FrontierChoice, choose_frontier, frontier_scores
+from clue_drake.core.geometric_map import extract_frontiers
+from clue_drake.core.grid import GridLayer
+from clue_drake.core.planning import (DistanceField, PlannedPath, PlanningParams,
+                                      compute_distance_field, path_length_matrix, traversable_mask)
+from clue_drake.core.verification import GoalKind, NavGoal
+
+
+def reachability(geo: GridLayer, params: PlanningParams, agent_xy) -> DistanceField:
+    """The distance field from the agent over the inflated map, without learnt
+    obstacles: what the navigator checks viewpoints against, and the planner's first
+    relaxation."""
+    return compute_distance_field(traversable_mask(geo, params, agent_xy=agent_xy), geo.spec, agent_xy)
+
+
+@dataclass
+class GoalPlanner:
+    """One tick's plan (``path``, ``choice``, ``reachable_frontiers``) and what it keeps
+    between ticks (``given_up`` frontiers). Call :meth:`step` once a tick."""
+
+    planning: PlanningParams = field(default_factory=PlanningParams)
+    exploration: ExplorationParams = field(default_factory=ExplorationParams)
+    path: PlannedPath = field(default_factory=PlannedPath.empty)
+    """The path to drive (empty when there is nothing to drive to)."""
+    choice: FrontierChoice = field(default_factory=FrontierChoice.none)
+    """The last frontier choice; its indices refer to the frontiers planned over (those
+    left after the given-up ones, or the relaxation's), its ``goal`` is the point."""
+    reachable_frontiers: int = 0
+    given_up: list = field(default_factory=list)
+    """Goal frontiers reached but still reported (world xy)."""
+
+    def __post_init__(self):
+        self.planning.validate()
+        self.exploration.validate()
+
+    def _without_given_up(self, frontiers: np.ndarray) -> np.ndarray:
+        """``frontiers`` less those within ``goal_match_radius`` of a given-up one."""
+        if not self.given_up or not len(frontiers):
+            return frontiers
+        gone = np.min(np.linalg.norm(frontiers[:, None] - np.asarray(self.given_up)[None], axis=2), axis=1)
+        return frontiers[gone > self.exploration.goal_match_radius]
+
+    def step(self, *, pose: np.ndarray, geo: GridLayer, goal: NavGoal, frontiers: np.ndarray,
+             v_sem: Callable[[], GridLayer], virtual_obstacles: np.ndarray | None = None,
+             reachable: Callable[[], DistanceField] | None = None) -> None:
+        """Plans tick's path to ``goal`` from ``pose`` [x, y, theta] on ``geo``.
+        ``frontiers`` (N, 2) world xy; ``v_sem`` gives the fused value map (read only
+        when choosing a frontier); ``virtual_obstacles`` (M, 2) points to block;
+        ``reachable`` gives :func:`reachability` of this tick (computed here if None)."""
+        ex, pl = self.exploration, self.planning
+        heading_for_frontier = self.path.label == "frontier" and self.choice.goal is not None
+        # A goal frontier the agent reached but that is still there cannot be seen away.
+        if heading_for_frontier and \
+                np.linalg.norm(pose[:2] - self.path.goal) <= ex.frontier_reached_radius:
+            self.given_up.append(self.choice.goal.copy())
+            heading_for_frontier = False
+        frontiers = self._without_given_up(frontiers)
+        distances = compute_distance_field(
+            traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual_obstacles),
+            geo.spec, pose[:2])
+        costs = distances.cost_to(frontiers, pl.goal_snap_radius)
+        if goal.kind == GoalKind.POINT:
+            unreachable = not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])
+        else:
+            unreachable = not np.isfinite(costs).any() and (len(frontiers) or goal.kind == GoalKind.FRONTIER)
+        if unreachable:
+            # Nothing reachable: the learnt obstacles may have closed the only way on
+            # (a door), the safety margin a gap just wider than the agent, or the gap
+            # is too narrow to give a frontier of the mapping's minimum length. Relax
+            # in that order, the margin last: the map's obstacles can lie a cell short
+            # of the real ones, and paths without the margin graze them.
+            relaxed = dataclasses.replace(pl, safety_margin=0.0)
+            fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2]),
+                      reachability(geo, relaxed, pose[:2])]
+            if goal.kind == GoalKind.POINT:
+                ok = [f for f in fields if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
+                distances = (ok or fields[-1:])[0]
+                costs = distances.cost_to(frontiers, pl.goal_snap_radius)
+            else:
+                any_size = self._without_given_up(extract_frontiers(
+                    geo.data, geo.spec, agent_radius=pl.agent_radius, min_size=0.0).points)
+                # A frontier point lies on a navigable cell, so it must be reachable
+                # itself (to within a few cells), not snapped across a wall from 1 m.
+                near = 3 * geo.spec.resolution
+                for pool, candidate in itertools.product((frontiers, any_size), fields):
+                    if np.isfinite(candidate.cost_to(pool, near)).any():
+                        frontiers, costs, distances = pool, candidate.cost_to(pool, pl.goal_snap_radius), candidate
+                        break
+        path = PlannedPath.empty()
+        if goal.kind == GoalKind.FRONTIER:
+            scores = frontier_scores(v_sem(), frontiers, radius=ex.score_radius, reduction=ex.score_reduction)
+            rows, cols, _ = distances.snap(frontiers, pl.goal_snap_radius)
+            snapped = distances.spec.cell_to_world(rows, cols)
+            previous = self.choice.goal if heading_for_frontier else None
+            self.choice = choose_frontier(
+                frontiers, scores, costs,
+                lambda idx: path_length_matrix(distances.traversable, distances.spec, snapped[idx],
+                                               pl.goal_snap_radius, ex.pair_cost_downsample),
+                ex, previous_goal=previous)
+            if self.choice.index is not None:
+                path = distances.path_to(frontiers[self.choice.index], pl.goal_snap_radius, label="frontier")
+        elif goal.kind == GoalKind.POINT:
+            path = distances.path_to(goal.point, pl.goal_snap_radius, label=goal.label or "point")
+        self.path = path
+        self.reachable_frontiers = int(np.isfinite(costs).sum())

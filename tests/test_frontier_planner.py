@@ -1,0 +1,89 @@
+"""The frontier planner's algorithm without Drake (clue_drake.core.frontier_planner):
+giving up reached frontiers, the relaxation cascade, frontiers found on the map."""
+
+import numpy as np
+import pytest
+
+from clue_drake.core.frontier_planner import GoalPlanner, reachability
+from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.planning import PlanningParams
+from clue_drake.core.verification import GoalKind, NavGoal, NavMode
+
+EXPLORE = NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER)
+
+
+def room(size=8.0):
+    spec = GridSpec((0.0, 0.0), 0.05, (int(size / 0.05),) * 2)
+    codes = np.full(spec.shape, FREE, np.uint8)
+    codes[:2, :] = codes[-2:, :] = codes[:, :2] = codes[:, -2:] = OCCUPIED
+    return GridLayer(spec, codes)
+
+
+def flat(geo):
+    layer = GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32))
+    return lambda: layer
+
+
+def test_a_reached_frontier_still_reported_is_given_up():
+    geo = room()
+    planner = GoalPlanner()
+    frontiers = np.array([[2.0, 1.0], [6.0, 6.0]])
+    planner.step(pose=np.array([1.0, 1.0, 0.0]), geo=geo, goal=EXPLORE, frontiers=frontiers, v_sem=flat(geo))
+    assert planner.choice.index == 0 and np.allclose(planner.path.goal, [2.025, 0.975])
+    # Standing on it while it is still reported: given up, the far one is next.
+    planner.step(pose=np.array([2.0, 1.0, 0.0]), geo=geo, goal=EXPLORE, frontiers=frontiers, v_sem=flat(geo))
+    assert len(planner.given_up) == 1 and np.allclose(planner.given_up[0], [2.0, 1.0])
+    assert planner.reachable_frontiers == 1 and np.allclose(planner.path.goal, [6.025, 6.025])
+    # A frontier reported again within goal_match_radius (0.5 m) of it stays ignored.
+    planner.step(pose=np.array([2.0, 1.0, 0.0]), geo=geo, goal=EXPLORE,
+                 frontiers=np.array([[2.2, 1.1]]), v_sem=flat(geo))
+    assert planner.reachable_frontiers == 0 and planner.path.is_empty and len(planner.given_up) == 1
+
+
+def test_relaxes_margin_and_learnt_points_when_nothing_is_reachable():
+    # A wall across the room at x = 4 with a 0.4 m (8 cell) door at y in [3.8, 4.2):
+    # r_a + margin = 0.23 m closes it, r_a = 0.18 m leaves its 2 middle cells open.
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[76:84, 80:82] = FREE
+    pose = np.array([2.0, 4.0, 0.0])
+    assert not reachability(geo, PlanningParams(), pose[:2]).is_reachable([[6.0, 4.0]])[0]
+    planner = GoalPlanner()
+    planner.step(pose=pose, geo=geo, goal=EXPLORE, frontiers=np.array([[6.0, 4.0]]), v_sem=flat(geo))
+    assert planner.reachable_frontiers == 1
+    assert np.allclose(planner.path.goal, [6.025, 4.025]) and planner.path.length == pytest.approx(4.0, abs=0.1)
+    # A wide-open door with learnt points in it: the same, for a point goal.
+    geo.data[60:100, 80:82] = FREE
+    viewpoint = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 4.0]), label="viewpoint 1/3")
+    blocked = np.array([[4.05, y] for y in np.arange(3.0, 5.01, 0.2)])
+    planner.step(pose=pose, geo=geo, goal=viewpoint, frontiers=np.zeros((0, 2)), v_sem=flat(geo),
+                 virtual_obstacles=blocked)
+    assert planner.path.label == "viewpoint 1/3" and np.allclose(planner.path.goal, [6.025, 4.025])
+    # The relaxation reads the shared reachability field when it is given one.
+    calls = []
+
+    def shared():
+        calls.append(1)
+        return reachability(geo, PlanningParams(), pose[:2])
+
+    planner.step(pose=pose, geo=geo, goal=viewpoint, frontiers=np.zeros((0, 2)), v_sem=flat(geo),
+                 virtual_obstacles=blocked, reachable=shared)
+    assert calls == [1] and np.allclose(planner.path.goal, [6.025, 4.025])
+
+
+def test_finds_a_gap_too_narrow_for_the_mappings_frontiers():
+    # Seen floor west of a wall at x in [4.0, 4.1) with a 0.4 m gap at y in [3.8, 4.2)
+    # that leads to unseen floor (x >= 4.5). Its frontier, the 2 cells of the gap's
+    # mouth more than r_a from the jambs, is shorter than the mapping's 0.3 m minimum,
+    # so the frontier list is empty; the planner finds it on the map itself.
+    geo = room()
+    geo.data[:, 82:] = UNKNOWN
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[76:84, 80:90] = FREE  # the gap, 0.5 m long
+    geo.data[70:76, 82:90] = OCCUPIED
+    geo.data[84:90, 82:90] = OCCUPIED
+    planner = GoalPlanner()
+    planner.step(pose=np.array([2.0, 4.0, 0.0]), geo=geo, goal=EXPLORE, frontiers=np.zeros((0, 2)),
+                 v_sem=flat(geo))
+    assert planner.reachable_frontiers == 1 and not planner.path.is_empty
+    assert 4.4 <= planner.path.goal[0] <= 4.5 and abs(planner.path.goal[1] - 4.0) <= 0.05
