@@ -92,7 +92,8 @@ def test_value_map_integrator_two_ticks():
     vm.GetInputPort("scores").FixValue(ctx, [0.2, 0.0])
     sim = Simulator(vm, ctx)
     sim.AdvanceTo(0.1)  # tick at t = 0: new cell, c = cos^2(pi/4) = 0.5
-    assert vm.GetOutputPort("v_target").Eval(ctx).data[11, 21] == pytest.approx(0.2)
+    first = vm.GetOutputPort("v_target").Eval(ctx)
+    assert first.data[11, 21] == pytest.approx(0.2)
     assert vm.GetOutputPort("confidence").Eval(ctx).data[11, 21] == pytest.approx(0.5)
     vm.GetInputPort("projection").FixValue(ctx, AbstractValue.Make(projection(0.0)))
     vm.GetInputPort("scores").FixValue(ctx, [0.6, 0.3])
@@ -100,6 +101,8 @@ def test_value_map_integrator_two_ticks():
     assert vm.GetOutputPort("v_target").Eval(ctx).data[11, 21] == pytest.approx(0.7 / 1.5)
     assert vm.GetOutputPort("v_room").Eval(ctx).data[11, 21] == pytest.approx(0.3 / 1.5)
     assert vm.GetOutputPort("confidence").Eval(ctx).data[11, 21] == pytest.approx(1.25 / 1.5)
+    # What an output handed out is a snapshot: the next tick's update never writes into it.
+    assert first.data[11, 21] == pytest.approx(0.2)
     assert vm.GetOutputPort("value_maps").Eval(ctx).data.shape == (200, 200, 2)
     with pytest.raises(ValueError, match="n_channels"):
         ValueMapIntegrator(spec=SPEC, n_channels=1)

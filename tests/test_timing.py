@@ -4,7 +4,7 @@ so the numbers are exact on any machine)."""
 import pytest
 
 from clue_drake.util import timing
-from clue_drake.util.timing import timed_stage
+from clue_drake.util.timing import StageTimer, timed_stage
 
 
 class FakeClock:
@@ -25,20 +25,32 @@ def clock(monkeypatch):
     return c
 
 
-def test_nested_stage_time_is_exclusive(clock):
-    class Stage:
+def test_nested_stage_time_is_exclusive_across_systems_sharing_a_timer(clock):
+    class Inner:
+        def __init__(self, timer):
+            self._timer = timer
+
         @timed_stage("inner")
-        def inner(self):
+        def run(self):
             clock.sleep(0.020)
 
+    class Outer:
+        def __init__(self, timer, inner):
+            self._timer, self._inner = timer, inner
+
         @timed_stage("outer")
-        def outer(self):
+        def run(self):
             clock.sleep(0.010)
-            self.inner()
+            self._inner.run()
             clock.sleep(0.005)
 
-    s = Stage()
-    s.outer()
-    s.outer()
-    assert s.stage_times["inner"] == pytest.approx([0.020, 0.020])
-    assert s.stage_times["outer"] == pytest.approx([0.015, 0.015])  # 20 ms of inner excluded
+    timer = StageTimer()
+    outer = Outer(timer, Inner(timer))
+    outer.run()
+    outer.run()
+    assert timer.samples["inner"] == pytest.approx([0.020, 0.020])
+    assert timer.samples["outer"] == pytest.approx([0.015, 0.015])  # 20 ms of inner excluded
+    assert timer.per_tick_ms(2) == pytest.approx({"inner": 20.0, "outer": 15.0})
+    untimed = Outer(None, Inner(None))
+    untimed.run()  # no timer: runs, records nothing
+    assert clock.now == pytest.approx(0.105) and len(timer.samples["outer"]) == 2

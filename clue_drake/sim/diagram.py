@@ -31,6 +31,7 @@ from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
 from clue_drake.systems.exploration import AddExplorationSystems, ExplorationHandles
 from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
 from clue_drake.systems.perception import AddPerception, Perception
+from clue_drake.util.timing import StageTimer
 from clue_drake.world.generator import generate_house
 from clue_drake.world.ground_truth import GroundTruth
 from clue_drake.world.house import House, load_house
@@ -67,18 +68,14 @@ class ClueDiagram:
     pose_logger: VectorLogSink
     """Logs the base's [x, y, θ] once a tick, at t = k T: the pose that tick's stages
     see (a publish precedes the base's move at the same instant)."""
+    timer: StageTimer
+    """Every stage's wall times."""
     meshcat: Meshcat | None = None
     visualizer: object | None = None  # viz.meshcat_views.NavigationVisualizer with meshcat
 
     @property
     def target_category(self) -> str:
         return self.knowledge.category
-
-    def stage_systems(self) -> list:
-        """The systems that record per-stage wall times (``stage_times``)."""
-        m, e = self.mapping, self.exploration
-        return [self.perception, m.depth_projection, m.value_maps, m.object_cues, m.fusion,
-                e.planner, e.verifier, e.follower]
 
 
 def scenario_house(scenario: Scenario) -> House:
@@ -121,7 +118,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     mapping_params = scenario.mapping
     mapping_params.center_xy = [float(start[0]), float(start[1])]  # map centred on the start
 
-    schedule = scenario.schedule
+    schedule, timer = scenario.schedule, StageTimer()
     builder = DiagramBuilder()
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     lookup = add_house(scene_graph, house)
@@ -134,16 +131,16 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     perception = AddPerception(
         builder=builder, camera=jackal.sensor, config=scenario.perception,
         prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
-        classes=classes, lookup=lookup, schedule=schedule)
+        classes=classes, lookup=lookup, schedule=schedule, timer=timer)
     mapping = AddMappingSystems(
         builder=builder, intrinsics=jackal.intrinsics, mapping_params=mapping_params,
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
-        fusion_params=scenario.fusion, schedule=schedule,
+        fusion_params=scenario.fusion, schedule=schedule, timer=timer,
         depth_image=jackal.depth_image, camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(
-        builder=builder, target=category, config=exploration_config, schedule=schedule,
+        builder=builder, target=category, config=exploration_config, schedule=schedule, timer=timer,
         geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.fusion.GetOutputPort("v_sem"),
@@ -171,7 +168,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     diagram = builder.Build()
     diagram.set_name(f"clue_{scenario.method}")
     return ClueDiagram(diagram, scenario, house, gt, knowledge, lookup, start, jackal, base,
-                       perception, mapping, exploration, pose_logger, meshcat, visualizer)
+                       perception, mapping, exploration, pose_logger, timer, meshcat, visualizer)
 
 
 def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,

@@ -73,11 +73,7 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
     reason = (verifier.GetOutputPort("stop_reason").Eval(verifier.GetMyContextFromRoot(context))
               if stopped else "") or "budget"
     tick_wall = np.diff(tick_ends)
-    stage_ms = {}
-    for system in clue.stage_systems():
-        for name, samples in getattr(system, "stage_times", {}).items():
-            # Per tick: a stage called several times in one tick counts all of them.
-            stage_ms[name] = float(np.sum(samples) * 1e3 / max(steps, 1))
+    stage_ms = clue.timer.per_tick_ms(steps)
     stage_ms["tick_total"] = _median_ms(tick_wall)
     bctx = base.GetMyContextFromRoot(context)
     return {

@@ -16,7 +16,6 @@ from the previous tick. Once stopped, the verifier ends the simulation at the en
 that tick (a termination event), so ``Simulator.AdvanceTo`` returns there.
 """
 
-import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -31,7 +30,7 @@ from clue_drake.core.path_following import (Command, FollowerParams, StuckMonito
 from clue_drake.core.planning import PlannedPath, PlanningParams
 from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, NavMode, Navigator
 from clue_drake.systems.schedule import TickSchedule
-from clue_drake.util.timing import timed_stage
+from clue_drake.util.timing import StageTimer, timed_stage
 
 
 @dataclass
@@ -111,9 +110,10 @@ class FrontierPlanner(LeafSystem):
 
     def __init__(self, *, planning: PlanningParams | None = None,
                  exploration: ExplorationParams | None = None,
-                 schedule: TickSchedule | None = None):
+                 schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         self.set_name("frontier_planner")
+        self._timer = timer
         schedule = schedule or TickSchedule()
         initial = GoalPlanner(planning or PlanningParams(), exploration or ExplorationParams())
         self._planning = initial.planning
@@ -159,13 +159,12 @@ class FrontierPlanner(LeafSystem):
 
     @timed_stage("frontier_planner")
     def _update(self, context, state):
-        planner = copy.deepcopy(self._read(context))
+        planner: GoalPlanner = state.get_mutable_abstract_state(self._state).get_mutable_value()
         planner.step(pose=_pose(self, self._pose, context), geo=_grid_layer(self, self._geo, context),
                      goal=self._nav_goal.Eval(context), frontiers=self._frontier_array(context),
                      v_sem=lambda: _grid_layer(self, self._v_sem, context),
                      virtual_obstacles=self._virtual.Eval(context) if self._virtual.HasValue(context) else None,
                      reachable=lambda: self._reachability.Eval(context))
-        state.get_mutable_abstract_state(self._state).set_value(planner)
         return EventStatus.Succeeded()
 
 
@@ -205,9 +204,10 @@ class NavigationVerifier(LeafSystem):
     """
 
     def __init__(self, *, target: str, navigation: NavigationParams | None = None,
-                 schedule: TickSchedule | None = None):
+                 schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         self.set_name("navigation_verifier")
+        self._timer = timer
         schedule = schedule or TickSchedule()
         if not target:
             raise ValueError("NavigationVerifier: target category must be a non-empty string")
@@ -249,9 +249,9 @@ class NavigationVerifier(LeafSystem):
 
     @timed_stage("verifier")
     def _update(self, context, state):
-        nav: Navigator = copy.deepcopy(self._read(context))
-        if nav.mode == NavMode.STOPPED:
+        if self._read(context).mode == NavMode.STOPPED:
             return EventStatus.DidNothing()
+        nav: Navigator = state.get_mutable_abstract_state(self._nav).get_mutable_value()
         pose = _pose(self, self._pose, context)
         geo = _grid_layer(self, self._geo, context)
         detections = self._detections.Eval(context)
@@ -260,7 +260,6 @@ class NavigationVerifier(LeafSystem):
                         reachability=lambda: self._reachability.Eval(context), geo=geo,
                         frontier_available=planner_status[0] > 0, path_available=planner_status[1] > 0,
                         stuck=self._follower_status.Eval(context)[0] > 0)
-        state.get_mutable_abstract_state(self._nav).set_value(nav)
         state.get_mutable_abstract_state(self._goal).set_value(goal)
         return EventStatus.Succeeded()
 
@@ -292,9 +291,10 @@ class PathFollower(LeafSystem):
     """
 
     def __init__(self, *, follower: FollowerParams | None = None, stuck: StuckParams | None = None,
-                 schedule: TickSchedule | None = None):
+                 schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         self.set_name("path_follower")
+        self._timer = timer
         schedule = schedule or TickSchedule()
         self._params = follower or FollowerParams()
         stuck = stuck or StuckParams()
@@ -329,7 +329,7 @@ class PathFollower(LeafSystem):
         pose = _pose(self, self._pose, context)
         goal: NavGoal = self._nav_goal.Eval(context)
         path: PlannedPath = self._path.Eval(context)
-        monitor = copy.deepcopy(self._read(context))
+        monitor: StuckMonitor = state.get_mutable_abstract_state(self._state).get_mutable_value()
         if goal.kind == GoalKind.STOP:
             command = Command(0.0, 0.0)
         elif goal.kind == GoalKind.ROTATE:
@@ -339,7 +339,6 @@ class PathFollower(LeafSystem):
         else:
             command = monitor.update(pose, follow_path(path.waypoints, pose, self._params))
         state.get_mutable_discrete_state(self._command).SetFromVector([command.v, command.omega])
-        state.get_mutable_abstract_state(self._state).set_value(monitor)
         return EventStatus.Succeeded()
 
 
@@ -355,6 +354,7 @@ class ExplorationHandles:
 def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
                           config: ExplorationSystemsConfig | None = None,
                           schedule: TickSchedule | None = None,
+                          timer: StageTimer | None = None,
                           geometric_map=None, frontiers=None, v_sem=None, detections=None,
                           robot_state=None, command=None, prefix: str = "") -> ExplorationHandles:
     """Adds FrontierPlanner, NavigationVerifier and PathFollower, wires them together
@@ -365,9 +365,11 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     config = config or ExplorationSystemsConfig()
     config.validate()
     planner = FrontierPlanner(planning=config.planning, exploration=config.exploration,
-                              schedule=schedule)
-    verifier = NavigationVerifier(target=target, navigation=config.navigation, schedule=schedule)
-    follower = PathFollower(follower=config.follower, stuck=config.stuck, schedule=schedule)
+                              schedule=schedule, timer=timer)
+    verifier = NavigationVerifier(target=target, navigation=config.navigation, schedule=schedule,
+                                  timer=timer)
+    follower = PathFollower(follower=config.follower, stuck=config.stuck, schedule=schedule,
+                            timer=timer)
     for system in (planner, verifier, follower):
         system.set_name(prefix + system.get_name())
         builder.AddSystem(system)

@@ -39,7 +39,7 @@ from clue_drake.core.value_map import ValueMap, ValueMapParams
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics
 from clue_drake.systems.schedule import TickSchedule
-from clue_drake.util.timing import timed_stage
+from clue_drake.util.timing import StageTimer, timed_stage
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -86,9 +86,11 @@ class DepthProjection(LeafSystem):
     """
 
     def __init__(self, *, intrinsics: CameraIntrinsics, params: MappingParams | None = None,
-                 schedule: TickSchedule | None = None, X_BD: RigidTransform | None = None):
+                 schedule: TickSchedule | None = None, X_BD: RigidTransform | None = None,
+                 timer: StageTimer | None = None):
         super().__init__()
         schedule = schedule or TickSchedule()
+        self._timer = timer
         self._intrinsics = intrinsics
         self._params = params or MappingParams()
         self._spec = self._params.grid_spec()
@@ -185,9 +187,11 @@ class ValueMapIntegrator(LeafSystem):
     """
 
     def __init__(self, *, spec: GridSpec, n_channels: int = 2,
-                 params: ValueMapParams | None = None, schedule: TickSchedule | None = None):
+                 params: ValueMapParams | None = None, schedule: TickSchedule | None = None,
+                 timer: StageTimer | None = None):
         super().__init__()
         schedule = schedule or TickSchedule()
+        self._timer = timer
         if n_channels < 2:
             raise ValueError(f"ValueMapIntegrator: n_channels must be >= 2 (target, "
                              f"contextual room), got {n_channels}")
@@ -250,9 +254,10 @@ class ObjectCueLayer(LeafSystem):
     """
 
     def __init__(self, *, spec: GridSpec, params: ObjectCueParams | None = None,
-                 schedule: TickSchedule | None = None):
+                 schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         schedule = schedule or TickSchedule()
+        self._timer = timer
         self._spec = spec
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._pose = self.DeclareAbstractInputPort(
@@ -312,8 +317,10 @@ class SemanticFusion(LeafSystem):
     - weights: BasicVector (w_room, w_object).
     """
 
-    def __init__(self, *, spec: GridSpec, params: FusionParams | None = None):
+    def __init__(self, *, spec: GridSpec, params: FusionParams | None = None,
+                 timer: StageTimer | None = None):
         super().__init__()
+        self._timer = timer
         self._spec = spec
         self._params = params or FusionParams()
         self._params.validate()
@@ -362,6 +369,7 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
                       object_cue_params: ObjectCueParams | None = None,
                       fusion_params: FusionParams | None = None,
                       n_channels: int = 2, schedule: TickSchedule | None = None,
+                      timer: StageTimer | None = None,
                       X_BD: RigidTransform | None = None,
                       depth_image: OutputPort | None = None,
                       camera_pose: OutputPort | None = None,
@@ -378,13 +386,14 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     mapping_params = mapping_params or MappingParams()
     spec = mapping_params.grid_spec()
     dp = builder.AddNamedSystem(f"{prefix}depth_projection", DepthProjection(
-        intrinsics=intrinsics, params=mapping_params, schedule=schedule, X_BD=X_BD))
+        intrinsics=intrinsics, params=mapping_params, schedule=schedule, X_BD=X_BD, timer=timer))
     vm = builder.AddNamedSystem(f"{prefix}value_map_integrator", ValueMapIntegrator(
-        spec=spec, n_channels=n_channels, params=value_map_params, schedule=schedule))
+        spec=spec, n_channels=n_channels, params=value_map_params, schedule=schedule,
+        timer=timer))
     oc = builder.AddNamedSystem(f"{prefix}object_cue_layer", ObjectCueLayer(
-        spec=spec, params=object_cue_params, schedule=schedule))
+        spec=spec, params=object_cue_params, schedule=schedule, timer=timer))
     fu = builder.AddNamedSystem(f"{prefix}semantic_fusion", SemanticFusion(
-        spec=spec, params=fusion_params))
+        spec=spec, params=fusion_params, timer=timer))
 
     builder.Connect(dp.GetOutputPort("projection"), vm.GetInputPort("projection"))
     for name, src in (("v_target", vm), ("v_room", vm), ("v_object", oc)):

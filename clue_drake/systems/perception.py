@@ -28,7 +28,7 @@ from clue_drake.perception.localize import LocalizeParams, localize_detections
 from clue_drake.perception.types import CameraIntrinsics, Frame, ImageTextScorer, ObjectDetector
 from clue_drake.systems.schedule import TickSchedule
 from clue_drake.world.labels import LabelLookup
-from clue_drake.util.timing import timed_stage
+from clue_drake.util.timing import StageTimer, timed_stage
 
 
 
@@ -68,9 +68,10 @@ class Perception(LeafSystem):
     def __init__(self, *, scorer: ImageTextScorer, detector: ObjectDetector,
                  intrinsics: CameraIntrinsics, prompts: Sequence[str], classes: Sequence[str],
                  X_BC: RigidTransform | None = None, localize: LocalizeParams | None = None,
-                 schedule: TickSchedule | None = None):
+                 schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         schedule = schedule or TickSchedule()
+        self._timer = timer
         self._scorer, self._detector = scorer, detector
         self._intrinsics = intrinsics
         self._prompts, self._classes = list(prompts), list(classes)
@@ -153,6 +154,7 @@ def camera_intrinsics(camera: RgbdSensor) -> CameraIntrinsics:
 def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: PerceptionConfig,
                   prompts: Sequence[str], classes: Sequence[str],
                   lookup: LabelLookup | None = None, schedule: TickSchedule | None = None,
+                  timer: StageTimer | None = None,
                   name: str = "perception") -> Perception:
     """Adds a :class:`Perception` named ``name`` with the backends of ``config`` and
     connects ``camera``'s colour, depth, pose and (simulated backend only) label ports.
@@ -162,7 +164,7 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
         scorer=scorer, detector=detector, intrinsics=camera_intrinsics(camera),
         prompts=prompts, classes=classes,
         X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
-        localize=config.localize, schedule=schedule))
+        localize=config.localize, schedule=schedule, timer=timer))
     builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth"))
     builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
     # Each backend gets only the image it reads, so the other is never rendered.
