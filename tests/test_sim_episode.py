@@ -77,8 +77,9 @@ def test_budget_ends_the_episode_as_timeout_without_stop():
     assert r["path_length"] < 0.05
     # Every stage that runs during the initial spin reports its time per tick (fusion
     # and frontiers are read only once the agent explores).
-    assert {"render", "perception", "depth_projection", "value_map", "geometric_map",
-            "frontier_planner", "verifier", "path_follower", "tick_total"} <= set(r["stage_ms"])
+    assert {"render", "perception", "depth_projection", "value_map_integrator", "geometric_map",
+            "frontier_planner", "navigation_verifier", "path_follower",
+            "tick_total"} <= set(r["stage_ms"])
     assert all(v >= 0 for v in r["stage_ms"].values())
 
 

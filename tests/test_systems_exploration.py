@@ -16,7 +16,8 @@ from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 from clue_drake.perception.types import Detection
 from clue_drake.systems.diff_drive import DiffDriveBase
 from clue_drake.systems.exploration import (AddExplorationSystems, ExplorationSystemsConfig,
-                                            FrontierPlanner, NavigationVerifier, PathFollower)
+                                            FollowerStatus, FrontierPlanner, NavigationVerifier,
+                                            PathFollower, PlannerStatus)
 from clue_drake.systems.schedule import TickSchedule
 
 SCHEDULE = TickSchedule()
@@ -54,7 +55,7 @@ def test_frontier_planner_ports():
     assert choice.scores == pytest.approx([0.0, 0.6])
     assert np.allclose(path.waypoints[0], [1.025, 1.025]) and np.allclose(path.goal, [6.025, 6.025])
     assert path.label == "frontier"
-    assert planner.GetOutputPort("status").Eval(ctx).tolist() == [2.0, 1.0]
+    assert planner.GetOutputPort("planner_status").Eval(ctx) == PlannerStatus(2, True)
     # Without the cue: geometric mode, open TSP from the agent: A first.
     v_sem.data[:] = 0
     ctx2 = planner.CreateDefaultContext()
@@ -73,7 +74,7 @@ def test_frontier_planner_ports():
     planner.GetInputPort("nav_goal").FixValue(ctx2, NavGoal(NavMode.VERIFY, GoalKind.ROTATE, heading=1.0))
     Simulator(planner, ctx2).AdvanceTo(SCHEDULE.end_of_tick(2))
     assert planner.GetOutputPort("path").Eval(ctx2).is_empty
-    assert planner.GetOutputPort("status").Eval(ctx2).tolist() == [2.0, 0.0]
+    assert planner.GetOutputPort("planner_status").Eval(ctx2) == PlannerStatus(2, False)
 
 
 def test_frontier_planner_shares_this_ticks_reachability():
@@ -97,20 +98,19 @@ def test_navigation_verifier_ports():
     verifier.GetInputPort("detections").FixValue(ctx, [])
     verifier.GetInputPort("robot_state").FixValue(ctx, [1.0, 1.0, 0.0])
     verifier.GetInputPort("geometric_map").FixValue(ctx, room())
-    verifier.GetInputPort("planner_status").FixValue(ctx, [1.0, 1.0])
-    verifier.GetInputPort("follower_status").FixValue(ctx, [0.0, 0.0, 0.0])
-    assert verifier.GetOutputPort("mode").Eval(ctx)[0] == NavMode.INIT_SPIN
+    verifier.GetInputPort("planner_status").FixValue(ctx, PlannerStatus(1, True))
+    verifier.GetInputPort("follower_status").FixValue(ctx, FollowerStatus())
+    assert verifier.GetOutputPort("mode").Eval(ctx) == NavMode.INIT_SPIN
     after_first_tick(verifier, ctx)
     goal = verifier.GetOutputPort("nav_goal").Eval(ctx)
     assert goal.kind == GoalKind.ROTATE and goal.heading == pytest.approx(math.radians(30))
     verifier.GetInputPort("robot_state").FixValue(ctx, [1.0, 1.0, math.radians(30)])
     Simulator(verifier, ctx).AdvanceTo(SCHEDULE.end_of_tick(1))
     assert verifier.GetOutputPort("nav_goal").Eval(ctx).heading == pytest.approx(math.radians(60))
-    assert verifier.GetOutputPort("stop").Eval(ctx)[0] == 0
-    verifier.GetInputPort("follower_status").FixValue(ctx, [1.0, 0.0, 5.0])  # gave up
+    assert verifier.GetOutputPort("stop_reason").Eval(ctx) == ""
+    verifier.GetInputPort("follower_status").FixValue(ctx, FollowerStatus(gave_up=True, recoveries=5))
     Simulator(verifier, ctx).AdvanceTo(SCHEDULE.end_of_tick(2))
-    assert verifier.GetOutputPort("mode").Eval(ctx)[0] == NavMode.STOPPED
-    assert verifier.GetOutputPort("stop").Eval(ctx)[0] == 1
+    assert verifier.GetOutputPort("mode").Eval(ctx) == NavMode.STOPPED
     assert verifier.GetOutputPort("stop_reason").Eval(ctx) == "stuck"
     assert verifier.GetOutputPort("nav_goal").Eval(ctx).kind == GoalKind.STOP
 
@@ -131,7 +131,7 @@ def test_path_follower_ports():
     follower.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.STOPPED, GoalKind.STOP))
     Simulator(follower, ctx).AdvanceTo(SCHEDULE.end_of_tick(2))
     assert follower.GetOutputPort("command").Eval(ctx).tolist() == [0.0, 0.0]
-    assert follower.GetOutputPort("status").Eval(ctx).tolist() == [0.0, 0.0, 0.0]
+    assert follower.GetOutputPort("follower_status").Eval(ctx) == FollowerStatus()
     assert follower.GetOutputPort("blocked_points").Eval(ctx).shape == (0, 2)
 
 
@@ -176,7 +176,7 @@ def closed_loop(objects, frontiers, start, seconds):
     base = builder.AddNamedSystem("base", DiffDriveBase(schedule=SCHEDULE, collision_free=free,
                                                         initial_pose=start))
     detector = builder.AddSystem(ScriptedDetector(objects))
-    builder.Connect(base.GetOutputPort("state"), detector.GetInputPort("robot_state"))
+    builder.Connect(base.GetOutputPort("robot_state"), detector.GetInputPort("robot_state"))
     sources = {name: builder.AddNamedSystem(name, ConstantValueSource(AbstractValue.Make(value)))
                for name, value in (("map", geo), ("frontier_list", np.asarray(frontiers, float)),
                                    ("semantics", GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32))))}
@@ -184,17 +184,17 @@ def closed_loop(objects, frontiers, start, seconds):
         builder=builder, target="toilet", config=ExplorationSystemsConfig(), schedule=SCHEDULE,
         geometric_map=sources["map"].get_output_port(), frontiers=sources["frontier_list"].get_output_port(),
         v_sem=sources["semantics"].get_output_port(), detections=detector.GetOutputPort("detections"),
-        robot_state=base.GetOutputPort("state"), command=base.GetInputPort("command"))
+        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ctx = simulator.get_mutable_context()
-    verifier_ctx = handles.verifier.GetMyContextFromRoot(ctx)
+    verifier_ctx = handles.navigation_verifier.GetMyContextFromRoot(ctx)
     status = simulator.AdvanceTo(seconds)  # the verifier ends it at the end of its stop's tick
-    nav = handles.verifier.GetOutputPort("navigator").Eval(verifier_ctx)
+    nav = handles.navigation_verifier.GetOutputPort("navigator").Eval(verifier_ctx)
     assert status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
     assert status.FormatMessage().endswith(f'"{nav.stop_reason.value}"')
     assert ctx.get_time() == pytest.approx(SCHEDULE.end_of_tick(nav.tick - 1))
-    pose = base.GetOutputPort("state").Eval(base.GetMyContextFromRoot(ctx))
+    pose = base.GetOutputPort("robot_state").Eval(base.GetMyContextFromRoot(ctx))
     return nav, pose
 
 
@@ -229,7 +229,7 @@ def test_config_loads_from_yaml_and_is_validated_at_use():
     assert config.exploration.strategy == "apexnav" and config.navigation.max_ticks == 300
     assert config.navigation.verification.viewpoint_radii == [1.2, 1.5]
     handles = AddExplorationSystems(builder=DiagramBuilder(), target="toilet", config=config, prefix="a/")
-    assert handles.planner.get_name() == "a/frontier_planner"
+    assert handles.frontier_planner.get_name() == "a/frontier_planner"
     bad = yaml_load_typed(schema=ExplorationSystemsConfig, data="exploration: {strategy: vlfm}")
     with pytest.raises(ValueError, match="strategy"):
         AddExplorationSystems(builder=DiagramBuilder(), target="toilet", config=bad)

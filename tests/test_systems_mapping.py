@@ -173,7 +173,7 @@ def test_simulator_run_with_rendered_depth():
         knowledge=TargetKnowledge("toilet", {"bathroom": 0.5, "bedroom": 0.5}, "bathroom",
                                   {"sink": 0.5}))
     diagram = builder.Build()
-    assert diagram.GetSubsystemByName("semantic_fusion") is ms.fusion
+    assert diagram.GetSubsystemByName("semantic_fusion") is ms.semantic_fusion
     ctx = diagram.CreateDefaultContext()
     Simulator(diagram, ctx).AdvanceTo(0.5)  # ticks at 0 and 0.4
 
@@ -188,15 +188,15 @@ def test_simulator_run_with_rendered_depth():
     assert len(occupied_x) and np.all(np.abs(occupied_x - 2.0) < 0.05)
     assert codes[cell((2.5, 0.0))] == UNKNOWN  # behind it
     assert out(ms.depth_projection, "frontiers").shape[1] == 2
-    v_target = out(ms.value_maps, "v_target")
+    v_target = out(ms.value_map_integrator, "v_target")
     assert v_target.value_at([1.0, 0.0]) == pytest.approx(0.25)
     assert v_target.value_at([2.5, 0.0]) == 0.0
     # H of (0.5, 0.5, 0, ...) over 10 rooms = ln 2 / ln 10 = 0.30103.
     H = np.log(2) / np.log(10)
-    np.testing.assert_allclose(out(ms.fusion, "weights"), [1 - H, H], rtol=1e-6)
+    np.testing.assert_allclose(out(ms.semantic_fusion, "weights"), [1 - H, H], rtol=1e-6)
     # At the sink (1.0, 0.0), its cell centre (1.025, 0.025) is 0.0354 m away: sigma = 1.0.
     v_obj = 0.4 * 0.5 * np.exp(-(0.025 ** 2 * 2) / 2)
-    assert out(ms.fusion, "v_sem").value_at([1.0, 0.0]) == pytest.approx(
+    assert out(ms.semantic_fusion, "v_sem").value_at([1.0, 0.0]) == pytest.approx(
         0.25 + (1 - H) * 0.5 + H * v_obj, rel=1e-5)
 
 
@@ -208,8 +208,8 @@ def test_occluded_cells_keep_their_values_across_ticks():
                            knowledge=KNOWLEDGE)
     depth = builder.ExportInput(ms.depth_projection.GetInputPort("depth_image"), "depth")
     builder.ExportInput(ms.depth_projection.GetInputPort("camera_pose"), "pose")
-    scores = builder.ExportInput(ms.value_maps.GetInputPort("scores"), "scores")
-    builder.ExportInput(ms.object_cues.GetInputPort("detections"), "detections")
+    scores = builder.ExportInput(ms.value_map_integrator.GetInputPort("scores"), "scores")
+    builder.ExportInput(ms.object_cue_layer.GetInputPort("detections"), "detections")
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     diagram.GetInputPort("pose").FixValue(ctx, X_WC)
@@ -218,17 +218,17 @@ def test_occluded_cells_keep_their_values_across_ticks():
     diagram.get_input_port(scores).FixValue(ctx, [0.2, 0.2])
     sim = Simulator(diagram, ctx)
     sim.AdvanceTo(0.2)
-    vm_ctx = ms.value_maps.GetMyContextFromRoot(ctx)
+    vm_ctx = ms.value_map_integrator.GetMyContextFromRoot(ctx)
     behind, front = cell((2.5, 0.0)), cell((1.0, 0.0))
-    c_behind = ms.value_maps.GetOutputPort("confidence").Eval(vm_ctx).data[behind]
-    assert ms.value_maps.GetOutputPort("v_target").Eval(vm_ctx).data[behind] == pytest.approx(0.2)
+    c_behind = ms.value_map_integrator.GetOutputPort("confidence").Eval(vm_ctx).data[behind]
+    assert ms.value_map_integrator.GetOutputPort("v_target").Eval(vm_ctx).data[behind] == pytest.approx(0.2)
 
     diagram.get_input_port(depth).FixValue(ctx, wall_image(1.5))
     diagram.get_input_port(scores).FixValue(ctx, [0.9, 0.9])
     sim.AdvanceTo(0.6)
-    v = ms.value_maps.GetOutputPort("v_target").Eval(vm_ctx).data
+    v = ms.value_map_integrator.GetOutputPort("v_target").Eval(vm_ctx).data
     assert v[behind] == pytest.approx(0.2)
-    assert ms.value_maps.GetOutputPort("confidence").Eval(vm_ctx).data[behind] == c_behind
+    assert ms.value_map_integrator.GetOutputPort("confidence").Eval(vm_ctx).data[behind] == c_behind
     assert v[front] == pytest.approx((0.9 + 0.2) / 2, rel=1e-3)  # same theta twice: equal weights
     codes = ms.depth_projection.GetOutputPort("geometric_map").Eval(
         ms.depth_projection.GetMyContextFromRoot(ctx)).data

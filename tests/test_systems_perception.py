@@ -53,10 +53,10 @@ def simulated_system(**kw):
 
 def fix(system, context, chair=True, label=True, pose=X_WB):
     rgb, depth, lab = images(chair)
-    system.GetInputPort("rgb").FixValue(context, rgb)
-    system.GetInputPort("depth").FixValue(context, depth)
+    system.GetInputPort("color_image").FixValue(context, rgb)
+    system.GetInputPort("depth_image").FixValue(context, depth)
     if label:
-        system.GetInputPort("label").FixValue(context, lab)
+        system.GetInputPort("label_image").FixValue(context, lab)
     system.GetInputPort("camera_pose").FixValue(context, pose)
 
 
@@ -135,8 +135,8 @@ def test_real_tiny_models_through_ports():
     rgb, depth, _ = images(chair=False)
     rgb.mutable_data[:] = np.random.default_rng(0).integers(0, 256, (H, W, 4), dtype=np.uint8)
     depth.mutable_data[:] = 3.0  # a flat wall: every kept detection lies on it
-    system.GetInputPort("rgb").FixValue(context, rgb)
-    system.GetInputPort("depth").FixValue(context, depth)
+    system.GetInputPort("color_image").FixValue(context, rgb)
+    system.GetInputPort("depth_image").FixValue(context, depth)
     system.GetInputPort("camera_pose").FixValue(context, X_WB)  # label left unconnected
     system.ExecuteInitializationEvents(context)
     scores = system.GetOutputPort("scores").Eval(context)

@@ -8,10 +8,12 @@ running episode would:
 
 - depth_projection: depth -> world points, obstacle band, visible polygon, theta;
 - geometric_map: M_geo update + frontier extraction on the whole map;
-- value_map: eqs. (1)-(3) for the target and contextual-room channels;
-- object_cues: association of the frame's detections (one per visible object instance,
+- value_map_integrator: eqs. (1)-(3) for the target and contextual-room channels;
+- object_cue_layer: association of the frame's detections (one per visible object instance,
   placed at the object's centre, every class correlated: the worst case) + v_object;
-- fusion: eq. (8) over the whole map.
+- semantic_fusion: eq. (8) over the whole map.
+
+(each named as the LeafSystem that runs it in the loop, and as its ``stage_ms`` key)
 
 ``diagram_tick`` is one tick of the four LeafSystems in a Diagram (AddMappingSystems)
 with the frame fixed on the inputs, including Drake's copies of the map state, and
@@ -33,7 +35,8 @@ from clue_drake.core.object_cues import ObjectCueMap
 from clue_drake.core.value_map import ValueMap
 from clue_drake.perception.types import Detection
 
-STAGES = ("depth_projection", "geometric_map", "value_map", "object_cues", "fusion")
+STAGES = ("depth_projection", "geometric_map", "value_map_integrator", "object_cue_layer",
+          "semantic_fusion")
 
 
 def add_arguments(parser) -> None:
@@ -167,9 +170,9 @@ def _diagram_tick_ms(frame, params, scores, detections, repeats: int) -> float:
     inputs = {name: builder.ExportInput(port, name) for name, port in (
         ("depth", ms.depth_projection.GetInputPort("depth_image")),
         ("pose", ms.depth_projection.GetInputPort("camera_pose")),
-        ("object_pose", ms.object_cues.GetInputPort("camera_pose")),
-        ("scores", ms.value_maps.GetInputPort("scores")),
-        ("detections", ms.object_cues.GetInputPort("detections")))}
+        ("object_pose", ms.object_cue_layer.GetInputPort("camera_pose")),
+        ("scores", ms.value_map_integrator.GetInputPort("scores")),
+        ("detections", ms.object_cue_layer.GetInputPort("detections")))}
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     image = ImageDepth32F(frame.intrinsics.width, frame.intrinsics.height)
@@ -180,14 +183,14 @@ def _diagram_tick_ms(frame, params, scores, detections, repeats: int) -> float:
     diagram.get_input_port(inputs["scores"]).FixValue(context, scores)
     diagram.get_input_port(inputs["detections"]).FixValue(context, AbstractValue.Make(detections))
     simulator = Simulator(diagram, context)
-    fusion_ctx = ms.fusion.GetMyContextFromRoot(context)
+    fusion_ctx = ms.semantic_fusion.GetMyContextFromRoot(context)
     dp_ctx = ms.depth_projection.GetMyContextFromRoot(context)
 
     def one_tick():
         # A fresh image value each tick, as a camera gives: the projection recomputes.
         diagram.get_input_port(inputs["depth"]).FixValue(context, image)
         simulator.AdvanceTo(context.get_time() + schedule.period)
-        ms.fusion.GetOutputPort("v_sem").Eval(fusion_ctx)
+        ms.semantic_fusion.GetOutputPort("v_sem").Eval(fusion_ctx)
         ms.depth_projection.GetOutputPort("frontiers").Eval(dp_ctx)
 
     return _median_ms(one_tick, repeats)

@@ -143,10 +143,10 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         builder=builder, target=category, config=exploration_config, schedule=schedule, timer=timer,
         geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
-        v_sem=mapping.fusion.GetOutputPort("v_sem"),
+        v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),
         detections=perception.GetOutputPort("detections"),
-        robot_state=base.GetOutputPort("state"), command=base.GetInputPort("command"))
-    pose_logger = LogVectorOutput(base.GetOutputPort("state"), builder,
+        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"))
+    pose_logger = LogVectorOutput(base.GetOutputPort("robot_state"), builder,
                                   publish_triggers={TriggerType.kPeriodic},
                                   publish_period=schedule.period)
     pose_logger.set_name("pose_logger")
@@ -175,14 +175,14 @@ def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,
                      perception: Perception) -> dict:
     """The output ports the Meshcat navigation view draws, by the names it expects."""
     return {
-        "v_target": mapping.value_maps.GetOutputPort("v_target"),
-        "v_room": mapping.value_maps.GetOutputPort("v_room"),
-        "v_object": mapping.object_cues.GetOutputPort("v_object"),
-        "v_sem": mapping.fusion.GetOutputPort("v_sem"),
+        "v_target": mapping.value_map_integrator.GetOutputPort("v_target"),
+        "v_room": mapping.value_map_integrator.GetOutputPort("v_room"),
+        "v_object": mapping.object_cue_layer.GetOutputPort("v_object"),
+        "v_sem": mapping.semantic_fusion.GetOutputPort("v_sem"),
         "geometric_map": mapping.depth_projection.GetOutputPort("geometric_map"),
         "frontiers": mapping.depth_projection.GetOutputPort("frontiers"),
-        "path": exploration.planner.GetOutputPort("path"),
-        "goal": exploration.planner.GetOutputPort("path"),
-        "viewpoints": exploration.verifier.GetOutputPort("navigator"),
+        "path": exploration.frontier_planner.GetOutputPort("path"),
+        "goal": exploration.frontier_planner.GetOutputPort("path"),
+        "viewpoints": exploration.navigation_verifier.GetOutputPort("navigator"),
         "detections": perception.GetOutputPort("detections"),
     }

@@ -69,7 +69,7 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
         bar.close()
     stopped = status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
     steps = schedule.tick_at(context.get_time())
-    verifier, base = clue.exploration.verifier, clue.base
+    verifier, base = clue.exploration.navigation_verifier, clue.base
     reason = (verifier.GetOutputPort("stop_reason").Eval(verifier.GetMyContextFromRoot(context))
               if stopped else "") or "budget"
     tick_wall = np.diff(tick_ends)
@@ -80,7 +80,7 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
         "stop_reason": reason,
         "steps": min(steps, scenario.max_steps),
         "trajectory": clue.pose_logger.FindLog(context).data().T.copy(),
-        "final_pose": base.GetOutputPort("state").Eval(bctx).copy(),
+        "final_pose": base.GetOutputPort("robot_state").Eval(bctx).copy(),
         "path_length": float(base.GetOutputPort("odometry").Eval(bctx)[0]),
         "contacts": int(base.GetOutputPort("contact_count").Eval(bctx)[0]),
         "stage_ms": stage_ms,

@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, DiagramBuilder, InputPort, LeafSystem
 
 from clue_drake.core.grid import GridLayer
@@ -49,8 +50,8 @@ class DiffDriveBaseParams:
                 raise ValueError(f"DiffDriveBaseParams.{name} must be a positive number, got {value!r}")
 
 
-# Layout of the single discrete state vector.
-X, Y, THETA, V, OMEGA, PATH, CONTACTS = range(7)
+BaseState = namedview("BaseState", ["x", "y", "theta", "v", "omega", "path_length", "contacts"])
+"""The base's one discrete state vector, by name."""
 
 
 class DiffDriveBase(LeafSystem):
@@ -60,7 +61,7 @@ class DiffDriveBase(LeafSystem):
 
     - ``command`` (2): desired [v (m/s), ω (rad/s)]; read only at updates, so no output
       depends on it directly (no algebraic loop through a controller).
-    - ``state`` (3): pose [x, y, θ] in the world (m, rad); feed this to
+    - ``robot_state`` (3): pose [x, y, θ] in the world (m, rad); feed this to
       ``AddJackalWithCamera``'s ``pose_input`` to move the robot's geometry.
     - ``velocity`` (2): current [v, ω] after the speed, acceleration and stall limits.
     - ``odometry`` (1): path length driven so far (m), the L of SPL.
@@ -84,19 +85,19 @@ class DiffDriveBase(LeafSystem):
         self._initial = self._checked_pose(initial_pose)
 
         self.command_input = self.DeclareVectorInputPort("command", 2)
-        x0 = np.zeros(7)
-        x0[[X, Y, THETA]] = self._initial
-        self._state_index = self.DeclareDiscreteState(x0)
+        x0 = BaseState.Zero()
+        x0.x, x0.y, x0.theta = self._initial
+        self._state_index = self.DeclareDiscreteState(x0[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, schedule.offset("base"), self._update)
         deps = {self.xd_ticket()}
         self.state_output = self.DeclareVectorOutputPort(
-            "state", 3, self._slice_out([X, Y, THETA]), prerequisites_of_calc=deps)
+            "robot_state", 3, self._slice_out(["x", "y", "theta"]), prerequisites_of_calc=deps)
         self.velocity_output = self.DeclareVectorOutputPort(
-            "velocity", 2, self._slice_out([V, OMEGA]), prerequisites_of_calc=deps)
+            "velocity", 2, self._slice_out(["v", "omega"]), prerequisites_of_calc=deps)
         self.odometry_output = self.DeclareVectorOutputPort(
-            "odometry", 1, self._slice_out([PATH]), prerequisites_of_calc=deps)
+            "odometry", 1, self._slice_out(["path_length"]), prerequisites_of_calc=deps)
         self.contact_count_output = self.DeclareVectorOutputPort(
-            "contact_count", 1, self._slice_out([CONTACTS]), prerequisites_of_calc=deps)
+            "contact_count", 1, self._slice_out(["contacts"]), prerequisites_of_calc=deps)
 
     def _checked_pose(self, pose) -> np.ndarray:
         pose = np.asarray(pose, dtype=float).reshape(-1)
@@ -108,24 +109,26 @@ class DiffDriveBase(LeafSystem):
 
     def set_pose(self, context, pose) -> None:
         """Places the base at ``pose`` [x, y, θ] at rest, keeping odometry and contacts."""
-        values = context.get_discrete_state(self._state_index).get_value().copy()
-        values[[X, Y, THETA]] = self._checked_pose(pose)
-        values[[V, OMEGA]] = 0.0
-        context.SetDiscreteState(self._state_index, values)
+        s = BaseState(context.get_discrete_state(self._state_index).get_value().copy())
+        s.x, s.y, s.theta = self._checked_pose(pose)
+        s.v = s.omega = 0.0
+        context.SetDiscreteState(self._state_index, s[:])
 
-    def _slice_out(self, indices):
+    def _slice_out(self, names):
+        indices = [BaseState.get_fields().index(n) for n in names]
+
         def calc(context, output: BasicVector):
             output.SetFromVector(context.get_discrete_state(self._state_index).get_value()[indices])
         return calc
 
     def _update(self, context, discrete_state):
-        s = context.get_discrete_state(self._state_index).get_value().copy()
+        s = BaseState(context.get_discrete_state(self._state_index).get_value().copy())
         p = self.params
         v_cmd, w_cmd = self.command_input.Eval(context)
         v_cmd = float(np.clip(v_cmd, -p.max_speed, p.max_speed))
         w_cmd = float(np.clip(w_cmd, -p.max_yaw_rate, p.max_yaw_rate))
         dt = self.period / self._n_sub
-        pose, v, w = s[[X, Y, THETA]], s[V], s[OMEGA]
+        pose, v, w = np.array([s.x, s.y, s.theta]), s.v, s.omega
         blocked = False
         for _ in range(self._n_sub):
             v += float(np.clip(v_cmd - v, -p.max_accel * dt, p.max_accel * dt))
@@ -136,12 +139,12 @@ class DiffDriveBase(LeafSystem):
                 new[:2] = self._slide(pose[:2], new[:2])
                 if np.array_equal(new[:2], pose[:2]):
                     v = 0.0  # stalled against the obstacle; a slide keeps its wheel speed
-            s[PATH] += float(np.hypot(*(new[:2] - pose[:2])))
+            s.path_length += float(np.hypot(*(new[:2] - pose[:2])))
             pose = new
-        s[[X, Y, THETA]] = pose
-        s[V], s[OMEGA] = v, w
-        s[CONTACTS] += blocked
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(s)
+        s.x, s.y, s.theta = pose
+        s.v, s.omega = v, w
+        s.contacts += blocked
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(s[:])
 
     def _slide(self, a, b) -> np.ndarray:
         for candidate in ((b[0], a[1]), (a[0], b[1])):
@@ -154,7 +157,7 @@ def AddDiffDriveBase(*, builder: DiagramBuilder, params: DiffDriveBaseParams | N
                      schedule: TickSchedule | None = None, collision_free: GridLayer | None = None,
                      initial_pose=(0.0, 0.0, 0.0), pose_input: InputPort | None = None,
                      name: str = "diff_drive_base") -> DiffDriveBase:
-    """Adds a named :class:`DiffDriveBase`; connects its "state" to ``pose_input``
+    """Adds a named :class:`DiffDriveBase`; connects its "robot_state" to ``pose_input``
     (e.g. ``JackalHandles.pose_input``) when given."""
     base = builder.AddNamedSystem(name, DiffDriveBase(params, schedule, collision_free, initial_pose))
     if pose_input is not None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 
 from clue_drake.core.exploration import ExplorationParams, FrontierChoice
 from clue_drake.core.frontier_planner import GoalPlanner, reachability
@@ -51,6 +51,25 @@ class ExplorationSystemsConfig:
         bypass ``__post_init__``)."""
         for part in (self.planning, self.exploration, self.navigation, self.follower, self.stuck):
             part.validate()
+
+
+@dataclass(frozen=True)
+class PlannerStatus:
+    """The FrontierPlanner's message to the NavigationVerifier."""
+
+    reachable_frontiers: int = 0
+    has_path: bool = False
+
+
+@dataclass(frozen=True)
+class FollowerStatus:
+    """The PathFollower's message to the NavigationVerifier."""
+
+    gave_up: bool = False
+    """Recovery gave up: the robot is stuck for good."""
+    recovering: bool = False
+    recoveries: int = 0
+    """Recoveries in a row."""
 
 
 def _pose(system: LeafSystem, port, context) -> np.ndarray:
@@ -84,10 +103,10 @@ class FrontierPlanner(LeafSystem):
         - v_sem
         - robot_state
         - nav_goal
-        - virtual_obstacles
+        - blocked_points
         output_ports:
         - path
-        - status
+        - planner_status
         - exploration
         - reachability
 
@@ -95,11 +114,11 @@ class FrontierPlanner(LeafSystem):
     ``frontiers`` np.ndarray (N, 2) world xy; ``v_sem`` GridLayer float32 (the fused
     semantic value map); ``robot_state`` [x, y, theta]; ``nav_goal`` the
     NavigationVerifier's NavGoal (FRONTIER: choose a frontier; POINT: plan to its point;
-    ROTATE/STOP: no path); ``virtual_obstacles`` np.ndarray (M, 2) points the follower
+    ROTATE/STOP: no path); ``blocked_points`` np.ndarray (M, 2) points the follower
     ran into, blocked like obstacles (may be left unconnected).
 
     Outputs: ``path`` PlannedPath (empty when there is nothing to drive to);
-    ``status`` [number of reachable frontiers, 1 if the path is non-empty];
+    ``planner_status`` :class:`PlannerStatus`;
     ``exploration`` the last FrontierChoice (mode, scores, costs, tour; its indices
     refer to the frontiers planned over, its ``goal`` is the point);
     ``reachability`` the DistanceField from the robot over the inflated map without
@@ -123,13 +142,17 @@ class FrontierPlanner(LeafSystem):
         self._pose = self.DeclareVectorInputPort("robot_state", 3)
         self._nav_goal = self.DeclareAbstractInputPort(
             "nav_goal", AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
-        self._virtual = self.DeclareAbstractInputPort("virtual_obstacles", AbstractValue.Make(np.zeros((0, 2))))
+        self._blocked = self.DeclareAbstractInputPort("blocked_points", AbstractValue.Make(np.zeros((0, 2))))
         self._state = self.DeclareAbstractState(AbstractValue.Make(initial))
         ticket = {self.abstract_state_ticket(self._state)}
         self.DeclareAbstractOutputPort(
             "path", lambda: AbstractValue.Make(PlannedPath.empty()),
             lambda c, out: out.set_value(self._read(c).path), prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("status", 2, self._calc_status, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "planner_status", lambda: AbstractValue.Make(PlannerStatus()),
+            lambda c, out: out.set_value(PlannerStatus(self._read(c).reachable_frontiers,
+                                                       not self._read(c).path.is_empty)),
+            prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort(
             "exploration", lambda: AbstractValue.Make(FrontierChoice.none()),
             lambda c, out: out.set_value(self._read(c).choice), prerequisites_of_calc=ticket)
@@ -145,10 +168,6 @@ class FrontierPlanner(LeafSystem):
     def _read(self, context) -> GoalPlanner:
         return context.get_abstract_state(self._state).get_value()
 
-    def _calc_status(self, context, output: BasicVector):
-        s = self._read(context)
-        output.SetFromVector([s.reachable_frontiers, 0.0 if s.path.is_empty else 1.0])
-
     def _frontier_array(self, context) -> np.ndarray:
         f = np.asarray(self._frontiers.Eval(context), dtype=float)
         if f.size == 0:
@@ -163,7 +182,7 @@ class FrontierPlanner(LeafSystem):
         planner.step(pose=_pose(self, self._pose, context), geo=_grid_layer(self, self._geo, context),
                      goal=self._nav_goal.Eval(context), frontiers=self._frontier_array(context),
                      v_sem=lambda: _grid_layer(self, self._v_sem, context),
-                     virtual_obstacles=self._virtual.Eval(context) if self._virtual.HasValue(context) else None,
+                     virtual_obstacles=self._blocked.Eval(context) if self._blocked.HasValue(context) else None,
                      reachable=lambda: self._reachability.Eval(context))
         return EventStatus.Succeeded()
 
@@ -186,20 +205,17 @@ class NavigationVerifier(LeafSystem):
         output_ports:
         - nav_goal
         - mode
-        - stop
         - stop_reason
         - navigator
 
     Inputs: ``detections`` list[Detection] of this tick (position_W used, None
     ignored); ``robot_state`` [x, y, theta]; ``geometric_map`` GridLayer (for line of
     sight); ``reachability`` the FrontierPlanner's DistanceField of this tick (read
-    only when a viewpoint must be checked); ``planner_status`` the FrontierPlanner's status
-    [reachable frontiers, has path]; ``follower_status`` the PathFollower's status
-    [gave up, recovering, recoveries].
+    only when a viewpoint must be checked); ``planner_status`` the FrontierPlanner's
+    :class:`PlannerStatus`; ``follower_status`` the PathFollower's :class:`FollowerStatus`.
 
     Outputs: ``nav_goal`` NavGoal (spin/face heading, viewpoint or approach point,
-    frontier, stop); ``mode`` [NavMode value]; ``stop`` [1 once stopped, else 0];
-    ``stop_reason`` str ("" while running, else "success", "no_frontier", "budget" or
+    frontier, stop); ``mode`` NavMode; ``stop_reason`` str ("" while running, else "success", "no_frontier", "budget" or
     "stuck"); ``navigator`` the whole Navigator state (candidate, rejections, events).
     """
 
@@ -217,17 +233,16 @@ class NavigationVerifier(LeafSystem):
         self._pose = self.DeclareVectorInputPort("robot_state", 3)
         self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
         self._reachability = self.DeclareAbstractInputPort("reachability", AbstractValue.Make(None))
-        self._planner_status = self.DeclareVectorInputPort("planner_status", 2)
-        self._follower_status = self.DeclareVectorInputPort("follower_status", 3)
+        self._planner_status = self.DeclareAbstractInputPort("planner_status", AbstractValue.Make(PlannerStatus()))
+        self._follower_status = self.DeclareAbstractInputPort("follower_status", AbstractValue.Make(FollowerStatus()))
         self._nav = self.DeclareAbstractState(AbstractValue.Make(
             Navigator(target, navigation)))
         self._goal = self.DeclareAbstractState(AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
         ticket = {self.abstract_state_ticket(self._nav)}
         self.DeclareStateOutputPort("nav_goal", self._goal)
-        self.DeclareVectorOutputPort("mode", 1, lambda c, out: out.SetFromVector(
-            [float(self._read(c).mode)]), prerequisites_of_calc=ticket)
-        self.DeclareVectorOutputPort("stop", 1, lambda c, out: out.SetFromVector(
-            [1.0 if self._read(c).mode == NavMode.STOPPED else 0.0]), prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "mode", lambda: AbstractValue.Make(NavMode.INIT_SPIN),
+            lambda c, out: out.set_value(self._read(c).mode), prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort(
             "stop_reason", lambda: AbstractValue.Make(""),
             lambda c, out: out.set_value(self._read(c).stop_reason.value), prerequisites_of_calc=ticket)
@@ -247,7 +262,7 @@ class NavigationVerifier(LeafSystem):
             return EventStatus.ReachedTermination(self, nav.stop_reason.value)
         return EventStatus.DidNothing()
 
-    @timed_stage("verifier")
+    @timed_stage("navigation_verifier")
     def _update(self, context, state):
         if self._read(context).mode == NavMode.STOPPED:
             return EventStatus.DidNothing()
@@ -255,11 +270,11 @@ class NavigationVerifier(LeafSystem):
         pose = _pose(self, self._pose, context)
         geo = _grid_layer(self, self._geo, context)
         detections = self._detections.Eval(context)
-        planner_status = self._planner_status.Eval(context)
+        planner: PlannerStatus = self._planner_status.Eval(context)
         goal = nav.step(pose=pose, detections=list(detections),
                         reachability=lambda: self._reachability.Eval(context), geo=geo,
-                        frontier_available=planner_status[0] > 0, path_available=planner_status[1] > 0,
-                        stuck=self._follower_status.Eval(context)[0] > 0)
+                        frontier_available=planner.reachable_frontiers > 0, path_available=planner.has_path,
+                        stuck=self._follower_status.Eval(context).gave_up)
         state.get_mutable_abstract_state(self._goal).set_value(goal)
         return EventStatus.Succeeded()
 
@@ -277,7 +292,7 @@ class PathFollower(LeafSystem):
         - robot_state
         output_ports:
         - command
-        - status
+        - follower_status
         - blocked_points
 
     Inputs: ``path`` the FrontierPlanner's PlannedPath; ``nav_goal`` the
@@ -285,9 +300,8 @@ class PathFollower(LeafSystem):
     FRONTIER/POINT: follow the path); ``robot_state`` [x, y, theta].
 
     Outputs: ``command`` [v (m/s), omega (rad/s)], held for the whole tick (feed it to
-    DiffDriveBase's "command"); ``status`` [1 if it gave up recovering, 1 while
-    recovering, recoveries in a row]; ``blocked_points`` np.ndarray (M, 2) points it
-    ran into (feed to the planner's ``virtual_obstacles``).
+    DiffDriveBase's "command"); ``follower_status`` :class:`FollowerStatus`;
+    ``blocked_points`` np.ndarray (M, 2) points it ran into (the planner blocks them).
     """
 
     def __init__(self, *, follower: FollowerParams | None = None, stuck: StuckParams | None = None,
@@ -309,7 +323,11 @@ class PathFollower(LeafSystem):
             StuckMonitor(stuck, schedule.period)))
         ticket = {self.abstract_state_ticket(self._state)}
         self.DeclareStateOutputPort("command", self._command)
-        self.DeclareVectorOutputPort("status", 3, self._calc_status, prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "follower_status", lambda: AbstractValue.Make(FollowerStatus()),
+            lambda c, out: out.set_value(FollowerStatus(
+                self._read(c).gave_up, self._read(c).recovering, self._read(c).recoveries)),
+            prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort(
             "blocked_points", lambda: AbstractValue.Make(np.zeros((0, 2))),
             lambda c, out: out.set_value(np.asarray(self._read(c).blocked_points, float).reshape(-1, 2)),
@@ -319,10 +337,6 @@ class PathFollower(LeafSystem):
 
     def _read(self, context) -> StuckMonitor:
         return context.get_abstract_state(self._state).get_value()
-
-    def _calc_status(self, context, output: BasicVector):
-        m = self._read(context)
-        output.SetFromVector([float(m.gave_up), float(m.recovering), float(m.recoveries)])
 
     @timed_stage("path_follower")
     def _update(self, context, state):
@@ -346,9 +360,9 @@ class PathFollower(LeafSystem):
 class ExplorationHandles:
     """The three systems :func:`AddExplorationSystems` added."""
 
-    planner: FrontierPlanner
-    verifier: NavigationVerifier
-    follower: PathFollower
+    frontier_planner: FrontierPlanner
+    navigation_verifier: NavigationVerifier
+    path_follower: PathFollower
 
 
 def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
@@ -360,7 +374,7 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     """Adds FrontierPlanner, NavigationVerifier and PathFollower, wires them together
     (goal, path, reachability, status, blocked points), and connects whichever outside ports are
     given: the output ports ``geometric_map``, ``frontiers``, ``v_sem``, ``detections``,
-    ``robot_state`` (e.g. DiffDriveBase's "state") to the systems' inputs, and the
+    ``robot_state`` (e.g. DiffDriveBase's "robot_state") to the systems' inputs, and the
     follower's command to the input port ``command`` (e.g. DiffDriveBase's "command")."""
     config = config or ExplorationSystemsConfig()
     config.validate()
@@ -373,13 +387,13 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     for system in (planner, verifier, follower):
         system.set_name(prefix + system.get_name())
         builder.AddSystem(system)
-    builder.Connect(verifier.GetOutputPort("nav_goal"), planner.GetInputPort("nav_goal"))
-    builder.Connect(verifier.GetOutputPort("nav_goal"), follower.GetInputPort("nav_goal"))
-    builder.Connect(planner.GetOutputPort("path"), follower.GetInputPort("path"))
-    builder.Connect(planner.GetOutputPort("status"), verifier.GetInputPort("planner_status"))
-    builder.Connect(planner.GetOutputPort("reachability"), verifier.GetInputPort("reachability"))
-    builder.Connect(follower.GetOutputPort("status"), verifier.GetInputPort("follower_status"))
-    builder.Connect(follower.GetOutputPort("blocked_points"), planner.GetInputPort("virtual_obstacles"))
+    # Every edge joins ports of the same name.
+    for source, sink, name in ((verifier, planner, "nav_goal"), (verifier, follower, "nav_goal"),
+                               (planner, follower, "path"), (planner, verifier, "planner_status"),
+                               (planner, verifier, "reachability"),
+                               (follower, verifier, "follower_status"),
+                               (follower, planner, "blocked_points")):
+        builder.Connect(source.GetOutputPort(name), sink.GetInputPort(name))
     for port, inputs in ((geometric_map, [planner.GetInputPort("geometric_map"),
                                           verifier.GetInputPort("geometric_map")]),
                          (frontiers, [planner.GetInputPort("frontiers")]),

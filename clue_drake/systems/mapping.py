@@ -221,7 +221,7 @@ class ValueMapIntegrator(LeafSystem):
     def _map(self, context) -> ValueMap:
         return context.get_abstract_state(self._state).get_value()
 
-    @timed_stage("value_map")
+    @timed_stage("value_map_integrator")
     def _tick(self, context, state) -> None:
         projection = self._projection.Eval(context)
         scores = self._scores.Eval(context)
@@ -285,7 +285,7 @@ class ObjectCueLayer(LeafSystem):
         output.set_value(GridLayer(self._spec,
                                    self._cues(context).value_map(knowledge.contextual_objects)))
 
-    @timed_stage("object_cues")
+    @timed_stage("object_cue_layer")
     def _tick(self, context, state) -> None:
         detections = self._detections.Eval(context)
         X_WC = (self._pose.Eval(context).GetAsMatrix4() if self._pose.HasValue(context)
@@ -340,7 +340,7 @@ class SemanticFusion(LeafSystem):
     def _weights(self, context) -> tuple[float, float]:
         return fusion_weights(self._params, self._knowledge.Eval(context).p_room)
 
-    @timed_stage("fusion")
+    @timed_stage("semantic_fusion")
     def _calc_v_sem(self, context, output) -> None:
         layers = [p.Eval(context) for p in self._maps]
         for name, layer in zip(("v_target", "v_room", "v_object"), layers):
@@ -356,9 +356,9 @@ class MappingSystems:
     """Handles of the systems :func:`AddMappingSystems` added."""
 
     depth_projection: DepthProjection
-    value_maps: ValueMapIntegrator
-    object_cues: ObjectCueLayer
-    fusion: SemanticFusion
+    value_map_integrator: ValueMapIntegrator
+    object_cue_layer: ObjectCueLayer
+    semantic_fusion: SemanticFusion
     knowledge_source: ConstantValueSource | None
     spec: GridSpec
 

@@ -39,19 +39,19 @@ class Perception(LeafSystem):
 
         name: Perception
         input_ports:
-        - rgb
-        - depth
-        - label
+        - color_image
+        - depth_image
+        - label_image
         - camera_pose
         output_ports:
         - scores
         - detections
 
-    - rgb: ImageRgba8U colour image. Only the real backend reads it; leave it
+    - color_image: ImageRgba8U colour image. Only the real backend reads it; leave it
       unconnected for the simulated one (the colour image is then never rendered).
-    - depth: ImageDepth32F, metres along the optical axis (0 / NaN / inf = no return),
-      pixel-aligned with rgb.
-    - label: ImageLabel16I. Only the simulated backend reads it; leave it unconnected
+    - depth_image: ImageDepth32F, metres along the optical axis (0 / NaN / inf = no return),
+      pixel-aligned with color_image.
+    - label_image: ImageLabel16I. Only the simulated backend reads it; leave it unconnected
       for real models (the image is then never rendered).
     - camera_pose: RigidTransform X_WB of the sensor body
       (``RgbdSensor.body_pose_in_world_output_port``); the optical frame is X_WC = X_WB X_BC.
@@ -79,9 +79,9 @@ class Perception(LeafSystem):
         self._localize = localize or LocalizeParams()
         self._localize.validate()
 
-        self._rgb = self.DeclareAbstractInputPort("rgb", AbstractValue.Make(ImageRgba8U()))
-        self._depth = self.DeclareAbstractInputPort("depth", AbstractValue.Make(ImageDepth32F()))
-        self._label = self.DeclareAbstractInputPort("label", AbstractValue.Make(ImageLabel16I()))
+        self._rgb = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+        self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
+        self._label = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         self._pose = self.DeclareAbstractInputPort(
             "camera_pose", AbstractValue.Make(RigidTransform()))
 
@@ -112,7 +112,7 @@ class Perception(LeafSystem):
         depth = self._depth.Eval(context).data[:, :, 0]
         label = (self._label.Eval(context).data[:, :, 0].astype(np.int32)
                  if self._label.HasValue(context) else None)
-        for name, image in (("rgb", rgb), ("depth", depth), ("label", label)):
+        for name, image in (("color_image", rgb), ("depth_image", depth), ("label_image", label)):
             if image is not None and image.shape[:2] != (K.height, K.width):
                 raise ValueError(f"Perception: input {name} is {image.shape[1]}x{image.shape[0]}, "
                                  f"the intrinsics say {K.width}x{K.height}")
@@ -165,11 +165,11 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
         prompts=prompts, classes=classes,
         X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
         localize=config.localize, schedule=schedule, timer=timer))
-    builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth"))
+    builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth_image"))
     builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
     # Each backend gets only the image it reads, so the other is never rendered.
     if config.backend == "simulated":
-        builder.Connect(camera.label_image_output_port(), perception.GetInputPort("label"))
+        builder.Connect(camera.label_image_output_port(), perception.GetInputPort("label_image"))
     else:
-        builder.Connect(camera.color_image_output_port(), perception.GetInputPort("rgb"))
+        builder.Connect(camera.color_image_output_port(), perception.GetInputPort("color_image"))
     return perception

@@ -19,7 +19,7 @@ Pieces:
 - :func:`add_house` registers floors, walls, ceilings and furniture as anchored
   geometry and returns the :class:`LabelLookup` of everything it labelled;
 - :func:`AddJackalWithCamera` adds the Jackal (kinematic: its planar pose comes in on a
-  port, e.g. from ``DiffDriveBase``'s "state") and an ``RgbdSensor`` on its mast;
+  port, e.g. from ``DiffDriveBase``'s "robot_state") and an ``RgbdSensor`` on its mast;
 - :class:`HouseRenderer` is a standalone house + movable camera for benchmarks and
   perception/mapping tests.
 """
@@ -380,7 +380,7 @@ def add_house(scene_graph: SceneGraph, house: House, *, source_name: str = "hous
 @dataclass
 class JackalHandles:
     """What :func:`AddJackalWithCamera` added. ``pose_input`` takes the planar pose
-    [x, y, θ] (connect ``DiffDriveBase``'s "state"); ``X_WC`` is the camera optical
+    [x, y, θ] (connect ``DiffDriveBase``'s "robot_state"); ``X_WC`` is the camera optical
     frame's pose in the world (a RigidTransform), the images are Drake's."""
 
     plant: MultibodyPlant  # kinematic model only: never simulated
