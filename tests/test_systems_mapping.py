@@ -109,37 +109,40 @@ def test_value_map_integrator_two_ticks():
 
 
 def test_object_cue_layer_ports():
-    oc = ObjectCueLayer(spec=SPEC, params=ObjectCueParams(A0=1.0, sigma0=0.5))
+    oc = ObjectCueLayer(spec=SPEC, knowledge=KNOWLEDGE, params=ObjectCueParams(A0=1.0, sigma0=0.5))
     ctx = oc.CreateDefaultContext()
     dets = [Detection("sink", 0.8, (0, 0, 1, 1), position_W=np.array([1.025, 0.025, 0.8])),
             Detection("sink", 0.9, (0, 0, 1, 1))]  # not localised: ignored
     oc.GetInputPort("detections").FixValue(ctx, AbstractValue.Make(dets))
     oc.GetInputPort("camera_pose").FixValue(ctx, X_WC)
-    oc.GetInputPort("knowledge").FixValue(ctx, AbstractValue.Make(KNOWLEDGE))
     tick(oc, ctx, 0.0)
     v = oc.GetOutputPort("v_object").Eval(ctx)
     assert v.value_at([1.025, 0.025]) == pytest.approx(0.5)  # A = A0 * cor
     assert v.value_at([2.025, 0.025]) == pytest.approx(0.5 * np.exp(-0.5))  # sigma = 0.5 + 0.5
     nodes = oc.GetOutputPort("object_nodes").Eval(ctx)
     assert len(nodes) == 1 and np.allclose(nodes[0].image_poses[0], X_WC.GetAsMatrix4())
-    # A new target whose knowledge does not relate sinks: v_object drops without a tick.
-    other = TargetKnowledge("bed", {"bedroom": 1.0}, "bedroom", {"nightstand": 0.9})
-    oc.GetInputPort("knowledge").FixValue(ctx, AbstractValue.Make(other))
-    assert not oc.GetOutputPort("v_object").Eval(ctx).data.any()
+    # A target whose knowledge does not relate sinks: the same sink gives no v_object.
+    other = ObjectCueLayer(spec=SPEC, knowledge=TargetKnowledge("bed", {"bedroom": 1.0}, "bedroom",
+                                                                {"nightstand": 0.9}),
+                           params=ObjectCueParams(A0=1.0, sigma0=0.5))
+    other_ctx = other.CreateDefaultContext()
+    other.GetInputPort("detections").FixValue(other_ctx, AbstractValue.Make(dets))
+    tick(other, other_ctx, 0.0)
+    assert len(other.GetOutputPort("object_nodes").Eval(other_ctx)) == 1
+    assert not other.GetOutputPort("v_object").Eval(other_ctx).data.any()
 
 
 def test_semantic_fusion_ports():
-    fu = SemanticFusion(spec=SPEC, params=FusionParams(mode="fixed", w_room=0.5, w_object=0.5))
+    fu = SemanticFusion(spec=SPEC, knowledge=KNOWLEDGE,
+                        params=FusionParams(mode="fixed", w_room=0.5, w_object=0.5))
     ctx = fu.CreateDefaultContext()
     for name, v in (("v_target", 0.3), ("v_room", 0.5), ("v_object", 0.2)):
         fu.GetInputPort(name).FixValue(ctx, AbstractValue.Make(
             GridLayer(SPEC, np.full(SPEC.shape, v, np.float32))))
-    fu.GetInputPort("knowledge").FixValue(ctx, AbstractValue.Make(KNOWLEDGE))
     np.testing.assert_allclose(fu.GetOutputPort("v_sem").Eval(ctx).data, 0.65, rtol=1e-6)
     np.testing.assert_allclose(fu.GetOutputPort("weights").Eval(ctx), [0.5, 0.5])
-    adaptive = SemanticFusion(spec=SPEC)
+    adaptive = SemanticFusion(spec=SPEC, knowledge=KNOWLEDGE)
     ctx2 = adaptive.CreateDefaultContext()
-    adaptive.GetInputPort("knowledge").FixValue(ctx2, AbstractValue.Make(KNOWLEDGE))
     np.testing.assert_allclose(adaptive.GetOutputPort("weights").Eval(ctx2), [1.0, 0.0])
 
 
@@ -247,7 +250,8 @@ def test_configs_load_from_yaml_and_are_checked_by_their_consumers():
         DepthProjection(intrinsics=INTR, params=yaml_load_typed(
             schema=MappingParams, data="obstacle_height_band: [2.0, 1.0]"))
     with pytest.raises(ValueError, match="FusionParams.mode"):
-        SemanticFusion(spec=SPEC, params=yaml_load_typed(schema=FusionParams, data="mode: both"))
+        SemanticFusion(spec=SPEC, knowledge=KNOWLEDGE,
+                       params=yaml_load_typed(schema=FusionParams, data="mode: both"))
     with pytest.raises(RuntimeError, match="typo"):  # strict about unknown keys
         yaml_load_typed(schema=MappingParams, data="typo: 1")
 

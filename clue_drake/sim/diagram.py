@@ -5,7 +5,7 @@
     RgbdSensor(rgb, depth, label, X_WB) ─┬─> perception ──(scores, detections)─┐
                                          └─> depth_projection (M_geo, frontiers) │
     value_map_integrator (v_target, v_room)  object_cue_layer (v_object) <──────┘
-                   └──────────> semantic_fusion (v_sem) <── target_knowledge
+                   └──────────> semantic_fusion (v_sem)
     frontier_planner (path) <── navigation_verifier (explore/verify/approach/stop)
     path_follower (v, ω) ──> diff_drive_base (x, y, θ) ──> Jackal geometry ──> scene_graph
                                                └──> pose_logger

@@ -13,9 +13,10 @@ By default ``RgbdSensor``'s color and depth frames C and D coincide with B (its 
 "By default, frames B, C, and D are coincident and aligned"), so X_WD = X_WB; a sensor
 built with other ``camera_poses`` passes its X_BD to :class:`DepthProjection`.
 
-Knowledge (TargetKnowledge) is an abstract *input port* rather than a constructor
-argument, so one diagram runs episodes of different targets: fix or feed a new value,
-no rebuild.
+The target is a build argument, here as in perception (its prompts and classes) and
+the verifier (its category): the episode runner builds a new diagram per episode anyway
+(the house changes), so ObjectCueLayer and SemanticFusion take the TargetKnowledge at
+construction.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import (DiagramBuilder, LeafSystem, OutputPort,
                                        ValueProducer)
-from pydrake.systems.primitives import ConstantValueSource
 from pydrake.systems.sensors import ImageDepth32F
 
 from clue_drake.core.depth_projection import FrameProjection, MappingParams, project_depth
@@ -51,10 +51,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 def _empty_layer(spec: GridSpec, dtype) -> AbstractValue:
     return AbstractValue.Make(GridLayer(spec, np.zeros(spec.shape, dtype=dtype)))
-
-
-def _empty_knowledge() -> TargetKnowledge:
-    return TargetKnowledge(name="", p_room={}, contextual_room="", contextual_objects={})
 
 
 class DepthProjection(LeafSystem):
@@ -238,7 +234,6 @@ class ObjectCueLayer(LeafSystem):
         input_ports:
         - detections
         - camera_pose
-        - knowledge
         output_ports:
         - v_object
         - object_nodes
@@ -248,29 +243,29 @@ class ObjectCueLayer(LeafSystem):
     - camera_pose: RigidTransform, the sensor pose X_WB as for :class:`DepthProjection`
       (= X_WC with RgbdSensor's default frames), recorded on each node as the image
       pose (optional: unconnected, nodes record None).
-    - knowledge: TargetKnowledge; ``contextual_objects`` gives cor per class.
     - v_object: GridLayer float32.
     - object_nodes: list[ObjectNode] (for the verifier and for drawing).
+
+    ``knowledge``: the target's TargetKnowledge; ``contextual_objects`` gives cor per class.
     """
 
-    def __init__(self, *, spec: GridSpec, params: ObjectCueParams | None = None,
+    def __init__(self, *, spec: GridSpec, knowledge: TargetKnowledge,
+                 params: ObjectCueParams | None = None,
                  schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         schedule = schedule or TickSchedule()
         self._timer = timer
         self._spec = spec
+        self._cor = dict(knowledge.contextual_objects)
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._pose = self.DeclareAbstractInputPort(
             "camera_pose", AbstractValue.Make(RigidTransform()))
-        self._knowledge = self.DeclareAbstractInputPort(
-            "knowledge", AbstractValue.Make(_empty_knowledge()))
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(ObjectCueMap(spec, params)))
         state_ticket = self.abstract_state_ticket(self._state)
         self.DeclareAbstractOutputPort(
             "v_object", lambda: _empty_layer(spec, np.float32), self._calc_v_object,
-            prerequisites_of_calc={state_ticket,
-                                   self.input_port_ticket(self._knowledge.get_index())})
+            prerequisites_of_calc={state_ticket})
         self.DeclareAbstractOutputPort(
             "object_nodes", lambda: AbstractValue.Make([]),
             lambda c, out: out.set_value(list(self._cues(c).nodes)),
@@ -281,9 +276,7 @@ class ObjectCueLayer(LeafSystem):
         return context.get_abstract_state(self._state).get_value()
 
     def _calc_v_object(self, context, output) -> None:
-        knowledge: TargetKnowledge = self._knowledge.Eval(context)
-        output.set_value(GridLayer(self._spec,
-                                   self._cues(context).value_map(knowledge.contextual_objects)))
+        output.set_value(GridLayer(self._spec, self._cues(context).value_map(self._cor)))
 
     @timed_stage("object_cue_layer")
     def _tick(self, context, state) -> None:
@@ -295,7 +288,7 @@ class ObjectCueLayer(LeafSystem):
 
 
 class SemanticFusion(LeafSystem):
-    """v_target, v_room, v_object + knowledge -> v_sem (eq. 8) with weights from eq. (9)
+    """v_target, v_room, v_object -> v_sem (eq. 8) with weights from eq. (9)
     or an ablation mode. Stateless: v_sem is a function of its inputs, which are
     state read-outs upstream, so caching recomputes it once per tick.
 
@@ -306,39 +299,33 @@ class SemanticFusion(LeafSystem):
         - v_target
         - v_room
         - v_object
-        - knowledge
         output_ports:
         - v_sem
         - weights
 
     - v_target, v_room, v_object: GridLayer float32 on the same grid.
-    - knowledge: TargetKnowledge; ``p_room`` gives H (eq. 7).
     - v_sem: GridLayer float32.
     - weights: BasicVector (w_room, w_object).
+
+    ``knowledge``: the target's TargetKnowledge; ``p_room`` gives H (eq. 7).
     """
 
-    def __init__(self, *, spec: GridSpec, params: FusionParams | None = None,
-                 timer: StageTimer | None = None):
+    def __init__(self, *, spec: GridSpec, knowledge: TargetKnowledge,
+                 params: FusionParams | None = None, timer: StageTimer | None = None):
         super().__init__()
         self._timer = timer
         self._spec = spec
         self._params = params or FusionParams()
         self._params.validate()
+        self._weights = fusion_weights(self._params, knowledge.p_room)
         self._maps = [self.DeclareAbstractInputPort(name, _empty_layer(spec, np.float32))
                       for name in ("v_target", "v_room", "v_object")]
-        self._knowledge = self.DeclareAbstractInputPort(
-            "knowledge", AbstractValue.Make(_empty_knowledge()))
-        knowledge_ticket = self.input_port_ticket(self._knowledge.get_index())
         self.DeclareAbstractOutputPort(
             "v_sem", lambda: _empty_layer(spec, np.float32), self._calc_v_sem,
-            prerequisites_of_calc={knowledge_ticket} | {
-                self.input_port_ticket(p.get_index()) for p in self._maps})
+            prerequisites_of_calc={self.input_port_ticket(p.get_index()) for p in self._maps})
         self.DeclareVectorOutputPort(
-            "weights", 2, lambda c, out: out.SetFromVector(self._weights(c)),
-            prerequisites_of_calc={knowledge_ticket})
-
-    def _weights(self, context) -> tuple[float, float]:
-        return fusion_weights(self._params, self._knowledge.Eval(context).p_room)
+            "weights", 2, lambda c, out: out.SetFromVector(self._weights),
+            prerequisites_of_calc={self.nothing_ticket()})
 
     @timed_stage("semantic_fusion")
     def _calc_v_sem(self, context, output) -> None:
@@ -347,7 +334,7 @@ class SemanticFusion(LeafSystem):
             if layer.spec != self._spec:
                 raise ValueError(f"SemanticFusion: input {name} is on grid {layer.spec}, "
                                  f"expected {self._spec}")
-        w_room, w_object = self._weights(context)
+        w_room, w_object = self._weights
         output.set_value(GridLayer(self._spec, fuse(*(l.data for l in layers), w_room, w_object)))
 
 
@@ -359,11 +346,11 @@ class MappingSystems:
     value_map_integrator: ValueMapIntegrator
     object_cue_layer: ObjectCueLayer
     semantic_fusion: SemanticFusion
-    knowledge_source: ConstantValueSource | None
     spec: GridSpec
 
 
 def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
+                      knowledge: TargetKnowledge,
                       mapping_params: MappingParams | None = None,
                       value_map_params: ValueMapParams | None = None,
                       object_cue_params: ObjectCueParams | None = None,
@@ -375,14 +362,12 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
                       camera_pose: OutputPort | None = None,
                       scores: OutputPort | None = None,
                       detections: OutputPort | None = None,
-                      knowledge: TargetKnowledge | OutputPort | None = None,
                       prefix: str = "") -> MappingSystems:
     """Adds the four mapping systems, named ``{prefix}depth_projection``,
     ``{prefix}value_map_integrator``, ``{prefix}object_cue_layer`` and
     ``{prefix}semantic_fusion``, wires them to each other, and connects whichever source
     ports are given (the rest are left for the caller to connect or export).
-    ``knowledge`` may be a TargetKnowledge (fed by a ConstantValueSource named
-    ``{prefix}target_knowledge``) or an output port."""
+    ``knowledge`` is the target's TargetKnowledge."""
     mapping_params = mapping_params or MappingParams()
     spec = mapping_params.grid_spec()
     dp = builder.AddNamedSystem(f"{prefix}depth_projection", DepthProjection(
@@ -391,9 +376,9 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
         spec=spec, n_channels=n_channels, params=value_map_params, schedule=schedule,
         timer=timer))
     oc = builder.AddNamedSystem(f"{prefix}object_cue_layer", ObjectCueLayer(
-        spec=spec, params=object_cue_params, schedule=schedule, timer=timer))
+        spec=spec, knowledge=knowledge, params=object_cue_params, schedule=schedule, timer=timer))
     fu = builder.AddNamedSystem(f"{prefix}semantic_fusion", SemanticFusion(
-        spec=spec, params=fusion_params, timer=timer))
+        spec=spec, knowledge=knowledge, params=fusion_params, timer=timer))
 
     builder.Connect(dp.GetOutputPort("projection"), vm.GetInputPort("projection"))
     for name, src in (("v_target", vm), ("v_room", vm), ("v_object", oc)):
@@ -406,13 +391,4 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
         if port is not None:
             for sink in sinks:
                 builder.Connect(port, sink)
-
-    source = None
-    if isinstance(knowledge, TargetKnowledge):
-        source = builder.AddNamedSystem(f"{prefix}target_knowledge",
-                                        ConstantValueSource(AbstractValue.Make(knowledge)))
-        knowledge = source.get_output_port()
-    if knowledge is not None:
-        builder.Connect(knowledge, oc.GetInputPort("knowledge"))
-        builder.Connect(knowledge, fu.GetInputPort("knowledge"))
-    return MappingSystems(dp, vm, oc, fu, source, spec)
+    return MappingSystems(dp, vm, oc, fu, spec)
