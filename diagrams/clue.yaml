@@ -10,4 +10,3 @@ schedule: {period: 0.4}
 max_steps: 500
 perception:
   backend: simulated
-  seed: 0

@@ -15,9 +15,11 @@ TWO_ROOMS = str(REPO / "clue_drake" / "data" / "houses" / "two_rooms.json")
 def test_episode_run_prints_json_and_records_a_self_contained_replay(tmp_path, capsys):
     html = tmp_path / "episode.html"
     assert main(["episode", "run", "--scenario", SCENARIO, "--house", TWO_ROOMS,
+                 "--scenario-text", "{method: vlfm, max_steps: 30}",
                  "--target", "sofa", "--seed", "2", "--max-steps", "12", "--json",
                  "--record", str(html)]) == 0
     result = json.loads(capsys.readouterr().out)
+    assert result["method"] == "vlfm"  # from the scenario text; the flags override it
     assert result["target"] == "sofa" and result["target_category"] == "couch"
     assert result["target_estimated"] is True  # open vocabulary, resolved to couch
     assert result["steps"] == 12 and result["end_reason"] == "timeout"

@@ -237,12 +237,11 @@ def test_config_from_yaml_is_validated_when_used():
     from clue_drake.perception.factory import PerceptionConfig, make_perception
 
     config = yaml_load_typed(schema=PerceptionConfig, data="""
-seed: 5
 simulated: {miss_rate: 0.3, confusions: {chair: {couch: 0.2}}}
 localize: {min_distance: 1.0}
 """)
-    scorer, detector = make_perception(config, LOOKUP)
-    assert isinstance(detector, SimulatedDetector) and detector.seed == 5
+    scorer, detector = make_perception(config, LOOKUP, seed=5)
+    assert isinstance(detector, SimulatedDetector) and detector.seed == 5 and scorer.seed == 5
     assert detector.params.miss_rate == 0.3 and detector.params.confusions["chair"] == {"couch": 0.2}
     assert isinstance(scorer, SimulatedScorer) and config.localize.min_distance == 1.0
     # yaml_load_typed skips __post_init__, so bad values are caught on use.

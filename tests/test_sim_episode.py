@@ -20,7 +20,6 @@ def small_scenario(method="clue", target="toilet", seed=0, max_steps=40) -> Scen
     s = preset_scenario(method)
     s.house.file = str(TWO_ROOMS)
     s.target, s.seed, s.max_steps = target, seed, max_steps
-    s.perception.seed = seed
     return s
 
 
@@ -59,6 +58,17 @@ def test_presets_set_the_method_and_file_keys_override(tmp_path):
     assert preset_scenario("fixed_05_05").fusion.w_object == 0.5
     assert set(PRESETS) >= {"clue", "vlfm", "apexnav", "rooms_only", "objects_only",
                             "fixed_05_05", "target_only", "clue_apexnav_switch"}
+
+
+def test_scenario_text_overrides_the_file_as_hardware_sims_does(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("method: clue\ntarget: toilet\nmax_steps: 40\n")
+    s = load_scenario(f, text="{target: bed, fusion: {mode: fixed, w_room: 0.2, w_object: 0.8}}")
+    assert (s.target, s.max_steps, s.fusion.mode, s.fusion.w_room) == ("bed", 40, "fixed", 0.2)
+    vlfm = load_scenario(f, text="method: vlfm")  # a method in the text applies its preset
+    assert vlfm.method == "vlfm" and not vlfm.exploration.navigation.verification.enabled
+    with pytest.raises(ValueError, match="scenario text.*colour"):
+        load_scenario(f, text="{mapping: {colour: red}}")
 
 
 def test_unknown_target_and_missing_category_fail_clearly():

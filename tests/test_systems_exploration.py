@@ -93,7 +93,7 @@ def test_frontier_planner_shares_this_ticks_reachability():
 
 
 def test_navigation_verifier_ports():
-    verifier = NavigationVerifier(target="toilet")
+    verifier = NavigationVerifier(target="toilet", max_ticks=500)
     ctx = verifier.CreateDefaultContext()
     verifier.GetInputPort("detections").FixValue(ctx, [])
     verifier.GetInputPort("robot_state").FixValue(ctx, [1.0, 1.0, 0.0])
@@ -181,7 +181,8 @@ def closed_loop(objects, frontiers, start, seconds):
                for name, value in (("map", geo), ("frontier_list", np.asarray(frontiers, float)),
                                    ("semantics", GridLayer(geo.spec, np.zeros(geo.spec.shape, np.float32))))}
     handles = AddExplorationSystems(
-        builder=builder, target="toilet", config=ExplorationSystemsConfig(), schedule=SCHEDULE,
+        builder=builder, target="toilet", max_ticks=500, config=ExplorationSystemsConfig(),
+        schedule=SCHEDULE,
         geometric_map=sources["map"].get_output_port(), frontiers=sources["frontier_list"].get_output_port(),
         v_sem=sources["semantics"].get_output_port(), detections=detector.GetOutputPort("detections"),
         robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"))
@@ -223,13 +224,18 @@ def test_config_loads_from_yaml_and_is_validated_at_use():
     config = yaml_load_typed(schema=ExplorationSystemsConfig, data="""
         exploration: {strategy: apexnav}
         navigation:
-          max_ticks: 300
+          spin_steps: 6
           verification: {num_viewpoints: 4, viewpoint_radii: [1.2, 1.5]}
         """)
-    assert config.exploration.strategy == "apexnav" and config.navigation.max_ticks == 300
+    assert config.exploration.strategy == "apexnav" and config.navigation.spin_steps == 6
     assert config.navigation.verification.viewpoint_radii == [1.2, 1.5]
-    handles = AddExplorationSystems(builder=DiagramBuilder(), target="toilet", config=config, prefix="a/")
+    handles = AddExplorationSystems(builder=DiagramBuilder(), target="toilet", max_ticks=300,
+                                    config=config, prefix="a/")
+    assert handles.navigation_verifier.GetOutputPort("navigator").Eval(
+        handles.navigation_verifier.CreateDefaultContext()).max_ticks == 300
+    with pytest.raises(RuntimeError, match="max_ticks"):  # a build value, not a YAML key
+        yaml_load_typed(schema=ExplorationSystemsConfig, data="navigation: {max_ticks: 300}")
     assert handles.frontier_planner.get_name() == "a/frontier_planner"
     bad = yaml_load_typed(schema=ExplorationSystemsConfig, data="exploration: {strategy: vlfm}")
     with pytest.raises(ValueError, match="strategy"):
-        AddExplorationSystems(builder=DiagramBuilder(), target="toilet", config=bad)
+        AddExplorationSystems(builder=DiagramBuilder(), target="toilet", max_ticks=300, config=bad)

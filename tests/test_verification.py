@@ -303,7 +303,7 @@ def test_weak_or_wrong_detections_make_no_candidate():
 
 
 def test_stop_reasons_budget_no_frontier_stuck():
-    nav = Navigator("toilet", NavigationParams(max_ticks=20))
+    nav = Navigator("toilet", max_ticks=20)
     goals, _ = run(nav, lambda p: [], (1.0, 1.0, 0.0), 30)
     assert len(goals) == 21 and nav.stop_reason == StopReason.BUDGET
     nav = Navigator("toilet")

@@ -56,9 +56,9 @@ def run(args) -> dict:
     house = generate_house(args.seed)
     renderer = HouseRenderer(house)
     xmin, ymin, xmax, ymax = house.bounds
-    params = MappingParams(resolution=args.resolution, size_m=args.size,
-                           center_xy=[(xmin + xmax) / 2, (ymin + ymax) / 2])
-    spec = params.grid_spec()
+    params = MappingParams(resolution=args.resolution, size_m=args.size)
+    center = ((xmin + xmax) / 2, (ymin + ymax) / 2)
+    spec = params.grid_spec(center)
     x, y, yaw = _best_view(house, renderer, spec, params)
     render_ms = _median_ms(lambda: renderer.render(x, y, yaw), args.repeats)
     frame = renderer.render(x, y, yaw)
@@ -89,8 +89,8 @@ def run(args) -> dict:
 
     figures = {f"{s}_ms": round(statistics.median(v), 3) for s, v in times.items()}
     figures["stages_total_ms"] = figures.pop("total_ms")
-    figures["diagram_tick_ms"] = round(_diagram_tick_ms(frame, params, scores, detections,
-                                                        args.repeats), 3)
+    figures["diagram_tick_ms"] = round(
+        _diagram_tick_ms(frame, params, center, scores, detections, args.repeats), 3)
     figures["render_ms"] = round(render_ms, 3)
     figures["stages_over_render"] = round(figures["stages_total_ms"] / render_ms, 3)
     figures["goal_below_half_render"] = figures["stages_total_ms"] < 0.5 * render_ms
@@ -149,7 +149,7 @@ def _detections(house, renderer, frame) -> list[Detection]:
     return out
 
 
-def _diagram_tick_ms(frame, params, scores, detections, repeats: int) -> float:
+def _diagram_tick_ms(frame, params, center, scores, detections, repeats: int) -> float:
     from pydrake.common.value import AbstractValue
     from pydrake.math import RigidTransform
     from pydrake.systems.analysis import Simulator
@@ -166,7 +166,8 @@ def _diagram_tick_ms(frame, params, scores, detections, repeats: int) -> float:
     knowledge = TargetKnowledge("bench", {r: 1 / len(ROOM_TYPES) for r in ROOM_TYPES},
                                 ROOM_TYPES[0], {d.category: 0.5 for d in detections})
     ms = AddMappingSystems(builder=builder, intrinsics=frame.intrinsics,
-                           mapping_params=params, knowledge=knowledge, schedule=schedule)
+                           mapping_params=params, center_xy=center, knowledge=knowledge,
+                           schedule=schedule)
     inputs = {name: builder.ExportInput(port, name) for name, port in (
         ("depth", ms.depth_projection.GetInputPort("depth_image")),
         ("pose", ms.depth_projection.GetInputPort("camera_pose")),

@@ -14,6 +14,9 @@ def register(sub):
                     "(success, SPL, SoftSPL, DTG, path length, steps), the end reason and the "
                     "per-stage wall time per tick. Options override the scenario file.")
     r.add_argument("--scenario", required=True, help="scenario YAML (see diagrams/)")
+    r.add_argument("--scenario-text", default="", metavar="YAML",
+                   help="YAML that overrides the scenario file's keys, e.g. "
+                        "\"{target: bed, max_steps: 100}\"; the options below override both")
     r.add_argument("--house", help="house file (JSON/YAML) instead of the scenario's house")
     r.add_argument("--house-seed", type=int, help="generate the house from this seed")
     r.add_argument("--target", help="target object, e.g. 'toilet' or an open-vocabulary name")
@@ -35,7 +38,7 @@ def run(args) -> int:
     from clue_drake.sim.episode import run_episode
     from clue_drake.sim.scenario import load_scenario, preset_scenario
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, text=args.scenario_text)
     if args.method:
         scenario = preset_scenario(args.method, scenario)
     if args.house:
@@ -45,7 +48,7 @@ def run(args) -> int:
     if args.target:
         scenario.target = args.target
     if args.seed is not None:
-        scenario.seed = scenario.perception.seed = args.seed
+        scenario.seed = args.seed
     if args.house or args.house_seed is not None or args.seed is not None:
         scenario.start = []  # another house or seed: draw the start from the seed
     if args.max_steps:

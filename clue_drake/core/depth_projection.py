@@ -55,7 +55,6 @@ class MappingParams:
 
     resolution: float = 0.05  # map cell size [m] (VLFM, ApexNav)
     size_m: float = 30.0  # side of the square map [m]
-    center_xy: list[float] = field(default_factory=lambda: [0.0, 0.0])  # map centre [m]
     obstacle_height_band: list[float] = field(default_factory=lambda: [0.15, 1.5])
     agent_radius: float = 0.18  # robot radius [m] for obstacle inflation (VLFM, Habitat)
     min_depth: float = 0.5  # valid depth range [m] (Habitat ObjectNav: 0.5-5.0)
@@ -77,8 +76,6 @@ class MappingParams:
             raise ValueError(
                 f"MappingParams.obstacle_height_band must be [low, high] with low < high, "
                 f"got {self.obstacle_height_band}")
-        if len(self.center_xy) != 2:
-            raise ValueError(f"MappingParams.center_xy must be [x, y], got {self.center_xy}")
         if not 0 <= self.min_depth < self.max_depth:
             raise ValueError(f"MappingParams: need 0 <= min_depth < max_depth, got "
                              f"{self.min_depth}, {self.max_depth}")
@@ -91,9 +88,11 @@ class MappingParams:
         if not self.max_point_spacing >= 0:
             raise ValueError(f"MappingParams.max_point_spacing must be >= 0, got {self.max_point_spacing}")
 
-    def grid_spec(self) -> GridSpec:
+    def grid_spec(self, center_xy=(0.0, 0.0)) -> GridSpec:
+        """The map's grid, centred on ``center_xy`` (a build-time value: the episode's
+        start)."""
         self.validate()
-        return GridSpec.centered(self.center_xy, self.size_m, self.resolution)
+        return GridSpec.centered(center_xy, self.size_m, self.resolution)
 
 
 @dataclass(frozen=True)

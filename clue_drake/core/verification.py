@@ -238,8 +238,6 @@ class NavigationParams:
     """... of this angle (rad), the paper's 30 deg turn action."""
     heading_tolerance: float = 0.1
     """(rad) a spin step is done within this."""
-    max_ticks: int = 500
-    """T: step budget (one tick = one step)."""
     stop_distance: float = 0.7
     """(m) APPROACH stops within this of the accepted position (see module doc): the
     position is the centre of the object's seen surface, so 0.7 m leaves 0.3 m to
@@ -259,10 +257,10 @@ class NavigationParams:
 
     def validate(self) -> None:
         """Raises ValueError on a bad field, here or in ``verification``."""
-        if self.spin_steps < 0 or self.max_ticks < 1 or self.no_frontier_patience < 1:
+        if self.spin_steps < 0 or self.no_frontier_patience < 1:
             raise ValueError(
-                f"NavigationParams: need spin_steps >= 0, max_ticks >= 1, no_frontier_patience >= 1; "
-                f"got {self.spin_steps}, {self.max_ticks}, {self.no_frontier_patience}")
+                f"NavigationParams: need spin_steps >= 0, no_frontier_patience >= 1; "
+                f"got {self.spin_steps}, {self.no_frontier_patience}")
         self.verification.validate()
 
 
@@ -441,6 +439,8 @@ class Navigator:
 
     target: str
     params: NavigationParams = field(default_factory=NavigationParams)
+    max_ticks: int = 500
+    """T: the episode's step budget (one tick = one step; the scenario's max_steps)."""
     mode: NavMode = NavMode.INIT_SPIN
     stop_reason: StopReason = StopReason.NONE
     tick: int = 0
@@ -471,7 +471,7 @@ class Navigator:
         if self.mode != NavMode.STOPPED:
             if stuck:
                 self._stop(StopReason.STUCK)
-            elif self.tick >= self.params.max_ticks:
+            elif self.tick >= self.max_ticks:
                 self._stop(StopReason.BUDGET)
         if self.mode == NavMode.STOPPED:
             return NavGoal(NavMode.STOPPED, GoalKind.STOP, label=self.stop_reason.value)

@@ -31,8 +31,6 @@ BACKENDS = ("simulated", "real")
 class PerceptionConfig:
     backend: str = "simulated"
     """"simulated" (label image + error model, no GPU) or "real" (transformers models)."""
-    seed: int = 0
-    """Seed of every random draw of the simulated backend."""
     simulated: SimulatedPerceptionParams = field(default_factory=SimulatedPerceptionParams)
     """Error rates of the simulated scorer and detector."""
     blip2_path: str = ""
@@ -60,17 +58,18 @@ class PerceptionConfig:
         self.localize.validate()
 
 
-def make_perception(config: PerceptionConfig, lookup: LabelLookup | None = None
-                    ) -> tuple[ImageTextScorer, ObjectDetector]:
+def make_perception(config: PerceptionConfig, lookup: LabelLookup | None = None, *,
+                    seed: int = 0) -> tuple[ImageTextScorer, ObjectDetector]:
     """(scorer, detector) for ``config``. The simulated backend needs the scene's
-    ``lookup`` (label value -> instance, category, room); the real one ignores it."""
+    ``lookup`` (label value -> instance, category, room) and draws every random choice
+    from ``seed`` (the scenario's one seed); the real one ignores both."""
     config.validate()
     if config.backend == "simulated":
         if lookup is None:
             raise ValueError("make_perception: backend 'simulated' needs the scene's LabelLookup "
                              "(pass lookup=HouseRenderer(...).lookup or the scene's lookup)")
-        return (SimulatedScorer(lookup, config.simulated, seed=config.seed),
-                SimulatedDetector(lookup, config.simulated, seed=config.seed))
+        return (SimulatedScorer(lookup, config.simulated, seed=seed),
+                SimulatedDetector(lookup, config.simulated, seed=seed))
     # Imported here so the simulated path never needs torch or transformers.
     from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, SamSegmenter
 

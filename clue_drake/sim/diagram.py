@@ -15,7 +15,6 @@ broken by discrete/abstract state updated on the tick, so there is no algebraic 
 LCM is never created; Meshcat only when given.
 """
 
-import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,7 +99,6 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
                        meshcat: Meshcat | None = None) -> ClueDiagram:
     """Builds the whole closed loop for ``scenario`` (house, target and start included).
     ``house``/``ground_truth``/``knowledge_base`` may be passed in to reuse them."""
-    scenario = copy.deepcopy(scenario)  # the start and budget below are filled in
     scenario.validate()
     house = house or scenario_house(scenario)
     kb = knowledge_base or KnowledgeBase.load(scenario.knowledge_file or None)
@@ -111,12 +109,6 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
                          f"(categories present: {sorted({o.category for o in house.objects})})")
     gt = ground_truth or GroundTruth(house)
     start = episode_start(scenario, gt, category)
-
-    # The episode's step budget is the verifier's budget.
-    exploration_config = scenario.exploration
-    exploration_config.navigation.max_ticks = scenario.max_steps
-    mapping_params = scenario.mapping
-    mapping_params.center_xy = [float(start[0]), float(start[1])]  # map centred on the start
 
     schedule, timer = scenario.schedule, StageTimer()
     builder = DiagramBuilder()
@@ -131,16 +123,18 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     perception = AddPerception(
         builder=builder, camera=jackal.sensor, config=scenario.perception,
         prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
-        classes=classes, lookup=lookup, schedule=schedule, timer=timer)
+        classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed)
     mapping = AddMappingSystems(
-        builder=builder, intrinsics=jackal.intrinsics, mapping_params=mapping_params,
+        builder=builder, intrinsics=jackal.intrinsics, mapping_params=scenario.mapping,
+        center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
         depth_image=jackal.depth_image, camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(
-        builder=builder, target=category, config=exploration_config, schedule=schedule, timer=timer,
+        builder=builder, target=category, max_ticks=scenario.max_steps,  # the episode's budget
+        config=scenario.exploration, schedule=schedule, timer=timer,
         geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),

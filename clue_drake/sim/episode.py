@@ -162,7 +162,6 @@ def episode_scenario(episode: EpisodeSpec, method: str, scenario_path: str | Non
     base.target = episode.target
     base.start = list(episode.start)
     base.seed = episode.seed
-    base.perception.seed = episode.seed
     return base
 
 

@@ -65,7 +65,7 @@ class Scenario:
     ``min_start_distance`` (geodesic) from the target's view points."""
     min_start_distance: float = 2.0
     seed: int = 0
-    """Seeds the start draw and every random choice of perception."""
+    """The one seed: the start draw and every random choice of perception."""
     schedule: TickSchedule = field(default_factory=TickSchedule)
     """The tick every stage acts on, and their order inside it."""
     max_steps: int = 500
@@ -136,13 +136,15 @@ def preset_scenario(method: str, base: Scenario | None = None) -> Scenario:
     return s
 
 
-def load_scenario(path, *, method: str | None = None) -> Scenario:
-    """Reads a scenario file: its ``method`` preset first, then the file's keys.
+def load_scenario(path, *, method: str | None = None, text: str = "") -> Scenario:
+    """Reads a scenario file: its ``method`` preset first, then the file's keys, then
+    the keys of the YAML ``text`` (as hardware_sim's ``--scenario_text``: any field,
+    e.g. ``"{target: bed, max_steps: 100, fusion: {mode: rooms_only}}"``).
     ``method`` overrides the file's preset (a benchmark runs one file under many)."""
     path = Path(path)
     try:
-        text = path.read_text()
-        raw = yaml.safe_load(text) or {}
+        file_text = path.read_text()
+        raw = yaml.safe_load(file_text) or {}
     except (OSError, yaml.YAMLError) as e:
         raise ValueError(f"{path}: cannot read scenario: {e}") from e
     if not isinstance(raw, dict):
@@ -151,13 +153,21 @@ def load_scenario(path, *, method: str | None = None) -> Scenario:
     if not isinstance(file_method, str) or file_method not in PRESETS:
         raise ValueError(f"{path}: method: unknown preset {file_method!r}; known: {sorted(PRESETS)}")
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=text,
+        scenario = yaml_load_typed(schema=Scenario, data=file_text,
                                    defaults=preset_scenario(file_method))
     except RuntimeError as e:
         raise ValueError(f"{path}: {e}") from e
     if method is not None and method != scenario.method:
         # Re-apply: the file's explicit method-defining keys give way to the preset.
         scenario = preset_scenario(method, scenario)
+    if text:
+        try:
+            text_method = (yaml.safe_load(text) or {}).get("method", scenario.method)
+            if text_method != scenario.method:
+                scenario = preset_scenario(text_method, scenario)  # as a file's method key
+            scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+        except (yaml.YAMLError, AttributeError, RuntimeError, ValueError) as e:
+            raise ValueError(f"scenario text {text!r}: {e}") from e
     if scenario.house.file and not Path(scenario.house.file).is_absolute():
         scenario.house.file = str((path.parent / scenario.house.file).resolve())
     try:

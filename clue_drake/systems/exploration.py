@@ -219,7 +219,7 @@ class NavigationVerifier(LeafSystem):
     "stuck"); ``navigator`` the whole Navigator state (candidate, rejections, events).
     """
 
-    def __init__(self, *, target: str, navigation: NavigationParams | None = None,
+    def __init__(self, *, target: str, max_ticks: int, navigation: NavigationParams | None = None,
                  schedule: TickSchedule | None = None, timer: StageTimer | None = None):
         super().__init__()
         self.set_name("navigation_verifier")
@@ -227,6 +227,9 @@ class NavigationVerifier(LeafSystem):
         schedule = schedule or TickSchedule()
         if not target:
             raise ValueError("NavigationVerifier: target category must be a non-empty string")
+        if max_ticks < 1:
+            raise ValueError(f"NavigationVerifier: max_ticks (the step budget) must be >= 1, "
+                             f"got {max_ticks}")
         navigation = navigation or NavigationParams()
         navigation.validate()
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
@@ -236,7 +239,7 @@ class NavigationVerifier(LeafSystem):
         self._planner_status = self.DeclareAbstractInputPort("planner_status", AbstractValue.Make(PlannerStatus()))
         self._follower_status = self.DeclareAbstractInputPort("follower_status", AbstractValue.Make(FollowerStatus()))
         self._nav = self.DeclareAbstractState(AbstractValue.Make(
-            Navigator(target, navigation)))
+            Navigator(target, navigation, max_ticks)))
         self._goal = self.DeclareAbstractState(AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
         ticket = {self.abstract_state_ticket(self._nav)}
         self.DeclareStateOutputPort("nav_goal", self._goal)
@@ -365,7 +368,7 @@ class ExplorationHandles:
     path_follower: PathFollower
 
 
-def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
+def AddExplorationSystems(*, builder: DiagramBuilder, target: str, max_ticks: int,
                           config: ExplorationSystemsConfig | None = None,
                           schedule: TickSchedule | None = None,
                           timer: StageTimer | None = None,
@@ -380,8 +383,8 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str,
     config.validate()
     planner = FrontierPlanner(planning=config.planning, exploration=config.exploration,
                               schedule=schedule, timer=timer)
-    verifier = NavigationVerifier(target=target, navigation=config.navigation, schedule=schedule,
-                                  timer=timer)
+    verifier = NavigationVerifier(target=target, max_ticks=max_ticks, navigation=config.navigation,
+                                  schedule=schedule, timer=timer)
     follower = PathFollower(follower=config.follower, stuck=config.stuck, schedule=schedule,
                             timer=timer)
     for system in (planner, verifier, follower):

@@ -82,14 +82,14 @@ class DepthProjection(LeafSystem):
     """
 
     def __init__(self, *, intrinsics: CameraIntrinsics, params: MappingParams | None = None,
-                 schedule: TickSchedule | None = None, X_BD: RigidTransform | None = None,
-                 timer: StageTimer | None = None):
+                 center_xy=(0.0, 0.0), schedule: TickSchedule | None = None,
+                 X_BD: RigidTransform | None = None, timer: StageTimer | None = None):
         super().__init__()
         schedule = schedule or TickSchedule()
         self._timer = timer
         self._intrinsics = intrinsics
         self._params = params or MappingParams()
-        self._spec = self._params.grid_spec()
+        self._spec = self._params.grid_spec(center_xy)
         self._X_BD = (X_BD or RigidTransform()).GetAsMatrix4()
 
         self._depth = self.DeclareAbstractInputPort(
@@ -351,7 +351,7 @@ class MappingSystems:
 
 def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
                       knowledge: TargetKnowledge,
-                      mapping_params: MappingParams | None = None,
+                      mapping_params: MappingParams | None = None, center_xy=(0.0, 0.0),
                       value_map_params: ValueMapParams | None = None,
                       object_cue_params: ObjectCueParams | None = None,
                       fusion_params: FusionParams | None = None,
@@ -367,11 +367,12 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     ``{prefix}value_map_integrator``, ``{prefix}object_cue_layer`` and
     ``{prefix}semantic_fusion``, wires them to each other, and connects whichever source
     ports are given (the rest are left for the caller to connect or export).
-    ``knowledge`` is the target's TargetKnowledge."""
+    ``knowledge`` is the target's TargetKnowledge; the map is centred on ``center_xy``."""
     mapping_params = mapping_params or MappingParams()
-    spec = mapping_params.grid_spec()
+    spec = mapping_params.grid_spec(center_xy)
     dp = builder.AddNamedSystem(f"{prefix}depth_projection", DepthProjection(
-        intrinsics=intrinsics, params=mapping_params, schedule=schedule, X_BD=X_BD, timer=timer))
+        intrinsics=intrinsics, params=mapping_params, center_xy=center_xy, schedule=schedule,
+        X_BD=X_BD, timer=timer))
     vm = builder.AddNamedSystem(f"{prefix}value_map_integrator", ValueMapIntegrator(
         spec=spec, n_channels=n_channels, params=value_map_params, schedule=schedule,
         timer=timer))

@@ -154,12 +154,12 @@ def camera_intrinsics(camera: RgbdSensor) -> CameraIntrinsics:
 def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: PerceptionConfig,
                   prompts: Sequence[str], classes: Sequence[str],
                   lookup: LabelLookup | None = None, schedule: TickSchedule | None = None,
-                  timer: StageTimer | None = None,
+                  timer: StageTimer | None = None, seed: int = 0,
                   name: str = "perception") -> Perception:
     """Adds a :class:`Perception` named ``name`` with the backends of ``config`` and
     connects ``camera``'s colour, depth, pose and (simulated backend only) label ports.
     ``lookup`` is the scene's label lookup, needed by the simulated backend."""
-    scorer, detector = make_perception(config, lookup)
+    scorer, detector = make_perception(config, lookup, seed=seed)
     perception = builder.AddNamedSystem(name, Perception(
         scorer=scorer, detector=detector, intrinsics=camera_intrinsics(camera),
         prompts=prompts, classes=classes,
