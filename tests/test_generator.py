@@ -12,7 +12,8 @@ from scipy.sparse.csgraph import connected_components
 
 from clue_drake.world import procthor_data as pt
 from clue_drake.world.categories import HM3D_TARGETS, PROCTHOR_TO_CATEGORY
-from clue_drake.world.generator import HouseGeneratorConfig, generate_house, walls_from_rooms
+from clue_drake.world.floor_plan import walls_from_rooms
+from clue_drake.world.generator import HouseGeneratorConfig, generate_house
 from clue_drake.world.ground_truth import GroundTruth, supports_of
 from clue_drake.world.house import Room
 from clue_drake.world.occupancy import door_center, wall_frame, wall_pieces

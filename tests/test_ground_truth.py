@@ -10,7 +10,7 @@ import pytest
 
 import clue_drake
 from clue_drake.core.grid import GridSpec
-from clue_drake.world.generator import walls_from_rooms
+from clue_drake.world.floor_plan import walls_from_rooms
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
 from clue_drake.world.house import Door, House, HouseObject, Room, load_house
 from clue_drake.world.occupancy import house_footprint_mask, rasterize_obstacles, wall_pieces

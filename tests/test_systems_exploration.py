@@ -10,7 +10,7 @@ from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 
-from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
 from clue_drake.core.planning import PlannedPath, PlanningParams, compute_distance_field, traversable_mask
 from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 from clue_drake.perception.types import Detection
