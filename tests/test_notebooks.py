@@ -1,5 +1,5 @@
 """The notebooks in notebooks/: stored clean and thin, and each one runs top to bottom
-in a fresh kernel with the short-run switch CLUE_DRAKE_SHORT=1 (DESIGN.md §7)."""
+in a fresh kernel with the short-run switch CLUE_DRAKE_SHORT=1 (docs/architecture.md, "Environment")."""
 
 import json
 import re

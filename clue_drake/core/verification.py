@@ -25,9 +25,8 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   evidence about the candidate: another is chosen, up to ``max_viewpoint_failures``
   times. While none is reachable (a candidate seen from afar, across unseen floor),
   the agent drives towards the candidate ("seek", ``seek_timeout_ticks`` in all) and
-  looks again every tick; only then are the views taken all there is. (Deciding at
-  once after one view with no viewpoint in reach, rather than seeking a second,
-  lost a real toilet and accepted a false couch over the 24 diagnosis episodes.)
+  looks again every tick; only then are the views taken all there is (why:
+  docs/verification.md).
 
   *A view*: the agent faces the candidate and, over the next ``observe_ticks`` ticks
   (after ``settle_ticks`` more), sweeping its heading by +-``observe_sweep`` so that

@@ -1,4 +1,5 @@
-"""ObjectNav metrics exactly as Habitat defines them (Anderson et al. 2018; DESIGN.md §4).
+"""ObjectNav metrics exactly as Habitat defines them (Anderson et al. 2018;
+docs/architecture.md, "Evaluation").
 
 - success S: the agent called STOP while its geodesic distance to the nearest goal
   view point was at most the success distance;

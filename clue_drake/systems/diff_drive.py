@@ -29,8 +29,8 @@ from clue_drake.systems.schedule import TickSchedule
 
 @dataclass
 class DiffDriveBaseParams:
-    """Limits of the base. Speed limits are the Jackal's (Clearpath: 2.0 m/s, 4.0 rad/s,
-    DESIGN.md §5). The acceleration limits are our choice of a smooth indoor motion
+    """Limits of the base. Speed limits are the Jackal's (Clearpath: 2.0 m/s, 4.0 rad/s;
+    docs/architecture.md, "The robot"). The acceleration limits are our choice of a smooth indoor motion
     for a robot carrying a camera mast, not Clearpath figures."""
 
     max_speed: float = 2.0  # m/s, |v| bound

@@ -1,6 +1,6 @@
 """Evaluation ground truth of a house, the way Habitat's ObjectNav measures an episode.
 
-Everything the benchmark needs to judge an agent (DESIGN.md §4, "Habitat ObjectNav"):
+Everything the benchmark needs to judge an agent (docs/architecture.md, "Evaluation"):
 which cells a disc robot of radius 0.18 m can stand on, geodesic distances over them,
 the goal view points of each object category, and the distance to the goal (DTG) that
 success (STOP within the success distance of a view point) and SPL are computed from.

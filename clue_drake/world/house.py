@@ -108,7 +108,8 @@ class House:
     doors: list[Door]
     objects: list[HouseObject]
     seed: int | None = None
-    # Where the furniture statistics came from (DESIGN.md §6): never the agent's knowledge.
+    # Where the furniture statistics came from, never the agent's knowledge
+    # (docs/architecture.md, "Honest evaluation").
     furnishing_source: str = "procthor"
     version: int = SCHEMA_VERSION
 

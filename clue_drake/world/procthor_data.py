@@ -1,6 +1,7 @@
 """ProcTHOR's furnishing statistics, read from the JSON files of the ``procthor`` package.
 
-This is the house generator's only source of furnishing statistics (DESIGN.md §6): the
+This is the house generator's only source of furnishing statistics (docs/architecture.md,
+"Honest evaluation"): the
 agent's commonsense knowledge (``clue_drake.knowledge``) must never furnish the houses
 it is evaluated in, or the benchmark would measure agreement with itself.
 

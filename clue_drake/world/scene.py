@@ -2,7 +2,7 @@
 
 This is the simulator side of the paper's observation: an egocentric camera (§III-A)
 giving 640x480 RGB-D with depth 0.5–5.0 m from 0.88 m above the floor (§V-D). It
-mirrors Habitat ObjectNav's sensor (HFOV 79°, DESIGN.md §4) with
+mirrors Habitat ObjectNav's sensor (HFOV 79°, docs/architecture.md, "Evaluation") with
 Drake's VTK renderer, and gives every visual geometry a ``RenderLabel`` so the label
 image tells which object instance, floor, wall or ceiling of which room a pixel shows.
 
@@ -79,7 +79,7 @@ R_BODY_OPTICAL = RotationMatrix(np.array([[0.0, 0.0, 1.0],
 
 @dataclass
 class RgbdCameraParams:
-    """The RGB-D camera, matching Habitat ObjectNav's sensor (DESIGN.md §4)."""
+    """The RGB-D camera, matching Habitat ObjectNav's sensor (docs/architecture.md, "Evaluation")."""
 
     width: int = 640
     height: int = 480
@@ -139,8 +139,8 @@ def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConf
         rgb=True,
         depth=True,
         label=True,
-        # For ApplyCameraConfig pass lcm_buses built from {"default": None} (DESIGN.md
-        # §5); otherwise it opens a real LCM (UDP multicast) socket for this bus.
+        # For ApplyCameraConfig pass lcm_buses built from {"default": None} (docs/
+        # architecture.md, "Environment"); otherwise it opens a real LCM (UDP multicast) socket for this bus.
         lcm_bus="default",
     )
 
