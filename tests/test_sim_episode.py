@@ -69,6 +69,8 @@ def test_scenario_text_overrides_the_file_as_hardware_sims_does(tmp_path):
     assert vlfm.method == "vlfm" and not vlfm.exploration.navigation.verification.enabled
     with pytest.raises(ValueError, match="scenario text.*colour"):
         load_scenario(f, text="{mapping: {colour: red}}")
+    # Paths in the text are the caller's (relative to the working directory).
+    assert load_scenario(f, text="{house: {file: h.json}}").house.file == "h.json"
 
 
 def test_unknown_target_and_missing_category_fail_clearly():

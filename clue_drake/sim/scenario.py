@@ -160,6 +160,9 @@ def load_scenario(path, *, method: str | None = None, text: str = "") -> Scenari
     if method is not None and method != scenario.method:
         # Re-apply: the file's explicit method-defining keys give way to the preset.
         scenario = preset_scenario(method, scenario)
+    # The file's paths are relative to the file; the text's to the working directory.
+    if scenario.house.file and not Path(scenario.house.file).is_absolute():
+        scenario.house.file = str((path.parent / scenario.house.file).resolve())
     if text:
         try:
             text_method = (yaml.safe_load(text) or {}).get("method", scenario.method)
@@ -168,8 +171,6 @@ def load_scenario(path, *, method: str | None = None, text: str = "") -> Scenari
             scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
         except (yaml.YAMLError, AttributeError, RuntimeError, ValueError) as e:
             raise ValueError(f"scenario text {text!r}: {e}") from e
-    if scenario.house.file and not Path(scenario.house.file).is_absolute():
-        scenario.house.file = str((path.parent / scenario.house.file).resolve())
     try:
         scenario.validate()
     except ValueError as e:
