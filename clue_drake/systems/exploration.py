@@ -1,14 +1,14 @@
 """Drake systems for exploration, verification and path following (paper §IV):
-thin adapters over :mod:`clue_drake.core.exploration`, :mod:`~clue_drake.core.planning`,
+thin adapters over :mod:`clue_drake.core.frontier_planner`,
 :mod:`~clue_drake.core.verification` and :mod:`~clue_drake.core.path_following`.
 
 All three act on the tick, at the phases :class:`~clue_drake.systems.schedule.TickSchedule`
 gives them, after the mapping, so each reads its upstream's freshly updated state
 within the same tick::
 
-    verifier  NavigationVerifier  detections, pose, map        -> nav_goal, stop
-    planner   FrontierPlanner     map, frontiers, v_sem, goal  -> path
-    follower  PathFollower        path, nav_goal, pose         -> command [v, omega]
+    verifier  NavigationVerifier  detections, pose, map, reachability  -> nav_goal, mode
+    planner   FrontierPlanner     map, frontiers, v_sem, nav_goal      -> path, reachability
+    follower  PathFollower        path, nav_goal, pose                 -> command [v, omega]
 
 Every output is read from state, so the loop through the base (command -> pose ->
 verifier) has no algebraic loop; the verifier reads the planner's and follower's status
