@@ -16,8 +16,11 @@ updated in the same tick (docs/architecture.md, "One tick")::
 
 Perception acts before the tick because the robot's pose only changes at ticks: the
 image at T - 1 ms is the one the mapping projects at T, so scores and visibility come
-from the same view (the depth projection renders it again at T; moving perception to
-phase 0 with the mapping one phase later is the change that renders once).
+from the same view. The depth projection renders that view again at T (the time has
+changed, so the render cache is stale). Every timing is in ``PHASES``: giving
+perception the mapping's phase makes the two share one render, at the price of the
+mapping reading the previous frame's scores unless it also takes its depth from
+perception's frame (docs/architecture.md, "One tick").
 """
 
 import math
