@@ -50,7 +50,7 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
 
         bar = tqdm(total=scenario.max_steps, desc=f"{scenario.method}: {clue.target_category}",
                    unit="tick", leave=False)
-    tick_ends = [time.perf_counter()]  # wall clock at the start and at each tick's end
+    tick_ends = []  # wall clock once initialised, then at each tick's end
 
     def monitor(root_context):
         k = len(tick_ends)
@@ -64,6 +64,7 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
 
     simulator.set_monitor(monitor)
     simulator.Initialize()
+    tick_ends.append(time.perf_counter())
     status = simulator.AdvanceTo(schedule.end_of_tick(scenario.max_steps + 2))
     if bar is not None:
         bar.close()
