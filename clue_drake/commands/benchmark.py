@@ -73,7 +73,7 @@ def _benchmark(args) -> int:
     summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
                             scenario_path=args.scenario, ray_address=args.ray,
                             progress=not args.no_progress)
-    summary["report"] = str(write_report(args.out))
+    summary["report"] = str(write_report(args.out, methods=methods))
     print(json.dumps(summary, indent=1))
     return 0
 

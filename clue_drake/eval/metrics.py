@@ -57,7 +57,17 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # Clamped: at p = 1 the bound comes out as 1 - 1e-16, below the estimate itself.
+    return (min(max(0.0, centre - half), p), max(min(1.0, centre + half), p))
+
+
+def bounded_mean(values) -> float:
+    """Mean of ``values`` clamped to their range (NaN when empty): a float sum may land
+    an ulp outside it, e.g. the mean of three 0.1s is 0.10000000000000002."""
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return float("nan")
+    return float(np.clip(v.mean(), v.min(), v.max()))
 
 
 def bootstrap_mean_interval(values, *, seed: int = 0, resamples: int = 2000) -> tuple[float, float]:
@@ -71,4 +81,9 @@ def bootstrap_mean_interval(values, *, seed: int = 0, resamples: int = 2000) -> 
         return (float(v[0]), float(v[0]))
     res = bootstrap((v,), np.mean, n_resamples=resamples, confidence_level=0.95,
                     method="percentile", random_state=np.random.default_rng(seed))
-    return (float(res.confidence_interval.low), float(res.confidence_interval.high))
+    # Clamped to the values' range and around the mean: rounding in the resampled
+    # means may stray past either by an ulp.
+    mean = bounded_mean(v)
+    low = float(np.clip(res.confidence_interval.low, v.min(), mean))
+    high = float(np.clip(res.confidence_interval.high, mean, v.max()))
+    return (low, high)

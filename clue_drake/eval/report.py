@@ -3,17 +3,21 @@
 SR and SPL per method with 95% intervals (Wilson for SR, percentile bootstrap for
 SPL), a per-target table like the paper's Table III with each target's H, failure
 reasons, and per-stage wall time per tick beside the render time.
+
+Total over its rows: all successes or failures, one episode, a method or target with
+no runs, error rows without diagnostics all give a report and plots (a missing figure
+is "—"), never an exception.
 """
 
 from __future__ import annotations
 
-from collections import Counter, defaultdict
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
-from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.metrics import bootstrap_mean_interval, wilson_interval
+from clue_drake.eval.benchmark import RESULTS_FILE, read_results
+from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
 from clue_drake.util.io import atomic_write_text
 
 
@@ -21,38 +25,55 @@ def _pct(x: float) -> str:
     return "—" if not np.isfinite(x) else f"{100 * x:.1f}"
 
 
-def summarize(rows: list[dict]) -> dict:
-    """Per-method aggregate figures (fractions, not percent)."""
-    by_method = defaultdict(list)
+def _num(x: float, digits: int) -> str:
+    return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def summarize(rows: list[dict], methods=()) -> dict:
+    """Per-method aggregate figures (fractions, not percent); each of ``methods`` is
+    present even without rows (n = 0, NaN figures)."""
+    by_method = {m: [] for m in methods}
     for r in rows:
-        by_method[r["method"]].append(r)
+        by_method.setdefault(r["method"], []).append(r)
     out = {}
     for method, rs in by_method.items():
         s = np.array([r["success"] for r in rs], dtype=float)
         spl = np.array([r["spl"] for r in rs], dtype=float)
         out[method] = {
             "n": len(rs),
-            "sr": float(s.mean()), "sr_ci": wilson_interval(int(s.sum()), len(rs)),
-            "spl": float(spl.mean()), "spl_ci": bootstrap_mean_interval(spl, seed=0),
-            "soft_spl": float(np.mean([r["soft_spl"] for r in rs])),
-            "dtg": float(np.mean([min(r["distance_to_goal"], 1e3) for r in rs])),
-            "steps": float(np.mean([r["steps"] for r in rs])),
+            "sr": bounded_mean(s), "sr_ci": wilson_interval(int(s.sum()), len(rs)),
+            "spl": bounded_mean(spl), "spl_ci": bootstrap_mean_interval(spl, seed=0),
+            "soft_spl": bounded_mean([r["soft_spl"] for r in rs]),
+            # An unreachable end (inf) counts as 1 km so the mean stays finite.
+            "dtg": bounded_mean([min(r["distance_to_goal"], 1e3) for r in rs]),
+            "steps": bounded_mean([r["steps"] for r in rs]),
         }
     return out
 
 
-def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "") -> Path:
-    """Writes ``report.md`` and its plots into ``out_dir``; returns the report path."""
+def _median(values) -> float:
+    return float(np.median(values)) if len(values) else float("nan")
+
+
+def _error_bars(vals: np.ndarray, ci: np.ndarray) -> np.ndarray:
+    """Non-negative [below, above] bar lengths; none where a figure is missing."""
+    return np.nan_to_num(np.clip([vals - ci[:, 0], ci[:, 1] - vals], 0.0, None))
+
+
+def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "",
+                 methods=()) -> Path:
+    """Writes ``report.md`` and its plots into ``out_dir``; returns the report path.
+    ``methods`` (those a benchmark ran) are listed even when they have no rows."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     out_dir = Path(out_dir)
+    if not (out_dir / RESULTS_FILE).is_file():
+        raise ValueError(f"{out_dir / RESULTS_FILE}: no results file to report")
     rows = read_results(out_dir)
-    if not rows:
-        raise ValueError(f"{out_dir / 'results.jsonl'}: no results to report")
-    summary = summarize(rows)
+    summary = summarize(rows, methods)
     methods = sorted(summary, key=lambda m: (m != "clue", m))
     lines = [f"# {title}", ""]
     if notes:
@@ -71,10 +92,14 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         s = summary[m]
         lines.append(f"| {m} | {s['n']} | {_pct(s['sr'])} | {_pct(s['sr_ci'][0])}–{_pct(s['sr_ci'][1])} "
                      f"| {_pct(s['spl'])} | {_pct(s['spl_ci'][0])}–{_pct(s['spl_ci'][1])} "
-                     f"| {_pct(s['soft_spl'])} | {s['dtg']:.2f} | {s['steps']:.0f} |")
+                     f"| {_pct(s['soft_spl'])} | {_num(s['dtg'], 2)} | {_num(s['steps'], 0)} |")
 
-    targets = sorted({r["target"] for r in rows}, key=lambda t: np.mean(
-        [r.get("entropy", np.nan) for r in rows if r["target"] == t]))
+    def target_entropy(t):
+        # Error rows carry no entropy; a target with none sorts last.
+        return bounded_mean([r["entropy"] for r in rows if r["target"] == t and "entropy" in r])
+
+    targets = sorted({r["target"] for r in rows}, key=lambda t: (
+        not np.isfinite(target_entropy(t)), np.nan_to_num(target_entropy(t)), t))
     lines += ["", "## Success rate by target (like the paper's Table III)", "",
               "| target (episodes) | H | " + " | ".join(methods) + " |",
               "|---|---|" + "---|" * len(methods)]
@@ -83,12 +108,10 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         cells = []
         for m in methods:
             rs = [r for r in rows if r["target"] == t and r["method"] == m]
-            sr = np.mean([r["success"] for r in rs]) if rs else np.nan
-            per_target[(t, m)] = sr
-            cells.append(_pct(sr))
+            per_target[(t, m)] = bounded_mean([r["success"] for r in rs])
+            cells.append(_pct(per_target[(t, m)]))
         n_ep = len({r["episode_id"] for r in rows if r["target"] == t})
-        h = np.mean([r.get("entropy", np.nan) for r in rows if r["target"] == t])
-        lines.append(f"| {t} ({n_ep}) | {h:.3f} | " + " | ".join(cells) + " |")
+        lines.append(f"| {t} ({n_ep}) | {_num(target_entropy(t), 3)} | " + " | ".join(cells) + " |")
 
     lines += ["", "## Why episodes ended", "",
               "| method | " + " | ".join(reasons := sorted({r['end_reason'] for r in rows})) + " |",
@@ -103,16 +126,16 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
                   "| method | " + " | ".join(stages) + " |", "|---|" + "---|" * len(stages)]
         for m in methods:
             rs = [r for r in rows if r["method"] == m]
-            lines.append(f"| {m} | " + " | ".join(
-                f"{np.median([r['stage_ms'][k] for r in rs if k in r.get('stage_ms', {})]):.1f}"
+            lines.append(f"| {m} | " + " | ".join(_num(_median(
+                [r['stage_ms'][k] for r in rs if k in r.get('stage_ms', {})]), 1)
                 for k in stages) + " |")
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
     x = np.arange(len(methods))
     for ax, key, label in ((axes[0], "sr", "SR %"), (axes[1], "spl", "SPL %")):
         vals = np.array([summary[m][key] for m in methods]) * 100
-        ci = np.array([summary[m][f"{key}_ci"] for m in methods]) * 100
-        ax.bar(x, vals, yerr=[vals - ci[:, 0], ci[:, 1] - vals], capsize=4, color="#4c78a8")
+        ci = np.array([summary[m][f"{key}_ci"] for m in methods]).reshape(-1, 2) * 100
+        ax.bar(x, np.nan_to_num(vals), yerr=_error_bars(vals, ci), capsize=4, color="#4c78a8")
         ax.set_xticks(x, methods, rotation=30, ha="right")
         ax.set_ylabel(label)
         ax.set_ylim(0, 100)
@@ -121,13 +144,14 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(10, 3.8))
-    width = 0.8 / len(methods)
+    width = 0.8 / max(len(methods), 1)
     for i, m in enumerate(methods):
         ax.bar(np.arange(len(targets)) + i * width,
-               [100 * per_target[(t, m)] for t in targets], width, label=m)
+               [100 * np.nan_to_num(per_target[(t, m)]) for t in targets], width, label=m)
     ax.set_xticks(np.arange(len(targets)) + 0.4 - width / 2, targets)
     ax.set_ylabel("SR %")
-    ax.legend(fontsize=7, ncol=4)
+    if methods:
+        ax.legend(fontsize=7, ncol=4)
     fig.tight_layout()
     fig.savefig(out_dir / "sr_by_target.png", dpi=110)
     plt.close(fig)

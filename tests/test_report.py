@@ -1,0 +1,178 @@
+"""The report is total over its rows: property-based tests (Hypothesis) that any set of
+result rows gives figures inside their bounds, a report and its plots, and never an
+exception; the issue's perfect run through the CLI exits 0."""
+
+import json
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, example, given, settings
+from hypothesis import strategies as st
+
+from clue_drake.cli import main
+from clue_drake.eval import benchmark
+from clue_drake.eval.benchmark import RESULTS_FILE
+from clue_drake.eval.episodes import EpisodeSpec, save_episodes
+from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
+from clue_drake.eval.report import summarize, write_report
+
+# Fixed and derandomized: CI draws the same examples every run, and writes no database.
+CI = settings(derandomize=True, database=None, deadline=None,
+              suppress_health_check=[HealthCheck.too_slow])
+
+METHODS = ["clue", "vlfm", "apexnav"]
+UNIT = st.one_of(st.just(0.0), st.just(1.0), st.floats(0.0, 1.0))
+ROW = st.fixed_dictionaries(
+    {"episode_id": st.sampled_from([f"e{i}" for i in range(5)]),
+     "method": st.sampled_from(METHODS),
+     "target": st.sampled_from(["chair", "bed", "toilet", "tv_monitor"]),
+     "house_seed": st.one_of(st.none(), st.integers(0, 3)),
+     "success": st.sampled_from([0.0, 1.0]),
+     "spl": UNIT, "soft_spl": UNIT,
+     "distance_to_goal": st.one_of(st.floats(0.0, 1e6), st.just(math.inf)),
+     "path_length": st.floats(0.0, 1e7),
+     "steps": st.integers(0, 10**9),
+     "end_reason": st.sampled_from(["success", "false_positive", "timeout", "stuck", "error"])},
+    # Error rows carry none of these.
+    optional={"entropy": st.floats(0.0, 1.0),
+              "stage_ms": st.dictionaries(st.sampled_from(["render", "mapping", "tick_total"]),
+                                          st.floats(0.0, 1e5), max_size=3),
+              "furnishing_source": st.just("procthor")})
+ROWS = st.lists(ROW, max_size=24)
+
+
+def _row(episode_id, method, target="toilet", success=1.0, spl=1.0, **extra):
+    return {"episode_id": episode_id, "method": method, "target": target, "house_seed": 40,
+            "success": success, "spl": spl, "soft_spl": spl, "distance_to_goal": 0.1,
+            "path_length": 3.0, "steps": 40, "end_reason": "success" if success else "timeout",
+            "entropy": 0.4, "stage_ms": {"render": 5.0}, **extra}
+
+
+PERFECT = [_row(f"e{i}", m) for i in range(4) for m in ("clue", "vlfm")]  # the issue's run
+EDGE_CASES = [
+    PERFECT,
+    [_row(f"e{i}", m, success=0.0, spl=0.0) for i in range(4) for m in METHODS],  # all fail
+    [_row("e0", "clue")],  # one episode
+    [_row("e0", "clue", "bed"), _row("e1", "vlfm", "chair")],  # a target with no runs of a method
+    [{k: v for k, v in _row("e0", "clue", success=0.0, spl=0.0).items()
+      if k not in ("entropy", "stage_ms")} | {"end_reason": "error"}],  # error rows only
+    [_row(f"e{i}", "clue", spl=0.1) for i in range(3)],  # mean of 0.1s rounds above 0.1
+    [_row("e0", "clue", steps=10**9, path_length=1e7, spl=0.0, success=1.0)],  # very long run
+    [],  # nothing on file yet
+]
+
+
+def _check_bounds(low, estimate, high):
+    assert 0.0 <= low <= estimate <= high <= 1.0, (low, estimate, high)
+
+
+@settings(CI, max_examples=300)
+@given(st.integers(0, 10**6), st.integers(0, 10**6))
+@example(4, 4)  # upper bound 0.9999999999999999 before the clamp
+def test_wilson_interval_brackets_the_rate(k, n):
+    k, n = min(k, n), max(k, n)
+    if n == 0:
+        assert all(math.isnan(v) for v in wilson_interval(k, n))
+        return
+    low, high = wilson_interval(k, n)
+    _check_bounds(low, k / n, high)
+
+
+def test_wilson_clamps_at_the_ends():
+    assert wilson_interval(4, 4)[1] == 1.0
+    assert wilson_interval(0, 4)[0] == 0.0
+    assert wilson_interval(4, 4)[0] == pytest.approx(0.5101, abs=1e-4)  # 4 / (4 + z^2)
+
+
+@settings(CI, max_examples=150)
+@given(st.lists(UNIT, min_size=1, max_size=40))
+@example([0.1, 0.1, 0.1])
+def test_bootstrap_interval_brackets_the_mean(values):
+    mean = bounded_mean(values)
+    low, high = bootstrap_mean_interval(values, seed=0, resamples=200)
+    assert min(values) <= low <= mean <= high <= max(values)
+
+
+def test_bounded_mean_stays_in_range():
+    assert np.mean([0.1] * 3) > 0.1  # why it exists
+    assert bounded_mean([0.1] * 3) == 0.1
+    assert math.isnan(bounded_mean([]))
+
+
+@settings(CI, max_examples=120)
+@given(ROWS)
+def test_summary_figures_inside_their_bounds(rows):
+    summary = summarize(rows, ["clue", "objects_only"])
+    assert set(summary) == {r["method"] for r in rows} | {"clue", "objects_only"}
+    for method, s in summary.items():
+        rs = [r for r in rows if r["method"] == method]
+        assert s["n"] == len(rs)
+        if not rs:
+            assert math.isnan(s["sr"]) and math.isnan(s["spl"])
+            continue
+        assert s["sr"] == sum(r["success"] for r in rs) / len(rs)
+        _check_bounds(s["sr_ci"][0], s["sr"], s["sr_ci"][1])
+        _check_bounds(s["spl_ci"][0], s["spl"], s["spl_ci"][1])
+        assert 0.0 <= s["soft_spl"] <= 1.0
+        assert 0.0 <= s["dtg"] <= 1e3 and s["steps"] >= 0
+
+
+def _write_rows(folder: Path, rows) -> None:
+    (folder / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def _report_ok(rows) -> str:
+    with tempfile.TemporaryDirectory() as d:
+        _write_rows(Path(d), rows)
+        text = write_report(d, methods=["clue", "vlfm", "objects_only"]).read_text()
+        for png in ("sr_spl.png", "sr_by_target.png"):
+            data = (Path(d) / png).read_bytes()
+            assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 1000
+    return text
+
+
+@settings(CI, max_examples=15)
+@given(ROWS)
+def test_any_rows_give_a_report_and_plots(rows):
+    text = _report_ok(rows)
+    summary = summarize(rows, ["clue", "vlfm", "objects_only"])
+    for method, s in summary.items():
+        sr = "—" if s["n"] == 0 else f"{100 * s['sr']:.1f}"
+        assert f"| {method} | {s['n']} | {sr} |" in text
+
+
+@pytest.mark.parametrize("rows", EDGE_CASES, ids=[
+    "perfect", "all_fail", "one_episode", "target_missing_for_a_method", "error_rows_only",
+    "rounding_above_mean", "very_long_run", "no_rows"])
+def test_edge_cases_give_a_report_and_plots(rows):
+    text = _report_ok(rows)
+    # objects_only never ran: listed with n = 0 and no figures.
+    assert "| objects_only | 0 | — | —–— |" in text
+
+
+def test_perfect_run_reports_full_marks():
+    text = _report_ok(PERFECT)
+    assert "| clue | 4 | 100.0 | 51.0–100.0 | 100.0 | 100.0–100.0 |" in text
+
+
+def test_report_needs_a_results_file(tmp_path):
+    with pytest.raises(ValueError, match="results.jsonl"):
+        write_report(tmp_path)
+
+
+def test_perfect_benchmark_exits_zero_with_a_report(tmp_path, monkeypatch, capsys):
+    """The issue's run (every pair succeeds) through the CLI: exit 0, report written,
+    and ``clue-drake report`` on the folder works too."""
+    monkeypatch.setattr(benchmark, "_run_pair", lambda e, m, s: _row(e["episode_id"], m))
+    episodes = tmp_path / "episodes.json"
+    save_episodes([EpisodeSpec(f"e{i}", 40, "toilet", [0.0, 0.0, 0.0], i, 3.0)
+                   for i in range(4)], episodes)
+    out = tmp_path / "bench"
+    assert main(["benchmark", "--episodes", str(episodes), "--methods", "clue,vlfm",
+                 "--out", str(out), "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out)["pairs_run"] == 8
+    assert "| vlfm | 4 | 100.0 | 51.0–100.0 |" in (out / "report.md").read_text()
+    assert main(["report", str(out)]) == 0
