@@ -31,8 +31,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ValueError, KeyError, FileNotFoundError) as e:
-        # Bad input: one clear line naming the file/field/value, no traceback.
+    except (ValueError, KeyError, OSError) as e:
+        # Bad input: one clear line naming the file/field/value, no traceback. OSError's
+        # own text names the path (a missing file, an --out under a file, no permission).
         print(f"clue-drake: error: {e}", file=sys.stderr)
         return 2
 

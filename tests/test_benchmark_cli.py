@@ -62,7 +62,8 @@ def test_ray_path_records_every_pair_once(tmp_path, monkeypatch):
         get=lambda ref: ref.value)
     monkeypatch.setitem(sys.modules, "ray", fake)
     monkeypatch.setattr(benchmark, "_run_pair", lambda e, m, s: {
-        "episode_id": e["episode_id"], "method": m, "success": 1.0})
+        "episode_id": e["episode_id"], "method": m, "target": e["target"], "success": 1.0,
+        "spl": 1.0, "soft_spl": 1.0, "distance_to_goal": 0.0, "steps": 9, "end_reason": "success"})
     episodes = [EpisodeSpec(f"e{i}", 0, "toilet", [0.0, 0.0, 0.0], i, 1.0) for i in range(3)]
     summary = benchmark.run_benchmark(episodes, ["clue", "vlfm"], tmp_path, ray_address="auto",
                                       progress=False)

@@ -41,7 +41,8 @@ ROW = st.fixed_dictionaries(
               "stage_ms": st.dictionaries(st.sampled_from(["render", "mapping", "tick_total"]),
                                           st.floats(0.0, 1e5), max_size=3),
               "furnishing_source": st.just("procthor")})
-ROWS = st.lists(ROW, max_size=24)
+# One row per pair, as the report reads them (read_results keeps each pair's last row).
+ROWS = st.lists(ROW, max_size=24, unique_by=lambda r: (r["episode_id"], r["method"]))
 
 
 def _row(episode_id, method, target="toilet", success=1.0, spl=1.0, **extra):

@@ -31,6 +31,7 @@ from clue_drake.perception.simulated import (
     SimulatedScorer,
     visible_instances,
 )
+from clue_drake.util.args import int_at_least
 from clue_drake.world.categories import HM3D_TARGETS
 
 PROMPTS = ("Seems like there is a toilet ahead.", "Seems like there is a bathroom ahead.")
@@ -38,10 +39,10 @@ CLASSES = (*HM3D_TARGETS, "picture", "vase")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--seed", type=int, default=0, help="house generator seed (and pose seed)")
-    parser.add_argument("--frames", type=int, default=150,
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="house generator seed (and pose seed)")
+    parser.add_argument("--frames", type=int_at_least(1), default=150,
                         help="views for the simulated detector's error rates")
-    parser.add_argument("--timing-frames", type=int, default=10,
+    parser.add_argument("--timing-frames", type=int_at_least(1), default=10,
                         help="views timed for the real (tiny random) backends and the render")
 
 

@@ -19,6 +19,7 @@ from importlib.metadata import version
 
 import numpy as np
 
+from clue_drake.util.args import int_at_least
 from clue_drake.world.house import House
 
 # Keep sampled camera poses this far from walls and furniture footprints (m), so
@@ -27,9 +28,9 @@ CLEARANCE = 0.3
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--seed", type=int, default=0, help="house generator seed (and pose seed)")
-    parser.add_argument("--frames", type=int, default=20, help="timed frames per channel set")
-    parser.add_argument("--warmup", type=int, default=3, help="untimed frames first")
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="house generator seed (and pose seed)")
+    parser.add_argument("--frames", type=int_at_least(1), default=20, help="timed frames per channel set")
+    parser.add_argument("--warmup", type=int_at_least(0), default=3, help="untimed frames first")
 
 
 def sample_poses(house: House, n: int, seed: int) -> np.ndarray:

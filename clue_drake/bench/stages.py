@@ -32,15 +32,16 @@ from clue_drake.core.geometric_map import GeometricMap
 from clue_drake.core.object_cues import ObjectCueMap
 from clue_drake.core.value_map import ValueMap
 from clue_drake.perception.types import Detection
+from clue_drake.util.args import float_at_least, int_at_least
 
 STAGES = ("depth_projection", "geometric_map", "value_map", "object_cues", "fusion")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--seed", type=int, default=0, help="house generator seed")
-    parser.add_argument("--repeats", type=int, default=20, help="ticks timed per stage")
-    parser.add_argument("--size", type=float, default=30.0, help="map side [m]")
-    parser.add_argument("--resolution", type=float, default=0.05, help="map cell [m]")
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="house generator seed")
+    parser.add_argument("--repeats", type=int_at_least(1), default=20, help="ticks timed per stage")
+    parser.add_argument("--size", type=float_at_least(0.0, inclusive=False), default=30.0, help="map side [m]")
+    parser.add_argument("--resolution", type=float_at_least(0.0, inclusive=False), default=0.05, help="map cell [m]")
 
 
 def run(args) -> dict:

@@ -1,6 +1,10 @@
 """``clue-drake episodes generate``, ``clue-drake benchmark`` and ``clue-drake report``."""
 
 import json
+import sys
+from pathlib import Path
+
+from clue_drake.util.args import int_at_least
 
 
 def _int_ranges(text: str) -> list[int]:
@@ -9,9 +13,13 @@ def _int_ranges(text: str) -> list[int]:
     for part in text.split(","):
         lo, _, hi = part.partition("-")
         try:
-            out.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+            lo, hi = int(lo), int(hi) if hi else int(lo)
         except ValueError:
             raise ValueError(f"--houses: expected seeds like '0-19,25', got {text!r}") from None
+        if not 0 <= lo <= hi:
+            raise ValueError(f"--houses: {part!r} is not a range of seeds >= 0 (low-high, "
+                             f"low <= high) in {text!r}")
+        out.extend(range(lo, hi + 1))
     return out
 
 
@@ -22,8 +30,8 @@ def register(sub):
                         description="Episodes cycle through the six HM3D targets; starts are "
                                     "drawn on each house's navigable grid from --seed.")
     g.add_argument("--houses", default="0-19", help="house seeds, e.g. 0-19 (default)")
-    g.add_argument("--per-house", type=int, default=6, help="episodes per house (default 6)")
-    g.add_argument("--seed", type=int, default=0)
+    g.add_argument("--per-house", type=int_at_least(1), default=6, help="episodes per house (default 6)")
+    g.add_argument("--seed", type=int_at_least(0), default=0)
     g.add_argument("--out", required=True, help="episodes JSON file")
     g.set_defaults(func=_generate)
 
@@ -35,10 +43,10 @@ def register(sub):
     b.add_argument("--episodes", required=True, help="episodes JSON (clue-drake episodes generate)")
     b.add_argument("--methods", default="clue,vlfm,apexnav",
                    help="comma-separated presets (default clue,vlfm,apexnav)")
-    b.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    b.add_argument("--workers", type=int_at_least(1), default=1, help="local worker processes (default 1)")
     b.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster instead (e.g. auto)")
     b.add_argument("--scenario", help="scenario YAML whose parameters every pair uses")
-    b.add_argument("--limit", type=int, help="only the first N episodes (a quick run)")
+    b.add_argument("--limit", type=int_at_least(1), help="only the first N episodes (a quick run)")
     b.add_argument("--out", required=True, help="results folder")
     b.add_argument("--no-progress", action="store_true")
     b.set_defaults(func=_benchmark)
@@ -63,18 +71,32 @@ def _benchmark(args) -> int:
     from clue_drake.eval.benchmark import run_benchmark
     from clue_drake.eval.episodes import load_episodes
     from clue_drake.eval.report import write_report
-    from clue_drake.sim.scenario import PRESETS
+    from clue_drake.knowledge.loader import KnowledgeBase
+    from clue_drake.sim.scenario import PRESETS, load_scenario
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in PRESETS]
-    if unknown:
+    if unknown or not methods:
         raise ValueError(f"--methods: unknown preset(s) {unknown}; known: {sorted(PRESETS)}")
+    # Every input is checked before the first run: a bad one would fail every pair.
     episodes = load_episodes(args.episodes)[:args.limit]
+    knowledge_file = None
+    if args.scenario:
+        for m in methods:
+            knowledge_file = load_scenario(args.scenario, method=m).knowledge_file or None
+    kb = KnowledgeBase.load(knowledge_file)
+    for target in sorted({e.target for e in episodes}):
+        kb.match(target)  # one the knowledge cannot resolve would fail every pair
     summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
                             scenario_path=args.scenario, ray_address=args.ray,
                             progress=not args.no_progress)
     summary["report"] = str(write_report(args.out, methods=methods))
     print(json.dumps(summary, indent=1))
+    if summary["pairs_failed"]:
+        print(f"clue-drake: error: {summary['pairs_failed']} of {summary['pairs_total']} pairs "
+              f"failed (end_reason 'error' in {Path(args.out) / 'results.jsonl'}); run the same "
+              "command again to rerun them", file=sys.stderr)
+        return 1
     return 0
 
 

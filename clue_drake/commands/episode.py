@@ -3,6 +3,8 @@
 import json
 import sys
 
+from clue_drake.util.args import float_at_least, int_at_least, non_empty
+
 
 def register(sub):
     p = sub.add_parser("episode", help="run one closed-loop episode")
@@ -15,15 +17,15 @@ def register(sub):
                     "per-stage wall time per tick. Options override the scenario file.")
     r.add_argument("--scenario", required=True, help="scenario YAML (see diagrams/)")
     r.add_argument("--house", help="house file (JSON/YAML) instead of the scenario's house")
-    r.add_argument("--house-seed", type=int, help="generate the house from this seed")
-    r.add_argument("--target", help="target object, e.g. 'toilet' or an open-vocabulary name")
-    r.add_argument("--seed", type=int, help="seed of the start pose and of perception noise")
+    r.add_argument("--house-seed", type=int_at_least(0), help="generate the house from this seed")
+    r.add_argument("--target", type=non_empty, help="target object, e.g. 'toilet' or an open-vocabulary name")
+    r.add_argument("--seed", type=int_at_least(0), help="seed of the start pose and of perception noise")
     r.add_argument("--method", help="method preset (clue, vlfm, apexnav, rooms_only, ...)")
-    r.add_argument("--max-steps", type=int, help="step budget (default 500)")
+    r.add_argument("--max-steps", type=int_at_least(1), help="step budget (default 500)")
     r.add_argument("--json", action="store_true", help="print the result as JSON only")
     r.add_argument("--meshcat", action="store_true",
                    help="show the episode live in Meshcat (localhost); prints the URL")
-    r.add_argument("--realtime", type=float, default=None,
+    r.add_argument("--realtime", type=float_at_least(0.0), default=None,
                    help="real-time rate (default 1.0 with --meshcat, else as fast as possible)")
     r.add_argument("--record", metavar="FILE.html",
                    help="save a self-contained HTML replay of the episode (implies Meshcat)")
@@ -33,7 +35,7 @@ def register(sub):
 
 def run(args) -> int:
     from clue_drake.sim.episode import run_episode
-    from clue_drake.sim.scenario import load_scenario, preset_scenario
+    from clue_drake.sim.scenario import load_scenario, preset_scenario, revalidate
 
     scenario = load_scenario(args.scenario)
     if args.method:
@@ -42,14 +44,15 @@ def run(args) -> int:
         scenario.house.file = args.house
     elif args.house_seed is not None:
         scenario.house.seed, scenario.house.file = args.house_seed, ""
-    if args.target:
+    if args.target is not None:
         scenario.target = args.target
     if args.seed is not None:
         scenario.seed = scenario.perception.seed = args.seed
     if args.house or args.house_seed is not None or args.seed is not None:
         scenario.start = []  # another house or seed: draw the start from the seed
-    if args.max_steps:
+    if args.max_steps is not None:
         scenario.max_steps = args.max_steps
+    revalidate(scenario, args.scenario)
 
     meshcat = None
     if args.meshcat or args.record:

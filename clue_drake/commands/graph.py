@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from clue_drake.util.args import int_at_least
+
 
 def register(sub):
     p = sub.add_parser("graph", help="export a scenario's diagram graph (DOT, SVG, PNG or Mermaid)")
@@ -14,7 +16,7 @@ def register(sub):
     p.add_argument("--out", type=Path, action="append", required=True,
                    help="output file: .dot/.gv, .svg, .png (need Graphviz's dot) or .mmd "
                         "(Mermaid); repeat for several")
-    p.add_argument("--depth", type=int, default=None,
+    p.add_argument("--depth", type=int_at_least(0), default=None,
                    help="how deep nested diagrams are drawn (0: one block; default: all)")
     p.set_defaults(func=_graph)
 

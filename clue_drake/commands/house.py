@@ -12,13 +12,15 @@ import json
 from collections import Counter
 from pathlib import Path
 
+from clue_drake.util.args import float_at_least, int_at_least
+
 
 def register(sub):
     p = sub.add_parser("house", help="generate, check and view house files")
     hsub = p.add_subparsers(dest="house_command", metavar="ACTION", required=True)
 
     g = hsub.add_parser("generate", help="generate a furnished house from a seed")
-    g.add_argument("--seed", type=int, required=True, help="random seed (same seed, same house)")
+    g.add_argument("--seed", type=int_at_least(0), required=True, help="random seed (same seed, same house)")
     g.add_argument("--out", type=Path, required=True, help="output file, .json or .yaml/.yml")
     g.set_defaults(func=_generate)
 
@@ -29,7 +31,7 @@ def register(sub):
 
     v = hsub.add_parser("view", help="show a house in Meshcat (prints the URL)")
     v.add_argument("file", type=Path)
-    v.add_argument("--seconds", type=float, default=60.0, help="how long to keep it shown")
+    v.add_argument("--seconds", type=float_at_least(0.0), default=60.0, help="how long to keep it shown")
     v.set_defaults(func=_view)
 
 

@@ -12,6 +12,7 @@ import json
 from clue_drake.knowledge.build import API_KEY_ENV_VARS, BuildConfig, build
 from clue_drake.knowledge.loader import KnowledgeBase, default_path
 from clue_drake.knowledge.rooms import ROOM_TYPES
+from clue_drake.util.args import float_at_least, int_at_least
 
 
 def register(sub):
@@ -28,8 +29,8 @@ def register(sub):
     b.add_argument("--objects", nargs="+", help="object names (default: every category of the shipped file)")
     b.add_argument("--out", required=True, help="knowledge file to write")
     b.add_argument("--cache", help="JSON-lines answer cache (default: OUT.cache.jsonl)")
-    b.add_argument("--attempts", type=int, default=3, help="tries per object before giving up (default 3)")
-    b.add_argument("--timeout", type=float, default=120.0, help="seconds per HTTP request (default 120)")
+    b.add_argument("--attempts", type=int_at_least(1), default=3, help="tries per object before giving up (default 3)")
+    b.add_argument("--timeout", type=float_at_least(0.0, inclusive=False), default=120.0, help="seconds per HTTP request (default 120)")
     b.add_argument("--api-key-env", help="name of the environment variable holding the API key")
     b.set_defaults(func=_build)
 

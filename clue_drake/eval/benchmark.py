@@ -2,15 +2,24 @@
 
 Each finished pair is appended to ``results.jsonl`` as one JSON line with a single
 atomic append, so a killed run loses at most the pairs in flight and a restart skips
-every pair already on file. Work spreads over local processes, or over a Ray cluster
-when given ``ray_address`` (the ``cluster`` extra).
+every pair already on file, except those whose row is an ``error``: they run again, and
+the rerun's row supersedes the error (the file is append-only; the last row of a pair
+counts). One benchmark at a time writes a folder: ``benchmark.lock`` names its holder.
+Work spreads over local processes, or over a Ray cluster when given ``ray_address``
+(the ``cluster`` extra).
 """
 
 from __future__ import annotations
 
+import datetime
+import fcntl
 import json
 import multiprocessing
+import os
+import socket
+import sys
 import time
+from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
@@ -18,25 +27,117 @@ from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.util.io import atomic_append_line
 
 RESULTS_FILE = "results.jsonl"
+LOCK_FILE = "benchmark.lock"
 
 
 def pair_key(episode_id: str, method: str) -> str:
     return f"{episode_id}|{method}"
 
 
+# What the report and resume read from every row, with what each must hold.
+_ROW_FIELDS = {
+    "episode_id": (lambda v: isinstance(v, str), "a string"),
+    "method": (lambda v: isinstance(v, str), "a string"),
+    "target": (lambda v: isinstance(v, str), "a string"),
+    "success": (lambda v: v in (0, 1) and not isinstance(v, bool), "0 or 1"),
+    "spl": (lambda v: _number(v) and 0 <= v <= 1, "a number in [0, 1]"),
+    "soft_spl": (lambda v: _number(v) and 0 <= v <= 1, "a number in [0, 1]"),
+    "distance_to_goal": (lambda v: _number(v) and v >= 0, "a number >= 0"),
+    "steps": (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+              "an integer >= 0"),
+    "end_reason": (lambda v: isinstance(v, str), "a string"),
+}
+
+
+def _number(v) -> bool:
+    # NaN fails every comparison the checks make; inf is a legal distance (unreachable).
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_row(row, path: Path, line_no: int) -> None:
+    if not isinstance(row, dict):
+        raise ValueError(f"{path}: line {line_no}: expected a result row (a JSON object)")
+    for name, (ok, expected) in _ROW_FIELDS.items():
+        if name not in row:
+            raise ValueError(f"{path}: line {line_no}: field {name!r} missing: "
+                             "not a clue-drake result row")
+        if not ok(row[name]):
+            raise ValueError(f"{path}: line {line_no}: {name}: expected {expected}, "
+                             f"got {row[name]!r}")
+
+
+def is_error(row: dict) -> bool:
+    return row.get("end_reason") == "error"
+
+
 def read_results(out_dir) -> list[dict]:
-    """Every whole line of the results file; a torn last line (a killed writer on a
-    filesystem without atomic appends) is ignored and that pair reruns."""
+    """The last row of each pair in the results file (an ``error`` row superseded by its
+    rerun), in file order; a torn last line (a killed writer on a filesystem without
+    atomic appends) is ignored and that pair reruns. A row that is not a result row is
+    an error naming the line and field."""
     path = Path(out_dir) / RESULTS_FILE
     if not path.exists():
         return []
-    rows = []
-    for line in path.read_text().splitlines():
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: cannot read results: {e}") from e
+    rows = {}
+    for line_no, line in enumerate(text.splitlines(), 1):
         try:
-            rows.append(json.loads(line))
+            row = json.loads(line)
         except json.JSONDecodeError:
             continue
-    return rows
+        _check_row(row, path, line_no)
+        key = pair_key(row["episode_id"], row["method"])
+        rows.pop(key, None)  # re-inserted last: file order of each pair's latest row
+        rows[key] = row
+    return list(rows.values())
+
+
+def _pid_alive(pid) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (OSError, ValueError, TypeError):
+        return False
+    return True
+
+
+@contextmanager
+def results_lock(out_dir):
+    """Holds ``out_dir/benchmark.lock`` (an flock, so the kernel frees it when its holder
+    dies) and writes the holder's pid, host and start time into it; a second benchmark
+    on the same folder fails naming the holder. A lock file left non-empty by a holder
+    that is gone is taken over with a notice on stderr."""
+    path = Path(out_dir) / LOCK_FILE
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = path.read_text(errors="replace").strip() or "unknown holder"
+            raise ValueError(f"{path}: another benchmark is writing {out_dir} ({holder}); "
+                             "wait for it to finish or choose another --out") from None
+        previous = os.pread(fd, 4096, 0).decode(errors="replace").strip()
+        if previous:
+            try:
+                pid = json.loads(previous).get("pid")
+            except (json.JSONDecodeError, AttributeError):
+                pid = None
+            state = "still running, but not holding it" if _pid_alive(pid) else "no longer running"
+            print(f"clue-drake: notice: {path}: taking over the lock of {previous} ({state})",
+                  file=sys.stderr)
+        holder = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                             "started": datetime.datetime.now(datetime.timezone.utc)
+                             .isoformat(timespec="seconds")})
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, holder.encode(), 0)
+        yield
+        # Emptied, never removed: a waiting opener of a removed file would lock a
+        # different inode than the next benchmark's.
+        os.ftruncate(fd, 0)
+    finally:
+        os.close(fd)  # releases the flock
 
 
 def drop_torn_tail(path) -> None:
@@ -60,12 +161,21 @@ def _run_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
 def run_benchmark(episodes: list[EpisodeSpec], methods: list[str], out_dir, *, workers: int = 1,
                   scenario_path: str | None = None, ray_address: str | None = None,
                   progress: bool = True) -> dict:
-    """Runs the pairs not yet in ``out_dir/results.jsonl``; returns counts and time."""
+    """Runs the pairs not yet done in ``out_dir/results.jsonl`` (no row, or an error
+    row); returns counts and time."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    with results_lock(out_dir):
+        return _run_locked(episodes, methods, out_dir, workers=workers,
+                           scenario_path=scenario_path, ray_address=ray_address,
+                           progress=progress)
+
+
+def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_address, progress):
     results_path = out_dir / RESULTS_FILE
     drop_torn_tail(results_path)
-    done = {pair_key(r["episode_id"], r["method"]) for r in read_results(out_dir)}
+    done = {pair_key(r["episode_id"], r["method"]) for r in read_results(out_dir)
+            if not is_error(r)}
     todo = [(e, m) for e in episodes for m in methods if pair_key(e.episode_id, m) not in done]
     t0 = time.time()
 
@@ -90,8 +200,12 @@ def run_benchmark(episodes: list[EpisodeSpec], methods: list[str], out_dir, *, w
                 record(f.result())
                 bar.update()
     bar.close()
-    return {"pairs_total": len(episodes) * len(methods), "pairs_skipped": len(done),
-            "pairs_run": len(todo), "wall_time_s": round(time.time() - t0, 2),
+    total = len(episodes) * len(methods)
+    wanted = {pair_key(e.episode_id, m) for e in episodes for m in methods}
+    failed = sum(1 for r in read_results(out_dir)
+                 if is_error(r) and pair_key(r["episode_id"], r["method"]) in wanted)
+    return {"pairs_total": total, "pairs_skipped": total - len(todo),
+            "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(time.time() - t0, 2),
             "workers": workers, "ray_address": ray_address or ""}
 
 

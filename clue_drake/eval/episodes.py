@@ -8,13 +8,14 @@ episode file is small and self-contained.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from clue_drake.util.io import atomic_write_text
-from clue_drake.world.categories import HM3D_TARGETS
+from clue_drake.world.categories import CATEGORIES, HM3D_TARGETS
 
 EPISODES_VERSION = 1
 
@@ -63,21 +64,52 @@ def save_episodes(episodes: list[EpisodeSpec], path) -> None:
         {"version": EPISODES_VERSION, "episodes": [asdict(e) for e in episodes]}, indent=1))
 
 
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v) -> bool:
+    return (_is_int(v) or isinstance(v, float)) and math.isfinite(v)
+
+
+def _field_error(e: dict) -> str | None:
+    """The first field of episode ``e`` whose value cannot be run, with why."""
+    checks = (
+        ("episode_id", isinstance(e["episode_id"], str) and e["episode_id"] != "", "a non-empty string"),
+        ("house_seed", _is_int(e["house_seed"]) and e["house_seed"] >= 0, "an integer >= 0"),
+        ("target", e["target"] in CATEGORIES, f"a category the houses hold ({', '.join(CATEGORIES)})"),
+        ("start", isinstance(e["start"], list) and len(e["start"]) == 3
+         and all(_is_number(v) for v in e["start"]), "[x, y, yaw], finite numbers"),
+        ("seed", _is_int(e["seed"]) and e["seed"] >= 0, "an integer >= 0"),
+        ("start_distance", _is_number(e["start_distance"]) and e["start_distance"] >= 0,
+         "a finite number >= 0"),
+    )
+    for name, ok, expected in checks:
+        if not ok:
+            return f"{name}: expected {expected}, got {e[name]!r}"
+    return None
+
+
 def load_episodes(path) -> list[EpisodeSpec]:
+    """Reads and checks an episode file: every field of every episode is checked here,
+    so a benchmark never starts on an episode it cannot run."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as e:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:  # ValueError: bad JSON or bad UTF-8
         raise ValueError(f"{path}: cannot read episodes: {e}") from e
     if not isinstance(data, dict) or data.get("version") != EPISODES_VERSION:
         raise ValueError(f"{path}: version: expected {EPISODES_VERSION}")
     fields = set(EpisodeSpec.__dataclass_fields__)
     out = []
-    for i, e in enumerate(data.get("episodes", [])):
+    episodes = data.get("episodes")
+    if not isinstance(episodes, list) or not episodes:
+        raise ValueError(f"{path}: episodes: expected a non-empty list of episodes")
+    for i, e in enumerate(episodes):
         if not isinstance(e, dict) or set(e) != fields:
             raise ValueError(f"{path}: episodes[{i}]: expected fields {sorted(fields)}")
-        if not (isinstance(e["start"], list) and len(e["start"]) == 3):
-            raise ValueError(f"{path}: episodes[{i}].start: expected [x, y, yaw]")
+        if (problem := _field_error(e)) is not None:
+            raise ValueError(f"{path}: episodes[{i}].{problem}")
         out.append(EpisodeSpec(**e))
     ids = [e.episode_id for e in out]
     if len(set(ids)) != len(ids):

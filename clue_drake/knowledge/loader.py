@@ -77,9 +77,11 @@ class KnowledgeBase:
         """Read and validate a knowledge file (default: the shipped one)."""
         path = Path(path) if path is not None else default_path()
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise FileNotFoundError(f"knowledge file not found: {path}") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise KnowledgeFileError(f"{path}: cannot read: {e}") from None
         try:
             data = json.loads(text)
         except json.JSONDecodeError as e:

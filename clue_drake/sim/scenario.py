@@ -88,6 +88,11 @@ class Scenario:
         if self.method not in PRESETS:
             raise ValueError(f"Scenario.method: unknown preset {self.method!r}; "
                              f"known: {sorted(PRESETS)}")
+        if not isinstance(self.target, str) or not self.target.strip():
+            raise ValueError(f"Scenario.target: expected an object name, got {self.target!r}")
+        for name, seed in (("seed", self.seed), ("house.seed", self.house.seed)):
+            if seed < 0:
+                raise ValueError(f"Scenario.{name}: expected an integer >= 0, got {seed}")
         if self.start and len(self.start) != 3:
             raise ValueError(f"Scenario.start: expected [x, y, yaw] or [], got {self.start}")
         if not self.tick_period > 0 or self.max_steps < 1 or not self.success_distance > 0:
@@ -143,10 +148,13 @@ def load_scenario(path, *, method: str | None = None) -> Scenario:
     ``method`` overrides the file's preset (a benchmark runs one file under many)."""
     path = Path(path)
     try:
-        text = path.read_text()
-        raw = yaml.safe_load(text) or {}
-    except (OSError, yaml.YAMLError) as e:
+        text = path.read_text(encoding="utf-8")
+        raw = yaml.safe_load(text)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
         raise ValueError(f"{path}: cannot read scenario: {e}") from e
+    if raw is None:
+        raise ValueError(f"{path}: empty scenario file; expected at least 'method: PRESET' "
+                         f"(one of {sorted(PRESETS)})")
     if not isinstance(raw, dict):
         raise ValueError(f"{path}: a scenario is a mapping of keys, got {type(raw).__name__}")
     file_method = raw.get("method", "clue")
@@ -166,4 +174,14 @@ def load_scenario(path, *, method: str | None = None) -> Scenario:
         scenario.validate()
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from e
+    return scenario
+
+
+def revalidate(scenario: Scenario, path) -> Scenario:
+    """``scenario`` from file ``path`` checked again after command-line overrides, whose
+    values bypassed :func:`load_scenario`'s checks."""
+    try:
+        scenario.validate()
+    except ValueError as e:
+        raise ValueError(f"{path} with the command-line options: {e}") from e
     return scenario

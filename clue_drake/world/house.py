@@ -315,8 +315,8 @@ def load_house(path) -> House:
     """Read and validate a house file (``.json``, ``.yaml`` or ``.yml``)."""
     path = Path(path)
     try:
-        text = path.read_text()
-    except OSError as e:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
         raise HouseFileError(f"{path}: cannot read: {e}") from e
     try:
         if path.suffix.lower() in (".yaml", ".yml"):
