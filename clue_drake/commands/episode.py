@@ -19,6 +19,9 @@ def register(sub):
     r.add_argument("--house", help="house file (JSON/YAML) instead of the scenario's house")
     r.add_argument("--house-seed", type=int_at_least(0), help="generate the house from this seed")
     r.add_argument("--target", type=non_empty, help="target object, e.g. 'toilet' or an open-vocabulary name")
+    r.add_argument("--accept-estimate", action="store_true",
+                   help="run an open-vocabulary target even when its match is only an estimate "
+                        "(low similarity, a known-distinct pair, a likely misspelling)")
     r.add_argument("--seed", type=int_at_least(0), help="seed of the start pose and of perception noise")
     r.add_argument("--method", help="method preset (clue, vlfm, apexnav, rooms_only, ...)")
     r.add_argument("--max-steps", type=int_at_least(1), help="step budget (default 500)")
@@ -34,6 +37,7 @@ def register(sub):
 
 
 def run(args) -> int:
+    from clue_drake.knowledge.loader import KnowledgeBase
     from clue_drake.sim.episode import run_episode
     from clue_drake.sim.scenario import load_scenario, preset_scenario, revalidate
 
@@ -53,6 +57,9 @@ def run(args) -> int:
     if args.max_steps is not None:
         scenario.max_steps = args.max_steps
     revalidate(scenario, args.scenario)
+    # The target resolves before anything starts; an estimate runs only when accepted.
+    knowledge_base = KnowledgeBase.load(scenario.knowledge_file or None)
+    knowledge_base.match(scenario.target, accept_estimate=args.accept_estimate)
 
     meshcat = None
     if args.meshcat or args.record:
@@ -62,7 +69,8 @@ def run(args) -> int:
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     realtime = args.realtime if args.realtime is not None else (1.0 if args.meshcat else 0.0)
     result = run_episode(scenario, meshcat=meshcat, record_path=args.record,
-                         progress=args.progress, realtime_rate=realtime)
+                         progress=args.progress, realtime_rate=realtime,
+                         knowledge_base=knowledge_base)
     if args.json:
         print(json.dumps(result, indent=1))
     else:

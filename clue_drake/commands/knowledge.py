@@ -38,6 +38,8 @@ def register(sub):
     s.add_argument("target", help="target name; unknown names resolve by synonym or text embedding")
     s.add_argument("--file", help=f"knowledge file (default: {default_path().name} shipped with the package)")
     s.add_argument("--json", action="store_true", help="print JSON")
+    s.add_argument("--accept-estimate", action="store_true",
+                   help="show an open-vocabulary name even when its match is only an estimate")
     s.set_defaults(func=_show)
 
     ls = ksub.add_parser("list", help="every known category with H and its contextual room")
@@ -75,7 +77,9 @@ def summary(kb: KnowledgeBase, target: str) -> dict:
 
 
 def _show(args) -> int:
-    s = summary(KnowledgeBase.load(args.file), args.target)
+    kb = KnowledgeBase.load(args.file)
+    kb.match(args.target, accept_estimate=args.accept_estimate)
+    s = summary(kb, args.target)
     if args.json:
         print(json.dumps(s, indent=1))
         return 0

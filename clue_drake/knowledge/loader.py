@@ -164,13 +164,15 @@ class KnowledgeBase:
             raise KeyError(f"{self.source}: no entry {name!r}")
         return _copy(self._entries[name])
 
-    def match(self, name: str) -> open_vocab.Match:
+    def match(self, name: str, *, accept_estimate: bool = False) -> open_vocab.Match:
         """How ``name`` maps onto a known category (exact after folding case, '_' and
         '-'; else synonym or nearest embedding); :class:`open_vocab.OpenVocabError`
-        when nothing fits. Resolutions are cached."""
+        when nothing fits, or when only an estimate fits and ``accept_estimate`` is not
+        given. Resolutions are cached, so an accepted estimate stays accepted."""
         query = open_vocab.normalize(name)
         if query not in self._resolved:
-            self._resolved[query] = open_vocab.resolve(query, self.categories)
+            self._resolved[query] = open_vocab.resolve(query, self.categories,
+                                                       accept_estimate=accept_estimate)
         return self._resolved[query]
 
     def target(self, name: str) -> TargetKnowledge:
