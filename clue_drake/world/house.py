@@ -3,7 +3,8 @@
 A house is rooms (polygons with a type), walls (segments with thickness and height),
 doors (openings cut into walls) and objects (axis-aligned boxes, rotated by yaw about
 z, standing on the floor). JSON or YAML by file extension; loading validates every
-field and raises :class:`HouseFileError` naming the file and the field. Saving and
+field, and the geometry (:mod:`clue_drake.world.house_geometry`), and raises
+:class:`HouseFileError` naming the file and the field. Saving and
 loading again gives an equal :class:`House` (the round trip is lossless).
 
 Frames: world z-up, metres, radians. An object's ``position`` is the centre of its
@@ -23,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from clue_drake.knowledge.rooms import ROOM_TYPES
+from clue_drake.world.house_geometry import check_house_geometry
 
 SCHEMA_VERSION = 1
 
@@ -305,7 +307,9 @@ def _parse_house(data, source: str) -> House:
     fs = d.get("furnishing_source", "procthor")
     if not isinstance(fs, str):
         _fail(source, "furnishing_source", f"expected a string, got {fs!r}")
-    return House(rooms, walls, doors, objects, seed, fs, SCHEMA_VERSION)
+    house = House(rooms, walls, doors, objects, seed, fs, SCHEMA_VERSION)
+    check_house_geometry(house, source, _fail)
+    return house
 
 
 # ----------------------------------------------------------------------------------
