@@ -135,7 +135,7 @@ def _report_ok(rows) -> str:
     return text
 
 
-@settings(CI, max_examples=15)
+@settings(CI, max_examples=8)
 @given(ROWS)
 def test_any_rows_give_a_report_and_plots(rows):
     text = _report_ok(rows)

@@ -39,7 +39,9 @@ def register(sub):
         "benchmark", help="run (episode, method) pairs in parallel, resumable",
         description="Runs every (episode, method) pair not yet in OUT/results.jsonl, in N "
                     "worker processes or on a Ray cluster, appending one JSON line per finished "
-                    "pair; a killed run resumes where it stopped. Writes OUT/report.md at the end.")
+                    "pair; a killed run resumes where it stopped, and pairs that failed (error "
+                    "rows) run again. Writes OUT/report.md at the end; exits 1 when some pair "
+                    "failed, 2 on bad input (checked before the first run).")
     b.add_argument("--episodes", required=True, help="episodes JSON (clue-drake episodes generate)")
     b.add_argument("--methods", default="clue,vlfm,apexnav",
                    help="comma-separated presets (default clue,vlfm,apexnav)")
