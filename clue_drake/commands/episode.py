@@ -3,6 +3,8 @@
 import json
 import sys
 
+from clue_drake.util.args import float_at_least, int_at_least, non_empty
+
 
 def register(sub):
     p = sub.add_parser("episode", help="run one closed-loop episode")
@@ -18,15 +20,18 @@ def register(sub):
                    help="YAML that overrides the scenario file's keys, e.g. "
                         "\"{target: bed, max_steps: 100}\"; the options below override both")
     r.add_argument("--house", help="house file (JSON/YAML) instead of the scenario's house")
-    r.add_argument("--house-seed", type=int, help="generate the house from this seed")
-    r.add_argument("--target", help="target object, e.g. 'toilet' or an open-vocabulary name")
-    r.add_argument("--seed", type=int, help="seed of the start pose and of perception noise")
+    r.add_argument("--house-seed", type=int_at_least(0), help="generate the house from this seed")
+    r.add_argument("--target", type=non_empty, help="target object, e.g. 'toilet' or an open-vocabulary name")
+    r.add_argument("--accept-estimate", action="store_true",
+                   help="run an open-vocabulary target even when its match is only an estimate "
+                        "(low similarity, a known-distinct pair, a likely misspelling)")
+    r.add_argument("--seed", type=int_at_least(0), help="seed of the start pose and of perception noise")
     r.add_argument("--method", help="method preset (clue, vlfm, apexnav, rooms_only, ...)")
-    r.add_argument("--max-steps", type=int, help="step budget (default 500)")
+    r.add_argument("--max-steps", type=int_at_least(1), help="step budget (default 500)")
     r.add_argument("--json", action="store_true", help="print the result as JSON only")
     r.add_argument("--meshcat", action="store_true",
                    help="show the episode live in Meshcat (localhost); prints the URL")
-    r.add_argument("--realtime", type=float, default=None,
+    r.add_argument("--realtime", type=float_at_least(0.0), default=None,
                    help="real-time rate (default 1.0 with --meshcat, else as fast as possible)")
     r.add_argument("--record", metavar="FILE.html",
                    help="save a self-contained HTML replay of the episode (implies Meshcat)")
@@ -35,8 +40,9 @@ def register(sub):
 
 
 def run(args) -> int:
+    from clue_drake.knowledge.loader import KnowledgeBase
     from clue_drake.sim.episode import run_episode
-    from clue_drake.sim.scenario import load_scenario, preset_scenario
+    from clue_drake.sim.scenario import load_scenario, preset_scenario, revalidate
 
     scenario = load_scenario(args.scenario, text=args.scenario_text)
     if args.method:
@@ -45,14 +51,18 @@ def run(args) -> int:
         scenario.house.file = args.house
     elif args.house_seed is not None:
         scenario.house.seed, scenario.house.file = args.house_seed, ""
-    if args.target:
+    if args.target is not None:
         scenario.target = args.target
     if args.seed is not None:
         scenario.seed = args.seed
     if args.house or args.house_seed is not None or args.seed is not None:
         scenario.start = []  # another house or seed: draw the start from the seed
-    if args.max_steps:
+    if args.max_steps is not None:
         scenario.max_steps = args.max_steps
+    revalidate(scenario, args.scenario)
+    # The target resolves before anything starts; an estimate runs only when accepted.
+    knowledge_base = KnowledgeBase.load(scenario.knowledge_file or None)
+    knowledge_base.match(scenario.target, accept_estimate=args.accept_estimate)
 
     meshcat = None
     if args.meshcat or args.record:
@@ -62,7 +72,8 @@ def run(args) -> int:
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
     realtime = args.realtime if args.realtime is not None else (1.0 if args.meshcat else 0.0)
     result = run_episode(scenario, meshcat=meshcat, record_path=args.record,
-                         progress=args.progress, realtime_rate=realtime)
+                         progress=args.progress, realtime_rate=realtime,
+                         knowledge_base=knowledge_base)
     if args.json:
         print(json.dumps(result, indent=1))
     else:

@@ -12,6 +12,7 @@ import json
 from clue_drake.knowledge.build import API_KEY_ENV_VARS, BuildConfig, build
 from clue_drake.knowledge.loader import KnowledgeBase, default_path
 from clue_drake.knowledge.rooms import ROOM_TYPES
+from clue_drake.util.args import float_at_least, int_at_least
 
 
 def register(sub):
@@ -28,8 +29,8 @@ def register(sub):
     b.add_argument("--objects", nargs="+", help="object names (default: every category of the shipped file)")
     b.add_argument("--out", required=True, help="knowledge file to write")
     b.add_argument("--cache", help="JSON-lines answer cache (default: OUT.cache.jsonl)")
-    b.add_argument("--attempts", type=int, default=3, help="tries per object before giving up (default 3)")
-    b.add_argument("--timeout", type=float, default=120.0, help="seconds per HTTP request (default 120)")
+    b.add_argument("--attempts", type=int_at_least(1), default=3, help="tries per object before giving up (default 3)")
+    b.add_argument("--timeout", type=float_at_least(0.0, inclusive=False), default=120.0, help="seconds per HTTP request (default 120)")
     b.add_argument("--api-key-env", help="name of the environment variable holding the API key")
     b.set_defaults(func=_build)
 
@@ -37,6 +38,8 @@ def register(sub):
     s.add_argument("target", help="target name; unknown names resolve by synonym or text embedding")
     s.add_argument("--file", help=f"knowledge file (default: {default_path().name} shipped with the package)")
     s.add_argument("--json", action="store_true", help="print JSON")
+    s.add_argument("--accept-estimate", action="store_true",
+                   help="show an open-vocabulary name even when its match is only an estimate")
     s.set_defaults(func=_show)
 
     ls = ksub.add_parser("list", help="every known category with H and its contextual room")
@@ -74,7 +77,9 @@ def summary(kb: KnowledgeBase, target: str) -> dict:
 
 
 def _show(args) -> int:
-    s = summary(KnowledgeBase.load(args.file), args.target)
+    kb = KnowledgeBase.load(args.file)
+    kb.match(args.target, accept_estimate=args.accept_estimate)
+    s = summary(kb, args.target)
     if args.json:
         print(json.dumps(s, indent=1))
         return 0
