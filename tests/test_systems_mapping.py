@@ -4,8 +4,8 @@ RgbdSensor (clue_drake.systems.mapping)."""
 import numpy as np
 import pytest
 from pydrake.geometry import (Box, ClippingRange, DepthRange, DepthRenderCamera,
-                              GeometryInstance, MakeRenderEngineVtk, PerceptionProperties,
-                              RenderCameraCore, RenderEngineVtkParams, RenderLabel, SceneGraph)
+                              GeometryInstance, PerceptionProperties, RenderCameraCore,
+                              RenderLabel, SceneGraph)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -21,6 +21,8 @@ from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics, Detection
 from clue_drake.systems.mapping import (AddMappingSystems, DepthProjection, ObjectCueLayer,
                                         SemanticFusion, ValueMapIntegrator)
+# VTK through the project's factory: GLX where GL runs, so it can share pytest's process.
+from clue_drake.world.scene import make_render_engine
 
 INTR = CameraIntrinsics.from_hfov(64, 48, np.pi / 2)  # f = 32 px
 PARAMS = MappingParams(size_m=10.0)
@@ -144,7 +146,7 @@ def test_simulator_run_with_rendered_depth():
     """RgbdSensor (VTK) -> the four systems: a 2 m x 0.2 m slab 2 m ahead of the camera."""
     builder = DiagramBuilder()
     sg = builder.AddNamedSystem("scene_graph", SceneGraph())
-    sg.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    sg.AddRenderer("vtk", make_render_engine("vtk"))
     source = sg.RegisterSource("walls")
     props = PerceptionProperties()
     props.AddProperty("label", "id", RenderLabel(1))

@@ -5,8 +5,8 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.geometry import (Box, GeometryInstance, MakeRenderEngineVtk, PerceptionProperties,
-                              RenderEngineVtkParams, RenderLabel, Rgba, SceneGraph)
+from pydrake.geometry import (Box, GeometryInstance, PerceptionProperties, RenderLabel, Rgba,
+                              SceneGraph)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -18,6 +18,8 @@ from clue_drake.perception.simulated import SimulatedDetector, SimulatedPercepti
 from clue_drake.perception.types import CameraIntrinsics
 from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics
 from clue_drake.world.labels import LabelInfo, LabelLookup
+# VTK through the project's factory: GLX where GL runs, so it can share pytest's process.
+from clue_drake.world.scene import make_render_engine
 
 H, W = 120, 160
 K = CameraIntrinsics.from_hfov(W, H, math.radians(79))
@@ -149,7 +151,7 @@ def rendered_scene(label_value=CHAIR):
     by a camera whose principal point is 2 px right of the image centre."""
     builder = DiagramBuilder()
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+    scene_graph.AddRenderer("vtk", make_render_engine("vtk"))
     source = scene_graph.RegisterSource("test")
     cube = GeometryInstance(RigidTransform([2.5, 0.0, 0.88]), Box(0.5, 0.5, 0.5), "cube")
     props = PerceptionProperties()

@@ -135,7 +135,7 @@ class Perception(LeafSystem):
 def camera_intrinsics(camera: RgbdSensor) -> CameraIntrinsics:
     """Intrinsics of ``camera``'s depth camera, checked to match its colour camera
     (pixel-aligned images are what the label lookup and localisation assume), with
-    pixel centres at integer coordinates: Drake's VTK renderer draws pixel (u, v)
+    pixel centres at integer coordinates: Drake's renderers (VTK and GL) draw pixel (u, v)
     through (u + 1/2, v + 1/2), so the principal point is CameraInfo's less half a
     pixel (as :func:`clue_drake.world.scene.intrinsics` reports it)."""
     color = camera.default_color_render_camera().core()

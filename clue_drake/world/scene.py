@@ -2,9 +2,19 @@
 
 This is the simulator side of the paper's observation: an egocentric camera (§III-A)
 giving 640x480 RGB-D with depth 0.5–5.0 m from 0.88 m above the floor (§V-D). It
-mirrors Habitat ObjectNav's sensor (HFOV 79°, DESIGN.md §4) with
-Drake's VTK renderer, and gives every visual geometry a ``RenderLabel`` so the label
-image tells which object instance, floor, wall or ceiling of which room a pixel shows.
+mirrors Habitat ObjectNav's sensor (HFOV 79°, DESIGN.md §4) with one of Drake's
+renderers, and gives every visual geometry a ``RenderLabel`` so the label image tells
+which object instance, floor, wall or ceiling of which room a pixel shows.
+
+Render engines (``RgbdCameraParams.render_engine``): ``"gl"``, Drake's RenderEngineGl,
+is the default, about 3.5x faster than RenderEngineVtk for depth + labels; it needs an
+X display (``scripts/run.sh`` and ``scripts/test.sh`` start Xvfb when there is none).
+Where GL cannot start, ``"gl"`` falls back to ``"vtk"`` with a one-line notice. Both get
+the same lights, so their images agree: labels on every pixel, depth to ~1e-6 m, colour
+to within 1/255 on average (tests/test_render_engines.py, ``bench render``). VTK's default
+EGL back-end and GL cannot share a process (an X ``BadAccess`` error kills it, or VTK
+silently returns stale images), so wherever GL can start VTK is made on its GLX back-end,
+which can; whether GL can start is found once per process (:func:`gl_unavailable`).
 
 What Drake's depth image (``ImageDepth32F``, metres along the optical axis) holds:
 ``0`` where the nearest surface is closer than ``depth_range[0]``, ``+inf`` where it is
@@ -15,7 +25,8 @@ the house, past the far clipping plane).
 Pieces:
 
 - :class:`RgbdCameraParams`, :func:`camera_config`, :func:`intrinsics`,
-  :func:`camera_mount_pose`, :func:`add_renderer`;
+  :func:`camera_mount_pose`, :func:`resolve_render_engine`, :func:`make_render_engine`,
+  :func:`add_renderer`;
 - :func:`add_house` registers floors, walls, ceilings and furniture as anchored
   geometry and returns the :class:`LabelLookup` of everything it labelled;
 - :func:`AddJackalWithCamera` adds the Jackal (kinematic: its planar pose comes in on a
@@ -24,7 +35,10 @@ Pieces:
   perception/mapping tests.
 """
 
+import functools
 import math
+import os
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,15 +51,18 @@ from pydrake.geometry import (
     GeometryInstance,
     LightParameter,
     MakePhongIllustrationProperties,
+    MakeRenderEngineGl,
     MakeRenderEngineVtk,
     PerceptionProperties,
     ProximityProperties,
+    RenderEngineGlParams,
     RenderEngineVtkParams,
     RenderLabel,
     Rgba,
     Role,
     SceneGraph,
     Sphere,
+    kHasRenderEngineGl,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
@@ -89,7 +106,10 @@ class RgbdCameraParams:
     depth_range: list[float] = field(default_factory=lambda: [0.5, 5.0])
     clipping: list[float] = field(default_factory=lambda: [0.1, 10.0])  # m; RGB/label near, far
     mount_height: float = 0.88  # m, optical centre above the floor
-    renderer_name: str = "vtk"
+    renderer_name: str = "rgbd"
+    render_engine: str = "gl"
+    """"gl" (RenderEngineGl; "vtk" where it cannot start, see the module docstring) or
+    "vtk" (RenderEngineVtk)."""
 
     def __post_init__(self):
         self.validate()
@@ -100,6 +120,9 @@ class RgbdCameraParams:
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f"RgbdCameraParams: image size must be positive, got "
                              f"{self.width}x{self.height}")
+        if self.render_engine not in RENDER_ENGINES:
+            raise ValueError(f"RgbdCameraParams.render_engine must be one of {RENDER_ENGINES}, "
+                             f"got {self.render_engine!r}")
         if not 0 < self.hfov_deg < 180:
             raise ValueError(f"RgbdCameraParams.hfov_deg must be in (0, 180), got {self.hfov_deg}")
         for name in ("depth_range", "clipping"):
@@ -115,19 +138,21 @@ class RgbdCameraParams:
 
 
 def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConfig:
-    """Drake's ``CameraConfig`` for ``params`` (RGB, depth and label, VTK renderer, no
-    LCM bus), e.g. for ``ApplyCameraConfig`` or, as here, ``MakeCameras()``. Its poses
-    are identity: the sensor is placed by whoever adds it."""
+    """Drake's ``CameraConfig`` for ``params`` (RGB, depth and label, the renderer of
+    :func:`resolve_render_engine`, no LCM bus), e.g. for ``ApplyCameraConfig`` or, as
+    here, ``MakeCameras()``. Its poses are identity: the sensor is placed by whoever
+    adds it."""
     params.validate()
     return CameraConfig(
         name=name,
         width=params.width,
         height=params.height,
         focal=CameraConfig.FovDegrees(x=params.hfov_deg),
-        # Drake's VTK renderer draws pixel (u, v) along the ray through (u + 1/2, v + 1/2)
-        # relative to the principal point it is given (measured in tests/test_camera.py),
-        # so (W/2, H/2) gives a frustum symmetric about the image centre: (W/2 - 1/2,
-        # H/2 - 1/2) in pixel-centre coordinates, which is what intrinsics() reports.
+        # Drake's renderers, VTK and GL alike, draw pixel (u, v) along the ray through
+        # (u + 1/2, v + 1/2) relative to the principal point they are given (measured in
+        # tests/test_render_engines.py), so (W/2, H/2) gives a frustum symmetric about the
+        # image centre: (W/2 - 1/2, H/2 - 1/2) in pixel-centre coordinates, which is what
+        # intrinsics() reports.
         center_x=params.width / 2,
         center_y=params.height / 2,
         clipping_near=params.clipping[0],
@@ -135,7 +160,7 @@ def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConf
         z_near=params.depth_range[0],
         z_far=params.depth_range[1],
         renderer_name=params.renderer_name,
-        renderer_class=render_engine_params(),
+        renderer_class=render_engine_params(resolve_render_engine(params.render_engine)),
         rgb=True,
         depth=True,
         label=True,
@@ -148,7 +173,7 @@ def camera_config(params: RgbdCameraParams, *, name: str = "rgbd") -> CameraConf
 def intrinsics(params: RgbdCameraParams) -> CameraIntrinsics:
     """Pinhole intrinsics of the images Drake renders for ``params``, with pixel centres
     at integer coordinates (OpenCV's and :class:`CameraIntrinsics`' convention): the
-    sensor's ``CameraInfo`` less the half pixel of the renderer (see camera_config)."""
+    sensor's ``CameraInfo`` less the half pixel both renderers add (see camera_config)."""
     color, _ = camera_config(params).MakeCameras()
     info = color.core().intrinsics()
     return CameraIntrinsics(info.width(), info.height(), info.focal_x(), info.focal_y(),
@@ -161,8 +186,8 @@ def camera_mount_pose(params: RgbdCameraParams) -> RigidTransform:
     return RigidTransform(R_BODY_OPTICAL, [0.0, 0.0, params.mount_height])
 
 
-# VTK's default headlight leaves floors and ceilings (seen edge-on) black: add light
-# from above and a weak bounce from below as a room's lamps and walls would give.
+# The default headlight (VTK's and GL's) leaves floors and ceilings (seen edge-on) black:
+# add light from above and a weak bounce from below as a room's lamps and walls would give.
 LIGHTS = (
     LightParameter(type="directional", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.7),
     LightParameter(type="directional", frame="world", direction=[0.3, 0.2, -1.0], intensity=0.6),
@@ -170,15 +195,63 @@ LIGHTS = (
 )
 
 
-def render_engine_params() -> RenderEngineVtkParams:
-    """The VTK renderer's settings used for every camera here."""
-    return RenderEngineVtkParams(lights=list(LIGHTS))
+RENDER_ENGINES = ("gl", "vtk")
 
 
-def add_renderer(scene_graph: SceneGraph, params: RgbdCameraParams) -> None:
-    """Adds the VTK render engine named ``params.renderer_name`` once."""
+@functools.cache
+def gl_unavailable() -> str:
+    """Why RenderEngineGl cannot start in this process, or "" when it can. Found once,
+    by making one, and kept: every engine made here then agrees with the answer."""
+    if not kHasRenderEngineGl:
+        return "this Drake build has no RenderEngineGl"
+    if not os.environ.get("DISPLAY"):
+        return "no X display: DISPLAY is unset"
+    try:
+        MakeRenderEngineGl(RenderEngineGlParams())
+    except RuntimeError as e:
+        return str(e).splitlines()[0]
+    return ""
+
+
+@functools.cache
+def _fallback_notice(why: str) -> None:
+    print(f"clue-drake: RenderEngineGl cannot start ({why}); rendering with RenderEngineVtk",
+          file=sys.stderr)
+
+
+def resolve_render_engine(requested: str) -> str:
+    """The engine that renders for ``requested`` ("gl" or "vtk"): "gl" becomes "vtk"
+    where GL cannot start, with a one-line notice on stderr (once per process)."""
+    if requested not in RENDER_ENGINES:
+        raise ValueError(f"render engine must be one of {RENDER_ENGINES}, got {requested!r}")
+    if requested == "gl" and gl_unavailable():
+        _fallback_notice(gl_unavailable())
+        return "vtk"
+    return requested
+
+
+def render_engine_params(engine: str) -> RenderEngineGlParams | RenderEngineVtkParams:
+    """The settings of ``engine`` ("gl" or "vtk", as resolved) for every camera here:
+    the same lights for both; VTK on GLX wherever GL runs, so the two can share the
+    process (VTK's default EGL cannot, see the module docstring)."""
+    if engine == "gl":
+        return RenderEngineGlParams(lights=list(LIGHTS))
+    return RenderEngineVtkParams(lights=list(LIGHTS), backend="" if gl_unavailable() else "GLX")
+
+
+def make_render_engine(engine: str):
+    """A new render engine for ``engine`` ("gl" or "vtk", as resolved)."""
+    make = MakeRenderEngineGl if engine == "gl" else MakeRenderEngineVtk
+    return make(render_engine_params(engine))
+
+
+def add_renderer(scene_graph: SceneGraph, params: RgbdCameraParams) -> str:
+    """Adds the render engine of ``params`` named ``params.renderer_name`` once; returns
+    which engine renders under that name ("gl" or "vtk")."""
     if not scene_graph.HasRenderer(params.renderer_name):
-        scene_graph.AddRenderer(params.renderer_name, MakeRenderEngineVtk(render_engine_params()))
+        scene_graph.AddRenderer(params.renderer_name,
+                                make_render_engine(resolve_render_engine(params.render_engine)))
+    return "gl" if "render_gl" in scene_graph.GetRendererTypeName(params.renderer_name) else "vtk"
 
 
 def _rgba(c) -> Rgba:
@@ -391,6 +464,7 @@ class JackalHandles:
     label_image: OutputPort
     X_WC: OutputPort
     intrinsics: CameraIntrinsics
+    render_engine: str  # "gl" or "vtk": the engine that renders its images
 
 
 def AddJackalWithCamera(*, builder: DiagramBuilder, scene_graph: SceneGraph,
@@ -406,7 +480,7 @@ def AddJackalWithCamera(*, builder: DiagramBuilder, scene_graph: SceneGraph,
     model's ``camera_optical_frame``, which must agree with ``params.mount_height``.
     """
     params = params or RgbdCameraParams()
-    add_renderer(scene_graph, params)
+    render_engine = add_renderer(scene_graph, params)
     plant = MultibodyPlant(time_step=0.0)
     plant.set_name(f"{name}_kinematics")
     plant.RegisterAsSourceForSceneGraph(scene_graph)
@@ -445,7 +519,8 @@ def AddJackalWithCamera(*, builder: DiagramBuilder, scene_graph: SceneGraph,
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     return JackalHandles(plant, sensor, to_q.get_input_port(), sensor.color_image_output_port(),
                          sensor.depth_image_32F_output_port(), sensor.label_image_output_port(),
-                         sensor.body_pose_in_world_output_port(), intrinsics(params))
+                         sensor.body_pose_in_world_output_port(), intrinsics(params),
+                         render_engine)
 
 
 CHANNELS = ("rgb", "depth", "label")
@@ -459,14 +534,14 @@ class HouseRenderer:
     ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres (0 nearer than the depth
     range, +inf beyond it or where nothing is drawn), ``label`` (H, W) int32; channels
     not asked for are None. ``lookup`` reads the label image; ``intrinsics`` matches
-    the images.
+    the images; ``render_engine`` says which engine draws them ("gl" or "vtk").
     """
 
     def __init__(self, house: House, params: RgbdCameraParams | None = None):
         self.params = params or RgbdCameraParams()
         builder = DiagramBuilder()
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-        add_renderer(scene_graph, self.params)
+        self.render_engine = add_renderer(scene_graph, self.params)
         self.lookup = add_house(scene_graph, house)
         source = scene_graph.RegisterSource("camera_rig")
         self._rig_frame = scene_graph.RegisterFrame(source, GeometryFrame("camera_rig"))
