@@ -172,6 +172,12 @@ def test_render_benchmark_figures(renderer):
         # World half-extents of the toilets' footprints (0.4 x 0.7 m; r1's turned 90°).
         for (cx, cy), (hx, hy) in (((2.0, 3.5), (0.2, 0.35)), ((7.0, 3.0), (0.35, 0.2))):
             assert abs(x - cx) >= hx + CLEARANCE or abs(y - cy) >= hy + CLEARANCE
-    figures = render_times(house, frames=2, seed=0, warmup=1)
-    assert 0 < figures["depth_label_median_ms"] and 0 < figures["rgb_depth_label_median_ms"]
+    engines = sorted({"vtk", renderer.render_engine}, reverse=True)  # and "gl" where it runs
+    figures = render_times(house, frames=2, seed=0, warmup=1, engines=engines)
     assert figures["image"] == "640x480" and figures["cpu_count"] >= 1
+    assert list(figures["engines"]) == engines
+    for engine in figures["engines"].values():
+        assert 0 < engine["depth_label_median_ms"] <= engine["depth_label_max_ms"]
+        assert 0 < engine["rgb_depth_label_median_ms"] and engine["build_ms"] > 0
+    with pytest.raises(ValueError, match="timed already"):
+        render_times(house, frames=1, warmup=0, engines=("vtk", "vtk"))

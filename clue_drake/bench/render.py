@@ -2,10 +2,13 @@
 step) costs to render at 640x480 in a generated house.
 
 Median wall time per frame, over ``--frames`` poses sampled in open floor of the house
-(after ``--warmup`` untimed frames, which pay VTK's one-off pipeline set-up), for the
+(after ``--warmup`` untimed frames, which pay the one-off pipeline set-up), for the
 full RGB + depth + label frame and for depth + label only (what mapping and the
-simulated perception read). Other benchmarks call :func:`render_times` to measure the
-reference render time in their own run, on their own machine.
+simulated perception read), for both of Drake's render engines side by side: VTK and
+GL (when GL can start here), timed pose by pose in turn in one process, so that load
+from elsewhere on the machine falls on both alike. Other benchmarks call
+:func:`render_times` to measure the reference render time in their own run, on their
+own machine.
 """
 
 from __future__ import annotations
@@ -67,48 +70,73 @@ def _near_footprint(obj, xy) -> bool:
 
 
 def render_times(house: House, *, frames: int = 20, seed: int = 0, warmup: int = 3,
-                 params=None) -> dict:
-    """Median (and max) ms per frame for RGB+depth+label and for depth+label, over
-    ``frames`` poses from :func:`sample_poses`; plus the set-up time of the renderer."""
+                 params=None, engines=None) -> dict:
+    """For each of ``engines`` ("gl", "vtk"; default: ``params``' engine), under
+    ``"engines"`` keyed by the engine that rendered (see ``resolve_render_engine``):
+    median (and max) ms per frame for RGB+depth+label and for depth+label, over
+    ``frames`` poses from :func:`sample_poses`, and the renderer's set-up time. The
+    engines take turns pose by pose."""
+    from dataclasses import replace
+
     from clue_drake.world.scene import HouseRenderer, RgbdCameraParams, render_engine_params
 
     if frames < 1 or warmup < 0:
         raise ValueError(f"render_times: need frames >= 1 and warmup >= 0, got {frames}, {warmup}")
     params = params or RgbdCameraParams()
-    t0 = time.perf_counter()
-    renderer = HouseRenderer(house, params)
-    build_ms = 1e3 * (time.perf_counter() - t0)
+    renderers, results = {}, {}
+    for requested in engines or (params.render_engine,):
+        t0 = time.perf_counter()
+        renderer = HouseRenderer(house, replace(params, render_engine=requested))
+        if renderer.render_engine in renderers:
+            raise ValueError(f"render_times: {requested!r} renders with "
+                             f"{renderer.render_engine!r}, which is timed already")
+        renderers[renderer.render_engine] = renderer
+        results[renderer.render_engine] = {"build_ms": round(1e3 * (time.perf_counter() - t0), 1)}
     poses = sample_poses(house, frames + warmup, seed)
     for pose in poses[:warmup]:
-        renderer.render(*pose)
-    figures = {"build_ms": round(build_ms, 1)}
+        for renderer in renderers.values():
+            renderer.render(*pose)
     for key, channels in (("rgb_depth_label", ("rgb", "depth", "label")),
                           ("depth_label", ("depth", "label"))):
-        times = []
+        times = {engine: [] for engine in renderers}
         for pose in poses[warmup:]:
-            t = time.perf_counter()
-            renderer.render(*pose, channels=channels)
-            times.append(1e3 * (time.perf_counter() - t))
-        figures[f"{key}_median_ms"] = round(statistics.median(times), 2)
-        figures[f"{key}_max_ms"] = round(max(times), 2)
-    figures.update({
+            for engine, renderer in renderers.items():
+                t = time.perf_counter()
+                renderer.render(*pose, channels=channels)
+                times[engine].append(1e3 * (time.perf_counter() - t))
+        for engine, ts in times.items():
+            results[engine][f"{key}_median_ms"] = round(statistics.median(ts), 2)
+            results[engine][f"{key}_max_ms"] = round(max(ts), 2)
+    for engine, figures in results.items():
+        backend = render_engine_params(engine).backend if engine == "vtk" else ""
+        figures["renderer"] = ("RenderEngineGl" if engine == "gl" else
+                               f"RenderEngineVtk, backend {backend or 'default (EGL on Linux)'}")
+    return {
+        "engines": results,
         "frames": frames,
         "image": f"{params.width}x{params.height}",
-        "renderer": f"RenderEngineVtk, backend {render_engine_params().backend or 'default (EGL on Linux)'}",
         "drake": version("drake"),
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
         "cpu_count": os.cpu_count(),
-    })
-    return figures
+    }
 
 
 def run(args) -> dict:
     # Imported here so `clue-drake --help` does not load the generator's data.
     from clue_drake.world.generator import generate_house
+    from clue_drake.world.scene import gl_unavailable
 
     house = generate_house(args.seed)
     figures = {"house_seed": args.seed, "furnishing_source": house.furnishing_source,
                "rooms": len(house.rooms), "objects": len(house.objects)}
-    figures.update(render_times(house, frames=args.frames, seed=args.seed, warmup=args.warmup))
+    why = gl_unavailable()
+    figures.update(render_times(house, frames=args.frames, seed=args.seed, warmup=args.warmup,
+                                engines=("vtk",) if why else ("vtk", "gl")))
+    if why:
+        figures["engines"]["gl"] = {"unavailable": why}
+    else:
+        vtk, gl = figures["engines"]["vtk"], figures["engines"]["gl"]
+        figures["gl_speedup"] = {k: round(vtk[f"{k}_median_ms"] / gl[f"{k}_median_ms"], 2)
+                                 for k in ("depth_label", "rgb_depth_label")}
     return figures
