@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # Sets up everything clue-drake needs on a fresh Debian/Ubuntu machine, idempotently:
-# system packages (EGL/Mesa for Drake's headless VTK renderer, graphviz for diagram
-# graphs), a virtual environment in .venv and the package with its extras.
+# system packages (Mesa's GL/GLX and EGL for Drake's renderers, Xvfb for a display where
+# there is none, graphviz for diagram graphs), a virtual environment in .venv and the
+# package with its extras.
 # Fast when already done: each step checks before it acts.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES=(libegl1 libegl-mesa0 libgl1-mesa-dri libgomp1 libusb-1.0-0 graphviz)
+APT_PACKAGES=(libegl1 libegl-mesa0 libgl1 libglx-mesa0 libgl1-mesa-dri xvfb xauth libgomp1
+              libusb-1.0-0 graphviz)
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
