@@ -145,6 +145,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "house_seed": scenario.house.seed if not scenario.house.file else None,
         "house_file": scenario.house.file,
         "furnishing_source": clue.house.furnishing_source,
+        "render_engine": clue.jackal.render_engine,
         "seed": scenario.seed,
         "start": [float(v) for v in clue.start],
         "final_pose": [float(v) for v in out["trajectory"][-1]],
