@@ -1,4 +1,4 @@
-"""``clue-drake bench render|stages|perception``: print measured figures as JSON."""
+"""``clue-drake bench render|stages|tick|perception``: print measured figures as JSON."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import json
 BENCHMARKS = {
     "render": "median render time per 640x480 frame in a generated house",
     "stages": "median time per tick of each mapping stage beside the render time",
+    "tick": "closed-loop tick per render engine beside the VTK depth + label render",
     "perception": "per-frame time of each perception backend, simulated detector error rates",
 }
 

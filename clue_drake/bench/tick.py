@@ -1,0 +1,73 @@
+"""``clue-drake bench tick``: what one closed-loop tick costs with each render engine,
+beside the VTK depth + label render alone, measured in the same run.
+
+The main job's episode (``diagrams/clue.yaml`` or ``--scenario``) runs for ``--ticks``
+ticks once per engine per round, the engines taking turns for ``--rounds`` rounds so
+that load from elsewhere on the machine falls on both alike; then both engines render
+depth + label at ``--frames`` open poses of the same house (``bench render``'s
+:func:`~clue_drake.bench.render.render_times`). Reported: the median tick per engine
+(the median over rounds of each round's median tick), the last round's per-stage time
+per tick (``render`` is the perception system's image pull), and the ratio the goal of
+issue 23 is about: the GL tick over the VTK depth + label render.
+"""
+
+from __future__ import annotations
+
+import statistics
+from pathlib import Path
+
+DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "diagrams" / "clue.yaml"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO),
+                        help="scenario YAML (default: the main job's, diagrams/clue.yaml)")
+    parser.add_argument("--ticks", type=int, default=40, help="ticks per episode run")
+    parser.add_argument("--rounds", type=int, default=2, help="runs per engine, in turns")
+    parser.add_argument("--frames", type=int, default=20, help="timed render frames per engine")
+
+
+def run(args) -> dict:
+    # Imported here so `clue-drake --help` does not build the Drake scene modules.
+    from clue_drake.bench.render import render_times
+    from clue_drake.sim.diagram import build_clue_diagram, scenario_house
+    from clue_drake.sim.episode import simulate
+    from clue_drake.sim.scenario import load_scenario
+    from clue_drake.world.scene import gl_unavailable
+
+    if args.ticks < 1 or args.rounds < 1:
+        raise ValueError(f"--ticks and --rounds must be >= 1, got {args.ticks}, {args.rounds}")
+    scenario = load_scenario(args.scenario)
+    scenario.max_steps = args.ticks
+    house = scenario_house(scenario)
+    why = gl_unavailable()
+    engines = ("vtk",) if why else ("gl", "vtk")
+    medians = {e: [] for e in engines}
+    stages, ticks = {}, {}
+    for _ in range(args.rounds):
+        for engine in engines:
+            scenario.camera.render_engine = engine
+            clue = build_clue_diagram(scenario, house=house)
+            out = simulate(clue)
+            medians[engine].append(out["stage_ms"].pop("tick_total"))
+            stages[engine] = {k: round(v, 2) for k, v in out["stage_ms"].items()}
+            ticks[engine] = out["steps"]
+    render = render_times(house, frames=args.frames, seed=scenario.house.seed,
+                          params=scenario.camera, engines=engines)["engines"]
+    figures = {
+        "scenario": scenario.name, "house_seed": scenario.house.seed,
+        "target": scenario.target, "ticks_run": ticks, "rounds": args.rounds,
+        "tick_median_ms": {e: round(statistics.median(m), 2) for e, m in medians.items()},
+        "stage_ms_per_tick": stages,
+        "render_depth_label_median_ms": {e: render[e]["depth_label_median_ms"] for e in engines},
+    }
+    vtk_render = figures["render_depth_label_median_ms"]["vtk"]
+    figures["vtk_tick_over_vtk_render"] = round(figures["tick_median_ms"]["vtk"] / vtk_render, 2)
+    if why:
+        figures["gl"] = {"unavailable": why}
+    else:
+        gl_tick = figures["tick_median_ms"]["gl"]
+        figures["gl_tick_over_vtk_render"] = round(gl_tick / vtk_render, 2)
+        figures["goal_gl_tick_within_vtk_render"] = gl_tick <= vtk_render
+        figures["tick_speedup_gl_over_vtk"] = round(figures["tick_median_ms"]["vtk"] / gl_tick, 2)
+    return figures
