@@ -10,11 +10,13 @@ Render engines (``RgbdCameraParams.render_engine``): ``"gl"``, Drake's RenderEng
 is the default, about 3.5x faster than RenderEngineVtk for depth + labels; it needs an
 X display (``scripts/run.sh`` and ``scripts/test.sh`` start Xvfb when there is none).
 Where GL cannot start, ``"gl"`` falls back to ``"vtk"`` with a one-line notice. Both get
-the same lights, so their images agree: labels on every pixel, depth to ~1e-6 m, colour
-to within 1/255 on average (tests/test_render_engines.py, ``bench render``). VTK's default
-EGL back-end and GL cannot share a process (an X ``BadAccess`` error kills it, or VTK
-silently returns stale images), so wherever GL can start VTK is made on its GLX back-end,
-which can; whether GL can start is found once per process (:func:`gl_unavailable`).
+the same lights, so their images agree (tests/test_render_engines.py): labels but for a
+few silhouette-edge pixels, depth to ~2e-7 m (median), colour to within 1/255 on
+average. VTK's default EGL back-end and GL cannot share a process (an X ``BadAccess``
+error kills it, or VTK silently returns stale images), so wherever GL can start VTK is
+made on its GLX back-end, which can; whether GL can start is found once per process
+(:func:`gl_unavailable`). A VTK engine made outside :func:`make_render_engine` with
+default parameters is on EGL: keep it out of any process that renders with GL.
 
 What Drake's depth image (``ImageDepth32F``, metres along the optical axis) holds:
 ``0`` where the nearest surface is closer than ``depth_range[0]``, ``+inf`` where it is
