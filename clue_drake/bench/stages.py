@@ -104,7 +104,7 @@ def run(args) -> dict:
 
 
 def _median_ms(fn, repeats: int) -> float:
-    fn()  # warm-up (first VTK render, caches)
+    fn()  # warm-up (first render, caches)
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
