@@ -1,7 +1,8 @@
 """Drake's two render engines, GL (the default) and VTK: their images agree, their
 pixel-centre convention is the one intrinsics() assumes, GL falls back to VTK where it
-cannot start, and the engine is a scenario field. Both engines render in a subprocess
-(tests/render_engines_worker.py) under an X display, Xvfb where there is none."""
+cannot start, and the engine is a scenario field. The image checks render in a
+subprocess (tests/render_engines_worker.py) under an X display, Xvfb where there is
+none; ``bench tick`` runs here, as under scripts/test.sh (VTK on GLX beside GL)."""
 
 import json
 import math
@@ -20,15 +21,15 @@ ROOT = Path(__file__).resolve().parent.parent
 PIXELS = 640 * 480
 
 
-def _python(args, env=None) -> subprocess.CompletedProcess:
+def _run(args, env=None) -> subprocess.CompletedProcess:
     return subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
 
 
 @pytest.fixture(scope="module")
 def worker():
     """Three generated houses, eight open poses each, both engines in one process."""
-    done = _python(["bash", "scripts/with-display.sh", sys.executable,
-                    "tests/render_engines_worker.py", "0,1,2", "8"])
+    done = _run(["bash", "scripts/with-display.sh", sys.executable,
+                 "tests/render_engines_worker.py", "0,1,2", "8"])
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
 
@@ -76,12 +77,12 @@ def test_both_engines_draw_pixel_centres_as_intrinsics_says(worker):
     assert (sum(gl["cols"]) / 2, sum(gl["rows"]) / 2) == (319.5, 239.5)
 
 
-def test_gl_falls_back_to_vtk_without_a_display(tmp_path):
+def test_gl_falls_back_to_vtk_without_a_display():
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
     code = ("from clue_drake.world.scene import render_engine_params, resolve_render_engine\n"
             "print(resolve_render_engine('gl'), resolve_render_engine('gl'),"
             " resolve_render_engine('vtk'), repr(render_engine_params('vtk').backend))\n")
-    done = _python([sys.executable, "-c", code], env=env)
+    done = _run([sys.executable, "-c", code], env=env)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["vtk", "vtk", "vtk", "''"]  # VTK on its default EGL
     notices = [line for line in done.stderr.splitlines() if "RenderEngineGl" in line]

@@ -89,6 +89,7 @@ def run(args) -> dict:
     figures["diagram_tick_ms"] = round(_diagram_tick_ms(frame, params, scores, detections,
                                                         args.repeats), 3)
     figures["render_ms"] = round(render_ms, 3)
+    figures["render_engine"] = renderer.render_engine
     figures["stages_over_render"] = round(figures["stages_total_ms"] / render_ms, 3)
     figures["goal_below_half_render"] = figures["stages_total_ms"] < 0.5 * render_ms
     figures.update({
