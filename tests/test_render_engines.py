@@ -109,13 +109,13 @@ def test_bench_tick_reports_both_engines_beside_the_vtk_render():
 
     fig = tick.run(Namespace(scenario=str(tick.DEFAULT_SCENARIO), ticks=2, rounds=1, frames=1))
     engines = ["vtk"] if gl_unavailable() else ["gl", "vtk"]  # GL under scripts/test.sh
-    assert fig["ticks_run"] == {e: 2 for e in engines}
+    assert fig["ticks_run"] == {e: 2 for e in engines} and fig["same_trajectory"] is True
     assert list(fig["render_depth_label_median_ms"]) == engines
     for e in engines:
         assert fig["tick_median_ms"][e] > 0 and fig["stage_ms_per_tick"][e]["render"] > 0
     vtk_render = fig["render_depth_label_median_ms"]["vtk"]
-    assert fig["vtk_tick_over_vtk_render"] == pytest.approx(fig["tick_median_ms"]["vtk"] / vtk_render,
-                                                            abs=0.01)
+    assert fig["vtk_tick_over_vtk_render"] == pytest.approx(
+        fig["tick_median_ms"]["vtk"] / vtk_render, abs=0.01)
     if "gl" in engines:
         assert fig["gl_tick_over_vtk_render"] == pytest.approx(
             fig["tick_median_ms"]["gl"] / vtk_render, abs=0.01)

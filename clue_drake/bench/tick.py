@@ -8,13 +8,19 @@ depth + label at ``--frames`` open poses of the same house (``bench render``'s
 :func:`~clue_drake.bench.render.render_times`). Reported: the median tick per engine
 (the median over rounds of each round's median tick), the last round's per-stage time
 per tick (``render`` is the perception system's image pull), and the ratio the goal of
-issue 23 is about: the GL tick over the VTK depth + label render.
+issue 23 is about: the GL tick over the VTK depth + label render. The engines' images
+differ on a few pixels, which in time sends the runs down different paths, and then
+their ticks cost differently for reasons other than the render: ``same_trajectory``
+says whether the runs compared drove the same path (the main job's do for its first
+45 ticks, hence the default ``--ticks``).
 """
 
 from __future__ import annotations
 
 import statistics
 from pathlib import Path
+
+import numpy as np
 
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "diagrams" / "clue.yaml"
 
@@ -43,7 +49,7 @@ def run(args) -> dict:
     why = gl_unavailable()
     engines = ("vtk",) if why else ("gl", "vtk")
     medians = {e: [] for e in engines}
-    stages, ticks = {}, {}
+    stages, ticks, paths = {}, {}, {}
     for _ in range(args.rounds):
         for engine in engines:
             scenario.camera.render_engine = engine
@@ -52,11 +58,14 @@ def run(args) -> dict:
             medians[engine].append(out["stage_ms"].pop("tick_total"))
             stages[engine] = {k: round(v, 2) for k, v in out["stage_ms"].items()}
             ticks[engine] = out["steps"]
+            paths[engine] = out["trajectory"]
     render = render_times(house, frames=args.frames, seed=scenario.house.seed,
                           params=scenario.camera, engines=engines)["engines"]
     figures = {
         "scenario": scenario.name, "house_seed": scenario.house.seed,
         "target": scenario.target, "ticks_run": ticks, "rounds": args.rounds,
+        "same_trajectory": all(p.shape == paths["vtk"].shape
+                               and np.allclose(p, paths["vtk"], atol=1e-6) for p in paths.values()),
         "tick_median_ms": {e: round(statistics.median(m), 2) for e, m in medians.items()},
         "stage_ms_per_tick": stages,
         "render_depth_label_median_ms": {e: render[e]["depth_label_median_ms"] for e in engines},
