@@ -93,6 +93,7 @@ def run(args) -> dict:
     figures["diagram_tick_ms"] = round(
         _diagram_tick_ms(frame, params, center, scores, detections, args.repeats), 3)
     figures["render_ms"] = round(render_ms, 3)
+    figures["render_engine"] = renderer.render_engine
     figures["stages_over_render"] = round(figures["stages_total_ms"] / render_ms, 3)
     figures["goal_below_half_render"] = figures["stages_total_ms"] < 0.5 * render_ms
     figures.update({
@@ -108,7 +109,7 @@ def run(args) -> dict:
 
 
 def _median_ms(fn, repeats: int) -> float:
-    fn()  # warm-up (first VTK render, caches)
+    fn()  # warm-up (first render, caches)
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
