@@ -168,7 +168,7 @@ def rendered_scene(label_value=CHAIR):
 
 def test_add_perception_on_a_rendered_camera():
     builder, camera = rendered_scene()
-    config = PerceptionConfig(simulated=EXACT)
+    config = PerceptionConfig(simulated=EXACT, noise_scale=0.0)
     perception = AddPerception(builder=builder, camera=camera, config=config, lookup=LOOKUP,
                                prompts=PROMPTS, classes=CLASSES)
     diagram = builder.Build()

@@ -15,6 +15,7 @@ a default pair)::
 
 from dataclasses import dataclass, field
 
+from clue_drake.perception.errors import PerceptionErrorParams
 from clue_drake.perception.localize import LocalizeParams
 from clue_drake.perception.simulated import (
     SimulatedDetector,
@@ -35,6 +36,12 @@ class PerceptionConfig:
     """Seed of every random draw of the simulated backend."""
     simulated: SimulatedPerceptionParams = field(default_factory=SimulatedPerceptionParams)
     """Error rates of the simulated scorer and detector."""
+    noise_scale: float = 1.0
+    """Scales every source of ``errors`` (and the depth noise) at once: 0 = the
+    near-oracle model of ``simulated`` alone, 1 = the documented defaults
+    (docs/perception.md), 2 = harsh."""
+    errors: PerceptionErrorParams = field(default_factory=PerceptionErrorParams)
+    """Error sources of the simulated backend at noise_scale 1."""
     blip2_path: str = ""
     """Folder (or cached hub id) of a Blip2ForImageTextRetrieval checkpoint."""
     grounding_dino_path: str = ""
@@ -57,6 +64,9 @@ class PerceptionConfig:
             raise ValueError(f"PerceptionConfig.backend: expected one of {BACKENDS}, "
                              f"got {self.backend!r}")
         self.simulated.validate()
+        if not 0 <= self.noise_scale <= 4:
+            raise ValueError(f"PerceptionConfig.noise_scale: expected 0..4, got {self.noise_scale!r}")
+        self.errors.validate()
         self.localize.validate()
 
 
@@ -69,8 +79,9 @@ def make_perception(config: PerceptionConfig, lookup: LabelLookup | None = None
         if lookup is None:
             raise ValueError("make_perception: backend 'simulated' needs the scene's LabelLookup "
                              "(pass lookup=HouseRenderer(...).lookup or the scene's lookup)")
-        return (SimulatedScorer(lookup, config.simulated, seed=config.seed),
-                SimulatedDetector(lookup, config.simulated, seed=config.seed))
+        kw = {"seed": config.seed, "errors": config.errors, "noise_scale": config.noise_scale}
+        return (SimulatedScorer(lookup, config.simulated, **kw),
+                SimulatedDetector(lookup, config.simulated, **kw))
     # Imported here so the simulated path never needs torch or transformers.
     from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, SamSegmenter
 

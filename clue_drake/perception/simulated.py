@@ -52,6 +52,23 @@ from typing import Sequence
 import numpy as np
 
 from clue_drake.knowledge.rooms import ROOM_TYPES
+from clue_drake.perception.errors import (
+    PerceptionErrorParams,
+    bleed,
+    boundary_error,
+    camera_view_bin,
+    correlated_rng,
+    dilate,
+    jitter_box,
+    mask_box,
+    mask_point_W,
+    merge_confusions,
+    name_hash,
+    object_view_bin,
+    partial,
+    pick,
+    split,
+)
 from clue_drake.perception.types import Detection, Frame
 from clue_drake.world.categories import CATEGORIES
 from clue_drake.world.labels import LabelLookup
@@ -79,6 +96,7 @@ PROMPT_ALIASES: dict[str, str] = {
 
 # Independent random streams of one frame.
 _SCORE_STREAM, _DETECT_STREAM, _FALSE_POSITIVE_STREAM = 1, 2, 3
+_ROOM_STREAM, _BIAS_STREAM, _TEXTURE_STREAM = 4, 5, 6
 
 
 @dataclass
@@ -217,18 +235,28 @@ def resolve_prompt(prompt: str, lookup: LabelLookup) -> tuple[str, str] | None:
 
 
 class SimulatedScorer:
-    """:class:`~clue_drake.perception.types.ImageTextScorer` from the label image."""
+    """:class:`~clue_drake.perception.types.ImageTextScorer` from the label image; with
+    ``noise_scale`` > 0 also the per-view noise, the per-instance/per-room bias and the
+    room classifier of :class:`~clue_drake.perception.errors.PerceptionErrorParams`."""
 
     def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
-                 *, seed: int = 0):
+                 *, seed: int = 0, errors: PerceptionErrorParams | None = None,
+                 noise_scale: float = 0.0):
         self.lookup = lookup
         self.params = params or SimulatedPerceptionParams()
         self.params.validate()
         self.seed = int(seed)
-        self._resolved: dict[str, tuple[np.ndarray, float]] = {}
+        self.noise_scale = float(noise_scale)
+        self.errors = (errors or PerceptionErrorParams()).scaled(self.noise_scale)
+        for true, row in self.errors.room_confusions.items():
+            if sum(row.values()) > 1.0:
+                raise ValueError(f"room confusion rates of {true!r} sum past 1 at noise_scale "
+                                 f"{self.noise_scale}: {row}")
+        self._resolved: dict[str, tuple[np.ndarray, float, tuple[str, str] | None]] = {}
+        self._bias: dict[tuple[str, str], float] = {}
 
-    def _resolve(self, prompt: str) -> tuple[np.ndarray, float]:
-        """(label values whose pixels show what ``prompt`` names, its f_sat)."""
+    def _resolve(self, prompt: str) -> tuple[np.ndarray, float, tuple[str, str] | None]:
+        """(label values whose pixels show what ``prompt`` names, its f_sat, its meaning)."""
         if prompt not in self._resolved:
             meaning = resolve_prompt(prompt, self.lookup)
             if meaning is None:  # names nothing we know: no pixel can show it
@@ -239,28 +267,86 @@ class SimulatedScorer:
                 labels = self.lookup.labels_where(room_type=meaning[1])
             room = meaning is not None and meaning[0] == "room"
             self._resolved[prompt] = (
-                labels, self.params.room_saturation if room else self.params.object_saturation)
+                labels, self.params.room_saturation if room else self.params.object_saturation,
+                meaning)
         return self._resolved[prompt]
 
-    def view_shares(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
-        """f of the module docstring per prompt: centre-weighted share of the view."""
+    def _weighted_sums(self, frame: Frame) -> tuple[dict[int, float], float]:
         label = _require_label(frame, "SimulatedScorer")
         w = center_weights(*label.shape[:2], self.params.center_sigma)
-        per_label = _label_sums(label, w)
-        total = float(w.sum())
-        return np.array([sum(per_label.get(int(v), 0.0) for v in self._resolve(q)[0]) / total
-                         for q in prompts])
+        return _label_sums(label, w), float(w.sum())
+
+    def view_shares(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
+        """f of the module docstring per prompt: centre-weighted share of the view (room
+        prompts through the room classifier when ``noise_scale`` > 0)."""
+        per_label, total = self._weighted_sums(frame)
+        rooms = self.classify_rooms(frame, per_label) if self.noise_scale > 0 else None
+        out = []
+        for q in prompts:
+            labels, _, meaning = self._resolve(q)
+            if rooms is not None and meaning is not None and meaning[0] == "room":
+                # The view shows rooms the classifier takes for this type, not rooms that are.
+                out.append(sum(share for _, predicted, share in rooms.values()
+                               if predicted == meaning[1]))
+            else:
+                out.append(sum(per_label.get(int(v), 0.0) for v in labels) / total)
+        return np.array(out)
+
+    def classify_rooms(self, frame: Frame, per_label: dict[int, float] | None = None
+                       ) -> dict[str, tuple[str, str, float]]:
+        """room id -> (true type, type the room classifier sees, centre-weighted view
+        share) for every room in view; draws correlated by the camera's viewpoint bin."""
+        if per_label is None:
+            per_label, total = self._weighted_sums(frame)
+        else:
+            total = float(center_weights(*frame.label.shape[:2], self.params.center_sigma).sum())
+        e = self.errors
+        frame_hash = _frame_hash(frame.label)
+        view = camera_view_bin(frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
+        shares: dict[str, list] = {}
+        for v, wsum in per_label.items():
+            info = self.lookup.get(v)
+            if info is not None and info.room_id and info.room_type:
+                shares.setdefault(info.room_id, [info.room_type, 0.0])[1] += wsum / total
+        out = {}
+        for room_id, (room_type, share) in sorted(shares.items()):
+            u = correlated_rng(self.seed, _ROOM_STREAM, frame_hash, room_id, view,
+                               e.viewpoint_correlation).random()
+            out[room_id] = (room_type, pick(e.room_confusions.get(room_type, {}), u, room_type), share)
+        return out
+
+    def _view_bias(self, per_label: dict[int, float], total: float, prompt: str) -> float:
+        """Σ over instances (object pixels) and rooms (floor and wall pixels) in view of
+        view share x a bias fixed per (instance or room, prompt)."""
+        out = 0.0
+        for v, wsum in per_label.items():
+            info = self.lookup.get(v)
+            if info is None:
+                continue
+            key = info.instance_id if info.kind == "object" else info.room_id
+            if not key:
+                continue
+            if (key, prompt) not in self._bias:
+                self._bias[key, prompt] = self.errors.itc_bias * np.random.default_rng(
+                    [self.seed, _BIAS_STREAM, name_hash(key), name_hash(prompt)]).standard_normal()
+            out += wsum / total * self._bias[key, prompt]
+        return out
 
     def score(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
-        p = self.params
+        p, e = self.params, self.errors
         shares = self.view_shares(frame, prompts)
         frame_hash = _frame_hash(frame.label)
+        sigma = p.score_noise if self.noise_scale == 0 else math.hypot(p.score_noise, e.itc_view_noise)
+        if self.noise_scale > 0 and e.itc_bias > 0:
+            per_label, total = self._weighted_sums(frame)
         out = np.empty(len(prompts))
         for k, (prompt, f) in enumerate(zip(prompts, shares)):
             f_sat = self._resolve(prompt)[1]
             s = p.background_score + (p.max_score - p.background_score) * (1 - math.exp(-f / f_sat))
-            if p.score_noise > 0:
-                s += p.score_noise * _rng(self.seed, _SCORE_STREAM, frame_hash, prompt).standard_normal()
+            if sigma > 0:
+                s += sigma * _rng(self.seed, _SCORE_STREAM, frame_hash, prompt).standard_normal()
+            if self.noise_scale > 0 and e.itc_bias > 0:
+                s += self._view_bias(per_label, total, prompt)
             out[k] = min(max(s, 0.0), 0.5)
         return out
 
@@ -294,63 +380,150 @@ def visible_instances(label: np.ndarray, lookup: LabelLookup, min_pixels: int = 
         if area[iid] < min_pixels:
             continue
         mask = np.isin(label, by_instance[iid])
-        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-        y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        x0, y0, x1, y1 = box = mask_box(mask)
         on_border = (mask[0].sum() + mask[-1].sum() + mask[:, 0].sum() + mask[:, -1].sum())
         truncation = min(1.0, on_border / (2.0 * ((x1 - x0) + (y1 - y0))))
-        out.append(VisibleInstance(iid, category[iid], mask,
-                                   (float(x0), float(y0), float(x1), float(y1)),
-                                   area[iid], float(truncation)))
+        out.append(VisibleInstance(iid, category[iid], mask, box, area[iid], float(truncation)))
     return out
 
 
 class SimulatedDetector:
     """:class:`~clue_drake.perception.types.ObjectDetector` from the label image, with
-    the misses, confusions and false positives of :class:`SimulatedPerceptionParams`."""
+    the misses, confusions and false positives of :class:`SimulatedPerceptionParams`
+    and, scaled by ``noise_scale`` (0: none), the correlated errors, mask and box errors
+    and textured-surface false positives of
+    :class:`~clue_drake.perception.errors.PerceptionErrorParams`."""
 
     def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
-                 *, seed: int = 0):
+                 *, seed: int = 0, errors: PerceptionErrorParams | None = None,
+                 noise_scale: float = 0.0):
         self.lookup = lookup
         self.params = params or SimulatedPerceptionParams()
         self.params.validate()
         self.seed = int(seed)
+        self.noise_scale = float(noise_scale)
+        self.errors = (errors or PerceptionErrorParams()).scaled(self.noise_scale)
+        self.confusions = merge_confusions(self.params.confusions, self.errors.extra_confusions)
 
-    def detection_probability(self, inst: VisibleInstance) -> float:
-        """p of the module docstring for one visible instance."""
-        p = self.params
-        return ((1 - p.miss_rate) * (1 - math.exp(-inst.area_px / p.size_scale_px))
+    def detection_probability(self, inst: VisibleInstance, distance: float | None = None) -> float:
+        """p of the module docstring for one visible instance, times the distance factor
+        of the error model where ``distance`` (m, its median depth) is given."""
+        p, e = self.params, self.errors
+        prob = ((1 - p.miss_rate) * (1 - math.exp(-inst.area_px / p.size_scale_px))
                 * math.exp(-p.truncation_penalty * inst.truncation))
+        if distance is not None and e.distance_recall_drop > 0:
+            ramp = (distance - e.distance_recall_near) / (e.distance_recall_far - e.distance_recall_near)
+            prob *= 1 - min(1.0, e.distance_recall_drop * min(max(ramp, 0.0), 1.0))
+        return prob
 
     def _confidence(self, rng: np.random.Generator, mean: float) -> float:
         return float(np.clip(rng.normal(mean, self.params.confidence_std), 0.01, 0.99))
 
     def detect(self, frame: Frame, classes: Sequence[str]) -> list[Detection]:
         label = _require_label(frame, "SimulatedDetector")
-        p = self.params
+        p, e = self.params, self.errors
+        noisy = self.noise_scale > 0
         wanted = set(classes)
         frame_hash = _frame_hash(label)
+        instances = visible_instances(label, self.lookup, p.min_pixels)
         detections = []
-        for inst in visible_instances(label, self.lookup, p.min_pixels):
-            rng = _rng(self.seed, _DETECT_STREAM, frame_hash, inst.instance_id)
+        for inst in instances:
+            point = mask_point_W(inst.mask, frame.depth, frame.intrinsics, frame.X_WC) if noisy else None
+            view = object_view_bin(point, frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
+            rng = correlated_rng(self.seed, _DETECT_STREAM, frame_hash, inst.instance_id, view,
+                                 e.viewpoint_correlation)
             # Draw all numbers every time so an instance's fate is independent of `classes`.
             u_detect, u_confuse = rng.random(2)
-            if u_detect >= self.detection_probability(inst):
+            distance = None if point is None else float(np.linalg.norm(point - frame.X_WC[:3, 3]))
+            if u_detect >= self.detection_probability(inst, distance):
                 continue
-            reported, mean = inst.category, p.confidence_true
-            edge = 0.0
-            for other, rate in p.confusions.get(inst.category, {}).items():
-                edge += rate
-                if u_confuse < edge:
-                    reported, mean = other, p.confidence_confused
-                    break
+            reported = pick(self.confusions.get(inst.category, {}), u_confuse, inst.category)
+            mean = (p.confidence_true + e.class_confidence_offsets.get(reported, 0.0)
+                    if reported == inst.category else p.confidence_confused)
             confidence = self._confidence(rng, mean)
-            if reported in wanted:
-                detections.append(Detection(
-                    reported, confidence, inst.box, inst.mask.copy(),
-                    extras={"instance_id": inst.instance_id, "true_category": inst.category}))
+            if not noisy:
+                if reported in wanted:
+                    detections.append(Detection(
+                        reported, confidence, inst.box, inst.mask.copy(),
+                        extras={"instance_id": inst.instance_id, "true_category": inst.category}))
+                continue
+            for mask, box, errs in self._mask_errors(rng, inst, instances, frame):
+                if reported in wanted:
+                    detections.append(Detection(
+                        reported, confidence, box, mask,
+                        extras={"instance_id": inst.instance_id, "true_category": inst.category,
+                                "mask_errors": errs}))
         for cls in classes:
             detections.extend(self._false_positives(label.shape[:2], frame_hash, cls))
+            if noisy:
+                detections.extend(self._texture_false_positives(instances, frame, frame_hash, cls))
         return detections
+
+    def _mask_errors(self, rng: np.random.Generator, inst: VisibleInstance,
+                     instances: list[VisibleInstance], frame: Frame):
+        """[(mask, box, names of the errors applied)] for one detected instance: its
+        true mask through partial cover, bleed, merge, boundary error and split, with a
+        jittered box (a fixed number of draws, so the outcome depends only on ``rng``)."""
+        e = self.errors
+        h, w = inst.mask.shape
+        u = rng.random(6)
+        radius = int(round(rng.normal(0.0, e.mask_boundary_px))) if e.mask_boundary_px > 0 else 0
+        shifts = rng.normal(0.0, e.box_jitter, size=4) if e.box_jitter > 0 else np.zeros(4)
+        mask, box, errs = inst.mask, inst.box, []
+        large = inst.area_px >= e.partial_mask_min_share * h * w or inst.truncation > 0
+        if large and u[0] < e.partial_mask_rate:
+            mask = partial(mask, 2 * math.pi * u[1], 0.4 + 0.4 * u[2])
+            errs.append("partial")
+        if u[3] < e.bleed_rate:
+            mask = bleed(mask, frame.depth, e.bleed_px)
+            errs.append("bleed")
+        if u[4] < e.merge_rate:
+            near = dilate(inst.mask, 3)
+            touching = [o for o in instances if o.instance_id != inst.instance_id and (o.mask & near).any()]
+            if touching:
+                other = max(touching, key=lambda o: o.area_px)
+                mask = mask | other.mask
+                box = mask_box(inst.mask | other.mask)
+                errs.append("merge")
+        mask = boundary_error(mask, radius)
+        if radius:
+            errs.append("boundary")
+        box = jitter_box(box, shifts, w, h)
+        if u[5] < e.split_rate and np.count_nonzero(mask) >= 2:
+            a, b = split(mask)
+            if a.any() and b.any():
+                return [(a, mask_box(a), errs + ["split"]), (b, mask_box(b), errs + ["split"])]
+        return [(mask, box, errs)]
+
+    def _texture_false_positives(self, instances, frame: Frame, frame_hash: int, cls: str
+                                 ) -> list[Detection]:
+        """Detections of ``cls`` hallucinated on textured surfaces in view: a box inside
+        the surface, masked by it, so they localise on the surface (and repeat there)."""
+        e = self.errors
+        out = []
+        for inst in instances:
+            if inst.category not in e.textured_categories:
+                continue
+            view = object_view_bin(mask_point_W(inst.mask, frame.depth, frame.intrinsics, frame.X_WC),
+                                   frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
+            rng = correlated_rng(self.seed, _TEXTURE_STREAM, frame_hash, f"{inst.instance_id}/{cls}",
+                                 view, e.viewpoint_correlation)
+            u = rng.random(5)
+            if u[0] >= e.texture_false_positive_rate:
+                continue
+            x0, y0, x1, y1 = inst.box
+            bw, bh = (x1 - x0) * (0.3 + 0.5 * u[1]), (y1 - y0) * (0.3 + 0.5 * u[2])
+            bx0, by0 = x0 + u[3] * (x1 - x0 - bw), y0 + u[4] * (y1 - y0 - bh)
+            mask = np.zeros_like(inst.mask)
+            mask[int(by0):int(math.ceil(by0 + bh)), int(bx0):int(math.ceil(bx0 + bw))] = True
+            mask &= inst.mask
+            if not mask.any():
+                continue
+            out.append(Detection(cls, self._confidence(rng, self.params.confidence_false),
+                                 mask_box(mask), mask,
+                                 extras={"instance_id": "", "true_category": "",
+                                         "surface_instance": inst.instance_id}))
+        return out
 
     def _false_positives(self, shape, frame_hash: int, cls: str) -> list[Detection]:
         p = self.params
