@@ -1,0 +1,205 @@
+"""The simulated backend's error model (issue 12): scale 0 is today's backend exactly,
+scale 1 measures the configured rates, and errors repeat for one instance and viewpoint."""
+
+import json
+import math
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clue_drake.perception.errors import PerceptionErrorParams, boundary_error, iou, partial, split
+from clue_drake.perception.simulated import SimulatedDetector, SimulatedPerceptionParams, SimulatedScorer
+from perception_frames import CLASSES, LOOKUP, camera_pose, frame, H, K, snapshot, W
+from clue_drake.perception.types import Frame
+
+FIXTURE = json.loads((Path(__file__).parent / "data" / "perception_scale0.json").read_text())
+# Parameter sets of the fixture, recorded with the backend as it was before the error model.
+FIXTURE_PARAMS = {"default": {}, "busy": {"false_positive_rate": 0.5, "score_noise": 0.05,
+                                          "miss_rate": 0.3}}
+CHAIR, PICTURE, FLOOR_BED, WALL_BED = 100, 103, 1, 2
+# Draws fresh for every frame, so that frame counts are binomial (correlation is tested apart).
+UNCORRELATED = PerceptionErrorParams(viewpoint_correlation=0.0)
+
+
+def binomial_ok(hits, n, p, sigmas=3.5):
+    return abs(hits - n * p) <= sigmas * math.sqrt(n * p * (1 - p)) + 1
+
+
+@pytest.mark.parametrize("name", sorted(FIXTURE_PARAMS))
+def test_scale_zero_is_todays_backend_exactly(name):
+    params = SimulatedPerceptionParams(**FIXTURE_PARAMS[name])
+    got = snapshot(SimulatedScorer(LOOKUP, params, seed=5, noise_scale=0.0),
+                   SimulatedDetector(LOOKUP, params, seed=5, noise_scale=0.0), range(40))
+    assert json.loads(json.dumps(got)) == FIXTURE[name]
+    # ... and scale 1 is not (the fixture does exercise the error sources).
+    noisy = snapshot(SimulatedScorer(LOOKUP, params, seed=5, noise_scale=1.0),
+                     SimulatedDetector(LOOKUP, params, seed=5, noise_scale=1.0), range(40))
+    assert json.loads(json.dumps(noisy)) != FIXTURE[name]
+
+
+def test_scaled_multiplies_rates_and_keeps_bins():
+    e = PerceptionErrorParams()
+    zero, two = e.scaled(0.0), e.scaled(2.0)
+    assert zero.split_rate == 0 and zero.itc_view_noise == 0 and zero.viewpoint_correlation == 0
+    assert zero.room_confusions["bedroom"]["living room"] == 0
+    assert two.bleed_rate == pytest.approx(2 * e.bleed_rate)
+    assert two.class_confidence_offsets["chair"] == pytest.approx(2 * e.class_confidence_offsets["chair"])
+    assert two.room_confusions["kitchen"]["dining room"] == pytest.approx(0.24)
+    assert two.viewpoint_correlation == 1.0  # capped
+    assert two.viewpoint_sector_deg == e.viewpoint_sector_deg and two.bleed_px == e.bleed_px
+    with pytest.raises(ValueError, match="sum past 1"):
+        SimulatedDetector(LOOKUP, noise_scale=40.0)
+
+
+def chair_frame(seed, **box):
+    """One chair box on a bedroom wall/floor, at a seeded size, depth and camera pose."""
+    rng = np.random.default_rng(seed)
+    label = np.full((H, W), WALL_BED, np.int32)
+    label[60:] = FLOOR_BED
+    depth = np.full((H, W), 4.0, np.float32)
+    bh, bw = box.get("size", (int(rng.integers(30, 60)), int(rng.integers(30, 60))))
+    y, x = box.get("at", (int(rng.integers(10, H - bh - 5)), int(rng.integers(10, W - bw - 10))))
+    label[y:y + bh, x:x + bw] = box.get("value", CHAIR)
+    depth[y:y + bh, x:x + bw] = box.get("depth", rng.uniform(1.0, 2.0))
+    pose = box.get("pose", camera_pose(*rng.uniform(-50, 50, 2), rng.uniform(-math.pi, math.pi)))
+    return Frame(rgb=None, depth=depth, X_WC=pose, intrinsics=K, label=label)
+
+
+def test_detector_rates_at_scale_one():
+    params = SimulatedPerceptionParams(miss_rate=0.0, false_positive_rate=0.0)
+    detector = SimulatedDetector(LOOKUP, params, seed=3, errors=UNCORRELATED, noise_scale=1.0)
+    n, reported, errors, split_frames = 1500, Counter(), Counter(), 0
+    for s in range(n):
+        dets = [d for d in detector.detect(chair_frame(s), ["chair", "couch", "stool"])
+                if d.extras["instance_id"]]
+        if not dets:
+            continue
+        reported[dets[0].category] += 1
+        errors.update(set(e for d in dets for e in d.extras["mask_errors"]))
+        split_frames += len(dets) == 2
+    found = sum(reported.values())
+    assert found > n * (1 - math.exp(-900 / 300)) - 30  # >= 900 px, untruncated, 1-2 m
+    assert binomial_ok(reported["couch"], found, 0.08)  # today's pair
+    assert binomial_ok(reported["stool"], found, 0.03)  # an added look-alike
+    assert binomial_ok(split_frames, found, 0.05)
+    assert binomial_ok(errors["bleed"], found, 0.10)
+    # |round(N(0, 2 px))| >= 1 px: P(|z| >= 0.25) = 0.803.
+    assert binomial_ok(errors["boundary"], found, 0.803)
+    assert errors["merge"] == 0  # nothing touches the chair here
+
+
+def test_distance_lowers_recall_linearly_past_two_metres():
+    detector = SimulatedDetector(LOOKUP, noise_scale=1.0)
+    inst = type("I", (), {"area_px": 10_000, "truncation": 0.0})()
+    base = detector.detection_probability(inst)
+    assert detector.detection_probability(inst, 1.0) == base
+    assert detector.detection_probability(inst, 3.5) == pytest.approx(0.85 * base)
+    assert detector.detection_probability(inst, 9.0) == pytest.approx(0.70 * base)
+    assert SimulatedDetector(LOOKUP, noise_scale=2.0).detection_probability(inst, 9.0) == pytest.approx(0.4 * base)
+
+
+def test_textured_surface_false_positives_lie_on_the_surface_at_the_configured_rate():
+    params = SimulatedPerceptionParams(false_positive_rate=0.0)
+    detector = SimulatedDetector(LOOKUP, params, seed=1, errors=UNCORRELATED, noise_scale=1.0)
+    n, hits = 1500, 0
+    for s in range(n):
+        f = chair_frame(s, value=PICTURE)
+        for d in detector.detect(f, ["tv", "toilet"]):
+            if d.extras.get("surface_instance"):
+                hits += 1
+                assert not (d.mask & (f.label != PICTURE)).any()
+    assert binomial_ok(hits, 2 * n, 0.02)
+
+
+def test_room_classifier_confuses_similar_rooms_at_the_configured_rates():
+    scorer = SimulatedScorer(LOOKUP, seed=2, errors=UNCORRELATED, noise_scale=1.0)
+    seen = Counter()
+    for s in range(1500):
+        for true, predicted, share in scorer.classify_rooms(frame(s)).values():
+            assert share > 0
+            seen[true, predicted] += 1
+    for true, row in PerceptionErrorParams().room_confusions.items():
+        n = sum(v for (t, _), v in seen.items() if t == true)
+        if n == 0:
+            continue
+        for predicted, rate in row.items():
+            assert binomial_ok(seen[true, predicted], n, rate), (true, predicted, seen)
+        assert binomial_ok(seen[true, true], n, 1 - sum(row.values()))
+    assert seen["bedroom", "living room"] > 100
+
+
+def test_itc_view_noise_and_fixed_bias():
+    prompts = ["chair", "tv"]  # object prompts: the room classifier plays no part
+    s0 = SimulatedScorer(LOOKUP, seed=4, noise_scale=0.0)
+    s1 = SimulatedScorer(LOOKUP, seed=4, errors=PerceptionErrorParams(itc_bias=0.0), noise_scale=1.0)
+    r = np.array([s1.score(frame(s), prompts) - s0.score(frame(s), prompts) for s in range(800)])
+    # Same per-view draw z, σ from 0.01 to hypot(0.01, 0.02): r = 0.01236 z.
+    assert r.std() == pytest.approx(math.hypot(0.01, 0.02) - 0.01, rel=0.1)
+    # The bias is fixed per (instance, prompt): a frame that differs only by its hash
+    # (one background pixel) scores the same, another seed's bias differs, spread 0.015.
+    biased = [SimulatedScorer(LOOKUP, seed=s, noise_scale=1.0,
+                              errors=PerceptionErrorParams(itc_view_noise=0.0))
+              for s in range(400)]
+    params0 = SimulatedPerceptionParams(score_noise=0.0)
+    for sc in biased:
+        sc.params = params0
+    full = np.full((H, W), CHAIR, np.int32)
+    other = full.copy()
+    other[0, 0] = FLOOR_BED
+    a = Frame(None, np.full((H, W), 2.0, np.float32), camera_pose(0, 0, 0), K, full)
+    b = Frame(None, a.depth, a.X_WC, K, other)
+    sa = np.array([sc.score(a, ["chair"])[0] for sc in biased])
+    sb = np.array([sc.score(b, ["chair"])[0] for sc in biased])
+    np.testing.assert_allclose(sa, sb, atol=2e-4)  # one pixel of floor is all that differs
+    assert sa.std() == pytest.approx(0.015, rel=0.15)
+
+
+def test_errors_repeat_for_one_instance_and_viewpoint():
+    """Frames that differ only by their hash (one floor pixel): with correlation 0.8 the
+    same instance seen from the same side gets its viewpoint's draws in ~80 % of them."""
+    params = SimulatedPerceptionParams(false_positive_rate=0.0)
+    box = dict(size=(40, 40), at=(30, 60), depth=1.5, pose=camera_pose(0.0, 0.0, 0.3))
+    modal_shares, differs_behind = [], 0
+    for seed in range(8):
+        detector = SimulatedDetector(LOOKUP, params, seed=seed, noise_scale=1.0)
+
+        def outcome(f):
+            return tuple((d.category, d.confidence, d.box, tuple(d.extras["mask_errors"]))
+                         for d in detector.detect(f, CLASSES))
+
+        outcomes = []
+        for k in range(60):
+            f = chair_frame(0, **box)
+            f.label[H - 1, k] = 3  # one pixel of r1's floor: another hash, the chair unchanged
+            outcomes.append(outcome(f))
+        modal, count = Counter(outcomes).most_common(1)[0]
+        modal_shares.append(count / len(outcomes))
+        # From the far side of the chair (camera turned round, 3 m past it) the draws differ.
+        behind = camera_pose(1.43 + 1.5 * math.cos(0.3), 0.44 + 1.5 * math.sin(0.3), 0.3 + math.pi)
+        differs_behind += outcome(chair_frame(0, **{**box, "pose": behind})) != modal
+    assert 0.74 < np.mean(modal_shares) < 0.9
+    assert differs_behind >= 6
+    # Without correlation every frame draws afresh: no outcome repeats exactly.
+    fresh = SimulatedDetector(LOOKUP, params, seed=0, noise_scale=1.0, errors=UNCORRELATED)
+    confidences = []
+    for k in range(60):
+        f = chair_frame(0, **box)
+        f.label[H - 1, k] = 3
+        confidences += [d.confidence for d in fresh.detect(f, CLASSES)][:1]  # splits share one
+    assert len(set(confidences)) == len(confidences) > 40
+
+
+def test_mask_operations():
+    mask = np.zeros((40, 60), bool)
+    mask[10:30, 10:50] = True
+    assert boundary_error(mask, 2).sum() > mask.sum() > boundary_error(mask, -2).sum()
+    tiny = np.zeros((10, 10), bool)
+    tiny[5, 5] = True
+    assert boundary_error(tiny, -2).sum() == 1  # never erased to nothing
+    half = partial(mask, 0.0, 0.5)
+    assert half.sum() == pytest.approx(400, abs=20) and not (half & ~mask).any()
+    a, b = split(mask)
+    assert a.sum() + b.sum() == mask.sum() and not (a & b).any()
+    assert iou(mask, half) == pytest.approx(0.5, abs=0.03)
