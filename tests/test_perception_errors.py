@@ -203,3 +203,31 @@ def test_mask_operations():
     a, b = split(mask)
     assert a.sum() + b.sum() == mask.sum() and not (a & b).any()
     assert iou(mask, half) == pytest.approx(0.5, abs=0.03)
+
+
+def test_depth_noise_scale_zero_one_and_rates():
+    from clue_drake.perception.depth_noise import DepthNoiseParams, add_depth_noise, depth_edges
+
+    p = DepthNoiseParams()
+    depth = np.full((200, 300), 3.0, np.float32)
+    depth[50:150, 50:150] = 1.0  # a near box: its outline is a depth edge
+    depth[180:] = np.inf  # beyond range: no return either way
+    assert add_depth_noise(depth, p, 0.0, seed=1) is depth
+    shiny = np.zeros(depth.shape, bool)
+    shiny[:40, 200:] = True
+    noisy = add_depth_noise(depth, p, 1.0, seed=1, shiny=shiny)
+    np.testing.assert_array_equal(noisy, add_depth_noise(depth, p, 1.0, seed=1, shiny=shiny))
+    assert np.isinf(noisy[180:]).all()
+    edges = depth_edges(depth, p.edge_jump)
+    # Both sides of the box outline (396 + 404 px) and the row above the no-return band.
+    assert edges.sum() == 396 + 404 + 300
+    dropped = noisy == 0
+    assert binomial_ok(dropped[edges].sum(), edges.sum(), 0.5)
+    assert binomial_ok(dropped[shiny].sum(), shiny.sum(), 0.3)
+    plain = ~edges & ~shiny & np.isfinite(depth)
+    assert binomial_ok(dropped[plain].sum(), plain.sum(), 0.002)
+    for z, region in ((1.0, (slice(55, 145), slice(55, 145))), (3.0, (slice(60, 170), slice(160, 290)))):
+        err = noisy[region][noisy[region] > 0] - z
+        assert err.std() == pytest.approx(0.0012 + 0.0019 * (z - 0.4) ** 2, rel=0.05)  # Kinect v1
+    harsh = add_depth_noise(depth, p, 2.0, seed=1)
+    assert (harsh == 0)[edges].all()  # scale 2: edge dropout 2 x 0.5, every edge pixel

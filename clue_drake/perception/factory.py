@@ -15,6 +15,7 @@ a default pair)::
 
 from dataclasses import dataclass, field
 
+from clue_drake.perception.depth_noise import DepthNoiseParams
 from clue_drake.perception.errors import PerceptionErrorParams
 from clue_drake.perception.localize import LocalizeParams
 from clue_drake.perception.simulated import (
@@ -42,6 +43,8 @@ class PerceptionConfig:
     (docs/perception.md), 2 = harsh."""
     errors: PerceptionErrorParams = field(default_factory=PerceptionErrorParams)
     """Error sources of the simulated backend at noise_scale 1."""
+    depth_noise: DepthNoiseParams = field(default_factory=DepthNoiseParams)
+    """The depth camera's noise at noise_scale 1 (either backend: it models the sensor)."""
     blip2_path: str = ""
     """Folder (or cached hub id) of a Blip2ForImageTextRetrieval checkpoint."""
     grounding_dino_path: str = ""
@@ -67,6 +70,7 @@ class PerceptionConfig:
         if not 0 <= self.noise_scale <= 4:
             raise ValueError(f"PerceptionConfig.noise_scale: expected 0..4, got {self.noise_scale!r}")
         self.errors.validate()
+        self.depth_noise.validate()
         self.localize.validate()
 
 

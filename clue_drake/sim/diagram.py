@@ -27,7 +27,7 @@ from clue_drake.sim.scenario import Scenario
 from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
 from clue_drake.systems.exploration import AddExplorationSystems, ExplorationHandles
 from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
-from clue_drake.systems.perception import AddPerception, Perception
+from clue_drake.systems.perception import AddPerception, Perception, noisy_depth_port
 from clue_drake.world.generator import generate_house
 from clue_drake.world.ground_truth import GroundTruth
 from clue_drake.world.house import House, load_house
@@ -132,7 +132,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         builder=builder, intrinsics=jackal.intrinsics, mapping_params=mapping_params,
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, tick_period=scenario.tick_period,
-        depth_image=jackal.depth_image, camera_pose=jackal.X_WC,
+        depth_image=noisy_depth_port(builder), camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(

@@ -26,6 +26,7 @@ from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U, R
 from clue_drake.perception.factory import PerceptionConfig, make_perception
 from clue_drake.perception.localize import LocalizeParams, localize_detections
 from clue_drake.perception.types import CameraIntrinsics, Frame, ImageTextScorer, ObjectDetector
+from clue_drake.systems.depth_noise import DepthNoise
 from clue_drake.world.labels import LabelLookup
 from clue_drake.util.timing import timed_stage
 
@@ -157,18 +158,35 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
                   name: str = "perception") -> Perception:
     """Adds a :class:`Perception` named ``name`` with the backends of ``config`` and
     connects ``camera``'s colour, depth, pose and (simulated backend only) label ports.
-    ``lookup`` is the scene's label lookup, needed by the simulated backend."""
+    ``lookup`` is the scene's label lookup, needed by the simulated backend.
+
+    The depth goes through a :class:`~clue_drake.systems.depth_noise.DepthNoise` named
+    ``name + "_depth_noise"`` (``config.depth_noise`` at ``config.noise_scale``); other
+    readers of depth should take it from :func:`noisy_depth_port`."""
     scorer, detector = make_perception(config, lookup)
+    simulated = config.backend == "simulated"
+    depth_noise = builder.AddNamedSystem(f"{name}_depth_noise", DepthNoise(
+        config.depth_noise, noise_scale=config.noise_scale, seed=config.seed,
+        lookup=lookup if simulated else None))
+    builder.Connect(camera.depth_image_32F_output_port(), depth_noise.GetInputPort("depth"))
     perception = builder.AddNamedSystem(name, Perception(
         scorer=scorer, detector=detector, intrinsics=camera_intrinsics(camera),
         prompts=prompts, classes=classes,
         X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
         localize=config.localize, tick_period=tick_period))
-    builder.Connect(camera.depth_image_32F_output_port(), perception.GetInputPort("depth"))
+    builder.Connect(depth_noise.GetOutputPort("depth"), perception.GetInputPort("depth"))
     builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
     # Each backend gets only the image it reads, so the other is never rendered.
-    if config.backend == "simulated":
+    if simulated:
         builder.Connect(camera.label_image_output_port(), perception.GetInputPort("label"))
+        builder.Connect(camera.label_image_output_port(), depth_noise.GetInputPort("label"))
     else:
         builder.Connect(camera.color_image_output_port(), perception.GetInputPort("rgb"))
     return perception
+
+
+def noisy_depth_port(builder: DiagramBuilder, name: str = "perception"):
+    """The depth image after the camera noise of the :class:`Perception` ``name`` that
+    :func:`AddPerception` added: what the map must project, so that it sees what
+    perception sees."""
+    return builder.GetSubsystemByName(f"{name}_depth_noise").GetOutputPort("depth")

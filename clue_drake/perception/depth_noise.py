@@ -1,0 +1,91 @@
+"""Depth-camera noise (issue 12): what a structured-light or stereo RGB-D camera does to
+a perfect rendered depth image. Pure numpy/OpenCV; the
+:class:`~clue_drake.systems.depth_noise.DepthNoise` system applies it between the
+camera and everything that reads depth (perception's localisation and the map).
+
+- Axial noise N(0, σ_z(z)²), the Kinect v1 fit of Nguyen, Izadi & Lovell (2012):
+  σ_z = a + b (z - z0)², a = 1.2 mm, b = 1.9 mm/m², z0 = 0.4 m (1.9 / 14 / 41 mm at
+  1 / 3 / 5 m; the fit covers 0.5-2.75 m, beyond it is an extrapolation, between the
+  Redwood model's quantisation and a RealSense D435's RMS).
+- Missing returns (0, the renderer's "too near" value, which consumers already skip):
+  at depth edges (a jump of more than ``edge_jump`` x z to a neighbour pixel), on dark
+  or shiny surfaces (the categories in ``shiny_categories``, read from the label image
+  where it is rendered) and at random elsewhere.
+
+Everything scales with ``noise_scale``; at 0 the image is returned unchanged.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+SHINY_CATEGORIES: tuple[str, ...] = ("tv", "laptop", "microwave", "refrigerator", "sink",
+                                     "washing machine")
+
+
+@dataclass
+class DepthNoiseParams:
+    """Depth noise at ``noise_scale`` 1 (module docstring; docs/perception.md)."""
+
+    axial_a: float = 0.0012
+    """σ_z's constant term, m (Kinect v1)."""
+    axial_b: float = 0.0019
+    """σ_z's quadratic coefficient, m / m² (Kinect v1)."""
+    axial_z0: float = 0.4
+    edge_jump: float = 0.05
+    """A pixel is on a depth edge where a neighbour is farther or nearer by this share of z."""
+    edge_dropout: float = 0.5
+    """Chance that an edge pixel has no return (assumed)."""
+    shiny_dropout: float = 0.3
+    """Chance that a pixel of a dark or shiny object has no return (assumed)."""
+    shiny_categories: list[str] = field(default_factory=lambda: list(SHINY_CATEGORIES))
+    random_dropout: float = 0.002
+    """Chance that any other pixel has no return (assumed)."""
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        for name in ("axial_a", "axial_b", "axial_z0", "edge_jump"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"DepthNoiseParams.{name}: must be >= 0, got {getattr(self, name)!r}")
+        for name in ("edge_dropout", "shiny_dropout", "random_dropout"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"DepthNoiseParams.{name}: must be in [0, 1], got {getattr(self, name)!r}")
+
+    def axial_sigma(self, z: np.ndarray, noise_scale: float = 1.0) -> np.ndarray:
+        return noise_scale * (self.axial_a + self.axial_b * (z - self.axial_z0) ** 2)
+
+
+def depth_edges(depth: np.ndarray, jump: float) -> np.ndarray:
+    """Pixels with a valid return whose 3x3 neighbourhood spans more than ``jump`` x z
+    (a missing or out-of-range neighbour counts as an edge)."""
+    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
+    far = np.where(z > 0, z, np.float32(1e6))
+    kernel = np.ones((3, 3), np.uint8)
+    hi, lo = cv2.dilate(far, kernel), cv2.erode(far, kernel)
+    return (z > 0) & ((hi - lo) > jump * z)
+
+
+def add_depth_noise(depth: np.ndarray, params: DepthNoiseParams, noise_scale: float, seed: int,
+                    shiny: np.ndarray | None = None) -> np.ndarray:
+    """``depth`` (H, W) float32 with the noise of the module docstring, seeded by
+    ``seed`` and the image itself (one image always gives one result). ``shiny``: bool
+    (H, W) pixels of dark or shiny surfaces, or None where no label image is rendered."""
+    if noise_scale == 0:
+        return depth
+    depth = np.asarray(depth, np.float32)
+    rng = np.random.default_rng([seed, zlib.crc32(depth.tobytes())])
+    valid = np.isfinite(depth) & (depth > 0)
+    noisy = depth + np.where(valid, params.axial_sigma(depth, noise_scale), 0).astype(np.float32) \
+        * rng.standard_normal(depth.shape, dtype=np.float32)
+    drop = np.full(depth.shape, min(1.0, noise_scale * params.random_dropout), np.float32)
+    drop[depth_edges(depth, params.edge_jump)] = min(1.0, noise_scale * params.edge_dropout)
+    if shiny is not None:
+        drop[shiny] = np.maximum(drop[shiny], min(1.0, noise_scale * params.shiny_dropout))
+    noisy[valid & (rng.random(depth.shape, dtype=np.float32) < drop)] = 0.0
+    return noisy

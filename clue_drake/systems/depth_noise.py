@@ -1,0 +1,58 @@
+"""The DepthNoise LeafSystem: the RGB-D camera's depth errors
+(:mod:`clue_drake.perception.depth_noise`) between the rendered depth image and every
+system that reads depth. It sits on the world side: perception's localisation and the
+geometric map see the same noisy image, as they would on a robot."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
+
+from clue_drake.perception.depth_noise import DepthNoiseParams, add_depth_noise
+from clue_drake.world.labels import LabelLookup
+
+
+class DepthNoise(LeafSystem):
+    """Rendered depth (+ label) -> noisy depth.
+
+    .. pydrake_system::
+
+        name: DepthNoise
+        input_ports:
+        - depth
+        - label
+        output_ports:
+        - depth
+
+    - label: optional ImageLabel16I; where connected (and ``lookup`` given), pixels of
+      the dark or shiny categories drop out more often. Leave it unconnected when no
+      label image is rendered.
+    """
+
+    def __init__(self, params: DepthNoiseParams, *, noise_scale: float, seed: int,
+                 lookup: LabelLookup | None = None):
+        super().__init__()
+        params.validate()
+        self._params, self._scale, self._seed = params, float(noise_scale), int(seed)
+        self._shiny = (np.concatenate([lookup.labels_where(kind="object", category=c)
+                                       for c in params.shiny_categories])
+                       if lookup is not None and params.shiny_categories else None)
+        self._depth = self.DeclareAbstractInputPort("depth", AbstractValue.Make(ImageDepth32F()))
+        self._label = self.DeclareAbstractInputPort("label", AbstractValue.Make(ImageLabel16I()))
+        self.DeclareAbstractOutputPort("depth", lambda: AbstractValue.Make(ImageDepth32F()),
+                                       self._calc)
+
+    def _calc(self, context, output) -> None:
+        image = self._depth.Eval(context)
+        if self._scale == 0:  # exactly the rendered image
+            output.set_value(image)
+            return
+        shiny = None
+        if self._shiny is not None and self._label.HasValue(context):
+            shiny = np.isin(self._label.Eval(context).data[:, :, 0], self._shiny)
+        noisy = add_depth_noise(image.data[:, :, 0], self._params, self._scale, self._seed, shiny)
+        out = ImageDepth32F(image.width(), image.height())
+        out.mutable_data[:, :, 0] = noisy
+        output.set_value(out)
