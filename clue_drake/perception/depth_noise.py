@@ -66,9 +66,8 @@ def depth_edges(depth: np.ndarray, jump: float) -> np.ndarray:
     (a missing or out-of-range neighbour counts as an edge)."""
     z = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
     far = np.where(z > 0, z, np.float32(1e6))
-    kernel = np.ones((3, 3), np.uint8)
-    hi, lo = cv2.dilate(far, kernel), cv2.erode(far, kernel)
-    return (z > 0) & ((hi - lo) > jump * z)
+    spread = cv2.morphologyEx(far, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))  # max - min
+    return (z > 0) & (spread > jump * z)
 
 
 def add_depth_noise(depth: np.ndarray, params: DepthNoiseParams, noise_scale: float, seed: int,

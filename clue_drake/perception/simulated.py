@@ -276,11 +276,12 @@ class SimulatedScorer:
         w = center_weights(*label.shape[:2], self.params.center_sigma)
         return _label_sums(label, w), float(w.sum())
 
-    def view_shares(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
+    def view_shares(self, frame: Frame, prompts: Sequence[str], sums=None) -> np.ndarray:
         """f of the module docstring per prompt: centre-weighted share of the view (room
-        prompts through the room classifier when ``noise_scale`` > 0)."""
-        per_label, total = self._weighted_sums(frame)
-        rooms = self.classify_rooms(frame, per_label) if self.noise_scale > 0 else None
+        prompts through the room classifier when ``noise_scale`` > 0). ``sums``:
+        ``_weighted_sums(frame)`` where the caller has it already."""
+        per_label, total = sums or self._weighted_sums(frame)
+        rooms = self.classify_rooms(frame, (per_label, total)) if self.noise_scale > 0 else None
         out = []
         for q in prompts:
             labels, _, meaning = self._resolve(q)
@@ -292,14 +293,10 @@ class SimulatedScorer:
                 out.append(sum(per_label.get(int(v), 0.0) for v in labels) / total)
         return np.array(out)
 
-    def classify_rooms(self, frame: Frame, per_label: dict[int, float] | None = None
-                       ) -> dict[str, tuple[str, str, float]]:
+    def classify_rooms(self, frame: Frame, sums=None) -> dict[str, tuple[str, str, float]]:
         """room id -> (true type, type the room classifier sees, centre-weighted view
         share) for every room in view; draws correlated by the camera's viewpoint bin."""
-        if per_label is None:
-            per_label, total = self._weighted_sums(frame)
-        else:
-            total = float(center_weights(*frame.label.shape[:2], self.params.center_sigma).sum())
+        per_label, total = sums or self._weighted_sums(frame)
         e = self.errors
         frame_hash = _frame_hash(frame.label)
         view = camera_view_bin(frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
@@ -334,11 +331,10 @@ class SimulatedScorer:
 
     def score(self, frame: Frame, prompts: Sequence[str]) -> np.ndarray:
         p, e = self.params, self.errors
-        shares = self.view_shares(frame, prompts)
+        per_label, total = sums = self._weighted_sums(frame)
+        shares = self.view_shares(frame, prompts, sums)
         frame_hash = _frame_hash(frame.label)
         sigma = p.score_noise if self.noise_scale == 0 else math.hypot(p.score_noise, e.itc_view_noise)
-        if self.noise_scale > 0 and e.itc_bias > 0:
-            per_label, total = self._weighted_sums(frame)
         out = np.empty(len(prompts))
         for k, (prompt, f) in enumerate(zip(prompts, shares)):
             f_sat = self._resolve(prompt)[1]
