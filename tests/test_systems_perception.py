@@ -16,7 +16,7 @@ from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, ModelNotFoundError
 from clue_drake.perception.simulated import SimulatedDetector, SimulatedPerceptionParams, SimulatedScorer
 from clue_drake.perception.types import CameraIntrinsics
-from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics
+from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics, noisy_depth_port
 from clue_drake.world.labels import LabelInfo, LabelLookup
 
 H, W = 120, 160
@@ -202,3 +202,26 @@ def test_add_perception_checks_its_config():
         camera.GetMyContextFromRoot(diagram.CreateDefaultContext())).data[:, :, 0]
     rows, cols = np.nonzero(label == CHAIR)
     assert (cols.min() + cols.max()) / 2 == K_cam.cx and (rows.min() + rows.max()) / 2 == K_cam.cy
+
+
+@pytest.mark.parametrize("scale", [0.0, 1.0])
+def test_add_perception_puts_depth_noise_between_camera_and_every_depth_reader(scale):
+    builder, camera = rendered_scene()
+    config = PerceptionConfig(simulated=EXACT, noise_scale=scale)
+    perception = AddPerception(builder=builder, camera=camera, config=config, lookup=LOOKUP,
+                               prompts=PROMPTS, classes=CLASSES)
+    noisy_port = noisy_depth_port(builder)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    clean = camera.depth_image_32F_output_port().Eval(camera.GetMyContextFromRoot(context)).data[:, :, 0]
+    noisy = noisy_port.Eval(diagram.GetSubsystemByName("perception_depth_noise")
+                            .GetMyContextFromRoot(context)).data[:, :, 0]
+    seen = perception.frame(perception.GetMyContextFromRoot(context)).depth
+    np.testing.assert_array_equal(seen, noisy)  # perception reads what the map would read
+    valid = np.isfinite(clean) & (clean > 0)
+    if scale == 0:
+        np.testing.assert_array_equal(noisy, clean)
+    else:
+        kept = valid & (noisy > 0)
+        assert 0 < (valid & (noisy == 0)).sum() < 0.2 * valid.sum()  # the cube's outline drops out
+        assert 0.001 < np.abs(noisy[kept] - clean[kept]).mean() < 0.02  # mm-level at 2-4.5 m
