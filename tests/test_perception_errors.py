@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clue_drake.perception.errors import PerceptionErrorParams, boundary_error, iou, partial, split
+from clue_drake.perception.errors import PerceptionErrorParams, boundary_error, iou, mask_box, partial, split
 from clue_drake.perception.simulated import SimulatedDetector, SimulatedPerceptionParams, SimulatedScorer
 from perception_frames import CLASSES, LOOKUP, camera_pose, frame, H, K, snapshot, W
 from clue_drake.perception.types import Frame
@@ -70,15 +70,20 @@ def chair_frame(seed, **box):
 def test_detector_rates_at_scale_one():
     params = SimulatedPerceptionParams(miss_rate=0.0, false_positive_rate=0.0)
     detector = SimulatedDetector(LOOKUP, params, seed=3, errors=UNCORRELATED, noise_scale=1.0)
-    n, reported, errors, split_frames = 1500, Counter(), Counter(), 0
+    n, reported, errors, split_frames, eligible, shifts = 1500, Counter(), Counter(), 0, 0, []
     for s in range(n):
-        dets = [d for d in detector.detect(chair_frame(s), ["chair", "couch", "stool"])
-                if d.extras["instance_id"]]
+        f = chair_frame(s)
+        dets = [d for d in detector.detect(f, ["chair", "couch", "stool"]) if d.extras["instance_id"]]
         if not dets:
             continue
         reported[dets[0].category] += 1
         errors.update(set(e for d in dets for e in d.extras["mask_errors"]))
         split_frames += len(dets) == 2
+        true = mask_box(f.label == CHAIR)
+        eligible += (true[2] - true[0]) * (true[3] - true[1]) >= 0.05 * H * W
+        if len(dets) == 1:  # the box is the true one, jittered
+            shifts += [(dets[0].box[k] - true[k]) / (true[2 + k] - true[k])
+                       for k in (0, 1)]
     found = sum(reported.values())
     assert found > n * (1 - math.exp(-900 / 300)) - 30  # >= 900 px, untruncated, 1-2 m
     assert binomial_ok(reported["couch"], found, 0.08)  # today's pair
@@ -88,6 +93,8 @@ def test_detector_rates_at_scale_one():
     # |round(N(0, 2 px))| >= 1 px: P(|z| >= 0.25) = 0.803.
     assert binomial_ok(errors["boundary"], found, 0.803)
     assert errors["merge"] == 0  # nothing touches the chair here
+    assert binomial_ok(errors["partial"], eligible, 0.2)  # only chairs >= 5 % of the image
+    assert np.std(shifts) == pytest.approx(0.05, rel=0.1)  # box edges move 5 % of the side
 
 
 def test_distance_lowers_recall_linearly_past_two_metres():

@@ -7,6 +7,7 @@ a default pair)::
 
     backend: real
     seed: 0
+    noise_scale: 1.0   # simulated error model and depth noise; docs/perception.md
     blip2_path: /models/blip2-itm-vit-g
     grounding_dino_path: /models/grounding-dino-tiny
     sam_path: /models/slimsam-77   # "" for box masks

@@ -37,8 +37,17 @@ of the label image, the instance / prompt / class name): the same frame always g
 the same answer (a real model is deterministic on one image too), different frames
 give independent errors, and an instance's fate does not depend on which other
 classes were asked for. ``Detection.extras`` carries the simulator's ground truth
-(``instance_id`` and ``true_category``; both "" for a false positive) for benchmarks
-and tests only; the navigation stack must not read it.
+(``instance_id`` and ``true_category``; both "" for a false positive; with the error
+model also ``mask_errors`` and, for a textured-surface false positive,
+``surface_instance``) for benchmarks and tests only; the navigation stack must not read it.
+
+Error model. With ``noise_scale`` > 0 (``PerceptionConfig`` defaults to 1) the sources of
+:class:`~clue_drake.perception.errors.PerceptionErrorParams` come on top, each scaled:
+draws correlated by instance and viewpoint, more look-alikes, per-class confidences,
+distance-dependent recall, mask and box errors, false positives on textured surfaces,
+a larger per-view score noise, a per-instance/per-room score bias, and a room classifier
+with confusions (docs/perception.md). At ``noise_scale`` 0 every output is exactly
+that of the model above.
 """
 
 
