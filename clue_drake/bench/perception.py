@@ -75,7 +75,7 @@ def detector_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: i
     detector = SimulatedDetector(lookup, params, seed=seed, errors=errors, noise_scale=noise_scale)
     e = detector.errors
     large = large_missed = visible = missed = true_dets = kept = fp = texture_fp = 0
-    correct = reported_n = found_correct = 0
+    correct = reported_n = found_correct = textured = 0
     expected_missed = 0.0
     confusions = {(t, r): rate for t, row in detector.confusions.items() for r, rate in row.items()}
     pairs = {pair: [0, 0] for pair in confusions}  # [confused, n]
@@ -94,6 +94,7 @@ def detector_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: i
         kept += sum(d.position_W is not None for d in located)
         h, w = frame.label.shape
         for inst in visible_instances(frame.label, lookup, params.min_pixels):
+            textured += inst.category in e.textured_categories
             if inst.category not in CLASSES:
                 continue
             hit = inst.instance_id in reported
@@ -145,7 +146,8 @@ def detector_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: i
         "false_positives_per_frame_and_class": rate(fp - texture_fp, len(frames) * len(CLASSES)),
         "false_positives_configured": params.false_positive_rate,
         "texture_false_positives_per_frame": rate(texture_fp, len(frames)),
-        "texture_false_positive_rate_configured": e.texture_false_positive_rate,
+        "texture_false_positives_per_frame_configured": rate(
+            textured * len(CLASSES) * e.texture_false_positive_rate, len(frames)),
         "mask_iou_vs_true": {"mean": round(float(np.mean(ious)), 4) if ious else None,
                              "p10": q(ious, 0.1), "median": q(ious, 0.5)},
         "mask_errors": {

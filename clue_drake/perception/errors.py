@@ -233,13 +233,20 @@ def camera_view_bin(X_WC: np.ndarray, sector_deg: float, cell_m: float) -> tuple
     return ix, iy, sector
 
 
-def mask_point_W(mask: np.ndarray, depth: np.ndarray, K, X_WC: np.ndarray) -> np.ndarray | None:
-    """World point at the mask's pixel centroid and median valid depth (None: no valid depth)."""
+def mask_point_W(mask: np.ndarray, depth: np.ndarray, K, X_WC: np.ndarray, box=None
+                 ) -> np.ndarray | None:
+    """World point at the mask's pixel centroid and median valid depth (None: no valid
+    depth). ``box`` (x0, y0, x1, y1), where known, bounds the pixels looked at."""
+    x0, y0 = (0, 0) if box is None else (int(box[0]), int(box[1]))
+    if box is not None:
+        win = (slice(y0, int(math.ceil(box[3]))), slice(x0, int(math.ceil(box[2]))))
+        mask, depth = mask[win], depth[win]
     z = depth[mask]
     z = z[np.isfinite(z) & (z > 0)]
     if z.size == 0:
         return None
     v, u = np.nonzero(mask)
+    v, u = v + y0, u + x0
     zc = float(np.median(z))
     p_C = np.array([(u.mean() - K.cx) / K.fx * zc, (v.mean() - K.cy) / K.fy * zc, zc, 1.0])
     return (X_WC @ p_C)[:3]

@@ -431,10 +431,14 @@ class SimulatedDetector:
         wanted = set(classes)
         frame_hash = _frame_hash(label)
         instances = visible_instances(label, self.lookup, p.min_pixels)
+        points = {inst.instance_id: mask_point_W(inst.mask, frame.depth, frame.intrinsics,
+                                                 frame.X_WC, inst.box) if noisy else None
+                  for inst in instances}
+        views = {iid: object_view_bin(point, frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
+                 for iid, point in points.items()}
         detections = []
         for inst in instances:
-            point = mask_point_W(inst.mask, frame.depth, frame.intrinsics, frame.X_WC) if noisy else None
-            view = object_view_bin(point, frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
+            point, view = points[inst.instance_id], views[inst.instance_id]
             rng = correlated_rng(self.seed, _DETECT_STREAM, frame_hash, inst.instance_id, view,
                                  e.viewpoint_correlation)
             # Draw all numbers every time so an instance's fate is independent of `classes`.
@@ -446,53 +450,62 @@ class SimulatedDetector:
             mean = (p.confidence_true + e.class_confidence_offsets.get(reported, 0.0)
                     if reported == inst.category else p.confidence_confused)
             confidence = self._confidence(rng, mean)
+            if reported not in wanted:
+                continue  # the mask's draws come later from this instance's own rng
             if not noisy:
-                if reported in wanted:
-                    detections.append(Detection(
-                        reported, confidence, inst.box, inst.mask.copy(),
-                        extras={"instance_id": inst.instance_id, "true_category": inst.category}))
+                detections.append(Detection(
+                    reported, confidence, inst.box, inst.mask.copy(),
+                    extras={"instance_id": inst.instance_id, "true_category": inst.category}))
                 continue
             for mask, box, errs in self._mask_errors(rng, inst, instances, frame):
-                if reported in wanted:
-                    detections.append(Detection(
-                        reported, confidence, box, mask,
-                        extras={"instance_id": inst.instance_id, "true_category": inst.category,
-                                "mask_errors": errs}))
+                detections.append(Detection(
+                    reported, confidence, box, mask,
+                    extras={"instance_id": inst.instance_id, "true_category": inst.category,
+                            "mask_errors": errs}))
         for cls in classes:
             detections.extend(self._false_positives(label.shape[:2], frame_hash, cls))
             if noisy:
-                detections.extend(self._texture_false_positives(instances, frame, frame_hash, cls))
+                detections.extend(self._texture_false_positives(instances, views, frame_hash, cls))
         return detections
 
     def _mask_errors(self, rng: np.random.Generator, inst: VisibleInstance,
                      instances: list[VisibleInstance], frame: Frame):
         """[(mask, box, names of the errors applied)] for one detected instance: its
-        true mask through partial cover, bleed, merge, boundary error and split, with a
-        jittered box (a fixed number of draws, so the outcome depends only on ``rng``)."""
+        true mask through partial cover, bleed, boundary error, merge and split, with a
+        jittered box (a fixed number of draws, so the outcome depends only on ``rng``).
+        Partial cover, bleed and boundary work on a window around the box (their cost
+        is the object's, not the image's)."""
         e = self.errors
         h, w = inst.mask.shape
         u = rng.random(6)
         radius = int(round(rng.normal(0.0, e.mask_boundary_px))) if e.mask_boundary_px > 0 else 0
         shifts = rng.normal(0.0, e.box_jitter, size=4) if e.box_jitter > 0 else np.zeros(4)
-        mask, box, errs = inst.mask, inst.box, []
+        pad = e.bleed_px + abs(radius) + 4
+        x0, y0, x1, y1 = inst.box
+        win = (slice(max(0, int(y0) - pad), min(h, int(y1) + pad)),
+               slice(max(0, int(x0) - pad), min(w, int(x1) + pad)))
+        sub, box, errs = inst.mask[win], inst.box, []
         large = inst.area_px >= e.partial_mask_min_share * h * w or inst.truncation > 0
         if large and u[0] < e.partial_mask_rate:
-            mask = partial(mask, 2 * math.pi * u[1], 0.4 + 0.4 * u[2])
+            sub = partial(sub, 2 * math.pi * u[1], 0.4 + 0.4 * u[2])
             errs.append("partial")
         if u[3] < e.bleed_rate:
-            mask = bleed(mask, frame.depth, e.bleed_px)
+            sub = bleed(sub, frame.depth[win], e.bleed_px)
             errs.append("bleed")
-        if u[4] < e.merge_rate:
-            near = dilate(inst.mask, 3)
-            touching = [o for o in instances if o.instance_id != inst.instance_id and (o.mask & near).any()]
-            if touching:
-                other = max(touching, key=lambda o: o.area_px)
-                mask = mask | other.mask
-                box = mask_box(inst.mask | other.mask)
-                errs.append("merge")
-        mask = boundary_error(mask, radius)
+        sub = boundary_error(sub, radius)
         if radius:
             errs.append("boundary")
+        mask = np.zeros_like(inst.mask)
+        mask[win] = sub
+        if u[4] < e.merge_rate:
+            near = dilate(inst.mask[win], 3)
+            touching = [o for o in instances
+                        if o.instance_id != inst.instance_id and (o.mask[win] & near).any()]
+            if touching:
+                other = max(touching, key=lambda o: o.area_px)
+                mask |= other.mask
+                box = mask_box(inst.mask | other.mask)
+                errs.append("merge")
         box = jitter_box(box, shifts, w, h)
         if u[5] < e.split_rate and np.count_nonzero(mask) >= 2:
             a, b = split(mask)
@@ -500,19 +513,18 @@ class SimulatedDetector:
                 return [(a, mask_box(a), errs + ["split"]), (b, mask_box(b), errs + ["split"])]
         return [(mask, box, errs)]
 
-    def _texture_false_positives(self, instances, frame: Frame, frame_hash: int, cls: str
+    def _texture_false_positives(self, instances, views, frame_hash: int, cls: str
                                  ) -> list[Detection]:
         """Detections of ``cls`` hallucinated on textured surfaces in view: a box inside
-        the surface, masked by it, so they localise on the surface (and repeat there)."""
+        the surface, masked by it, so they localise on the surface (and repeat there).
+        ``views``: instance id -> viewpoint bin."""
         e = self.errors
         out = []
         for inst in instances:
             if inst.category not in e.textured_categories:
                 continue
-            view = object_view_bin(mask_point_W(inst.mask, frame.depth, frame.intrinsics, frame.X_WC),
-                                   frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
             rng = correlated_rng(self.seed, _TEXTURE_STREAM, frame_hash, f"{inst.instance_id}/{cls}",
-                                 view, e.viewpoint_correlation)
+                                 views[inst.instance_id], e.viewpoint_correlation)
             u = rng.random(5)
             if u[0] >= e.texture_false_positive_rate:
                 continue
