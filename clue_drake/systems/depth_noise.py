@@ -41,8 +41,12 @@ class DepthNoise(LeafSystem):
                        if lookup is not None and params.shiny_categories else None)
         self._depth = self.DeclareAbstractInputPort("depth", AbstractValue.Make(ImageDepth32F()))
         self._label = self.DeclareAbstractInputPort("label", AbstractValue.Make(ImageLabel16I()))
-        self.DeclareAbstractOutputPort("depth", lambda: AbstractValue.Make(ImageDepth32F()),
-                                       self._calc)
+        # Only the images are prerequisites, so the map's read at a tick reuses the
+        # image perception computed 1 ms before (as the camera's render is reused).
+        self.DeclareAbstractOutputPort(
+            "depth", lambda: AbstractValue.Make(ImageDepth32F()), self._calc,
+            prerequisites_of_calc={self.input_port_ticket(self._depth.get_index()),
+                                   self.input_port_ticket(self._label.get_index())})
 
     def _calc(self, context, output) -> None:
         image = self._depth.Eval(context)
