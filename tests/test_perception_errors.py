@@ -121,10 +121,11 @@ def test_textured_surface_false_positives_lie_on_the_surface_at_the_configured_r
 
 
 def test_room_classifier_confuses_similar_rooms_at_the_configured_rates():
-    scorer = SimulatedScorer(LOOKUP, seed=2, errors=UNCORRELATED, noise_scale=1.0)
+    scorer = SimulatedScorer(LOOKUP, seed=2, noise_scale=1.0,
+                             errors=PerceptionErrorParams(viewpoint_correlation=0.0, room_object_pull=0.0))
     seen = Counter()
     for s in range(1500):
-        for true, predicted, share in scorer.classify_rooms(frame(s)).values():
+        for true, predicted, share, _ in scorer.classify_rooms(frame(s)).values():
             assert share > 0
             seen[true, predicted] += 1
     for true, row in PerceptionErrorParams().room_confusions.items():
@@ -135,6 +136,28 @@ def test_room_classifier_confuses_similar_rooms_at_the_configured_rates():
             assert binomial_ok(seen[true, predicted], n, rate), (true, predicted, seen)
         assert binomial_ok(seen[true, true], n, 1 - sum(row.values()))
     assert seen["bedroom", "living room"] > 100
+
+
+def test_objects_in_view_pull_the_room_classifier():
+    """A bedroom view with a couch filling a quarter of it: "living room" gains
+    pull x share on top of the bedroom's own confusion rate."""
+    couch = 101  # in r1 (living room), seen through the bedroom
+    label = np.full((H, W), FLOOR_BED, np.int32)
+    label[:, : W // 2] = couch
+    f = Frame(None, np.full((H, W), 2.0, np.float32), camera_pose(0, 0, 0), K, label)
+    weights = SimulatedScorer(LOOKUP)._weighted_sums(f)
+    couch_share = weights[0][couch] / weights[1]
+    for pull in (0.0, 0.5):
+        scorer = SimulatedScorer(LOOKUP, seed=0, noise_scale=1.0,
+                                 errors=PerceptionErrorParams(room_object_pull=pull))
+        row = scorer.classify_rooms(f)["r0"].confusions
+        assert row["living room"] == pytest.approx(0.12 + pull * couch_share)
+    hits, n = 0, 1500
+    uncorrelated = PerceptionErrorParams(viewpoint_correlation=0.0)
+    for seed in range(n):
+        sighting = SimulatedScorer(LOOKUP, seed=seed, errors=uncorrelated, noise_scale=1.0).classify_rooms(f)["r0"]
+        hits += sighting.predicted == "living room"
+    assert binomial_ok(hits, n, 0.12 + 0.5 * couch_share)
 
 
 def test_itc_view_noise_and_fixed_bias():
@@ -238,3 +261,23 @@ def test_depth_noise_scale_zero_one_and_rates():
         assert err.std() == pytest.approx(0.0012 + 0.0019 * (z - 0.4) ** 2, rel=0.05)  # Kinect v1
     harsh = add_depth_noise(depth, p, 2.0, seed=1)
     assert (harsh == 0)[edges].all()  # scale 2: edge dropout 2 x 0.5, every edge pixel
+
+
+def test_error_fields_load_from_yaml():
+    from pydrake.common.yaml import yaml_load_typed
+
+    from clue_drake.perception.factory import PerceptionConfig
+
+    config = yaml_load_typed(schema=PerceptionConfig, data="""
+noise_scale: 2.0
+errors: {split_rate: 0.1, textured_categories: [picture], room_confusions: {bedroom: {living room: 0.2}}}
+depth_noise: {edge_dropout: 0.4}
+""", defaults=PerceptionConfig())
+    config.validate()
+    assert (config.noise_scale, config.errors.split_rate, config.depth_noise.edge_dropout) == (2.0, 0.1, 0.4)
+    assert config.errors.textured_categories == ["picture"]
+    assert config.errors.room_confusions["bedroom"] == {"living room": 0.2}
+    assert config.errors.room_confusions["kitchen"] == {"dining room": 0.12}  # rows merge into defaults
+    assert PerceptionConfig().noise_scale == 1.0  # the documented default is the default
+    with pytest.raises(ValueError, match="noise_scale"):
+        PerceptionConfig(noise_scale=-1.0)

@@ -180,14 +180,15 @@ def scorer_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: int
     scorer = SimulatedScorer(lookup, params, seed=seed, errors=errors, noise_scale=noise_scale)
     clean = SimulatedScorer(lookup, dataclasses.replace(params, score_noise=0.0), seed=seed)
     e = scorer.errors
-    seen, dominant, residuals = {}, [0, 0], []
+    seen, dominant, residuals, expected_correct = {}, [0, 0], [], 0.0
     for frame in frames:
         rooms = scorer.classify_rooms(frame)
-        for true, predicted, _ in rooms.values():
-            seen[true, predicted] = seen.get((true, predicted), 0) + 1
+        for r in rooms.values():
+            seen[r.true_type, r.predicted] = seen.get((r.true_type, r.predicted), 0) + 1
+            expected_correct += 1 - sum(r.confusions.values())
         if rooms:
-            true, predicted, _ = max(rooms.values(), key=lambda r: r[2])
-            dominant[0] += true == predicted
+            r = max(rooms.values(), key=lambda r: r.share)
+            dominant[0] += r.true_type == r.predicted
             dominant[1] += 1
         residuals.append(scorer.score(frame, PROMPTS[:1]) - clean.score(frame, PROMPTS[:1]))
     n = sum(seen.values())
@@ -198,7 +199,8 @@ def scorer_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: int
     return {
         "room_classifier": {
             "accuracy": round(sum(k for (t, p), k in seen.items() if t == p) / n, 4) if n else None,
-            "accuracy_configured": configured_accuracy,
+            "accuracy_expected": round(expected_correct / n, 4) if n else None,
+            "accuracy_configured_without_object_cues": configured_accuracy,
             "accuracy_of_dominant_room": round(dominant[0] / dominant[1], 4) if dominant[1] else None,
             "confusions": {f"{t}->{p}": {"measured": round(k / sum(by_type[t].values()), 4),
                                          "configured": round(e.room_confusions.get(t, {}).get(p, 0.0), 4),

@@ -15,8 +15,6 @@ camera and everything that reads depth (perception's localisation and the map).
 Everything scales with ``noise_scale``; at 0 the image is returned unchanged.
 """
 
-from __future__ import annotations
-
 import zlib
 from dataclasses import dataclass, field
 

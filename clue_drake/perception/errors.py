@@ -15,8 +15,6 @@ the view repeats, and every marginal rate stays what is configured, since both
 generators give the same distribution.
 """
 
-from __future__ import annotations
-
 import math
 import zlib
 from dataclasses import dataclass, field, fields
@@ -62,6 +60,14 @@ ROOM_CONFUSIONS: dict[str, dict[str, float]] = {
     "hallway": {"living room": 0.06},
     "laundry room": {"bathroom": 0.06, "kitchen": 0.04},
     "bathroom": {"laundry room": 0.03},
+}
+
+# Objects that make a view look like a room type to a room classifier (assumed).
+ROOM_OBJECT_CUES: dict[str, str] = {
+    "bed": "bedroom", "couch": "living room", "tv": "living room", "dining table": "dining room",
+    "refrigerator": "kitchen", "kitchen counter": "kitchen", "microwave": "kitchen",
+    "toilet": "bathroom", "washing machine": "laundry room", "clothes dryer": "laundry room",
+    "desk": "office",
 }
 
 # Surfaces whose texture a detector hallucinates objects on (assumed).
@@ -124,6 +130,12 @@ class PerceptionErrorParams:
     room_confusions: dict[str, dict[str, float]] = field(
         default_factory=lambda: _copy_rows(ROOM_CONFUSIONS))
     """Room classifier: true room type -> {predicted type: rate}."""
+    room_object_pull: float = 0.5
+    """Added to a room's chance of being taken for type r, per unit of centre-weighted view
+    share of objects that cue r (``room_object_cues``): a couch filling a fifth of a
+    bedroom view adds 0.1 to "living room"."""
+    room_object_cues: dict[str, str] = field(default_factory=lambda: dict(ROOM_OBJECT_CUES))
+    """Object category -> the room type it makes a view look like."""
 
     def __post_init__(self):
         self.validate()
@@ -150,7 +162,8 @@ class PerceptionErrorParams:
         if not noise_scale >= 0:
             raise ValueError(f"noise_scale must be >= 0, got {noise_scale!r}")
         keep = {"viewpoint_sector_deg", "viewpoint_range_m", "distance_recall_near",
-                "distance_recall_far", "partial_mask_min_share", "bleed_px", "textured_categories"}
+                "distance_recall_far", "partial_mask_min_share", "bleed_px", "textured_categories",
+                "room_object_cues"}
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
@@ -178,6 +191,22 @@ def merge_confusions(base: dict, extra: dict) -> dict[str, dict[str, float]]:
         if sum(row.values()) > 1.0:
             raise ValueError(f"confusion rates of {true!r} sum past 1 at this noise_scale: {row}")
     return out
+
+
+def room_row(base: dict[str, float], true_type: str, cues: dict[str, float], pull: float
+             ) -> dict[str, float]:
+    """The room classifier's confusion row for a room of ``true_type``: ``base`` plus
+    ``pull`` x the view share of objects cueing each other type (``cues``), scaled down
+    to sum to 1 where it would exceed it."""
+    row = dict(base)
+    if pull > 0:
+        for room_type, share in cues.items():
+            if room_type != true_type and share > 0:
+                row[room_type] = row.get(room_type, 0.0) + pull * share
+        total = sum(row.values())
+        if total > 1:
+            row = {k: v / total for k, v in row.items()}
+    return row
 
 
 def pick(row: dict[str, float], u: float, default: str) -> str:

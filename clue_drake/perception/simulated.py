@@ -56,7 +56,7 @@ import re
 import zlib
 from dataclasses import dataclass, field
 from functools import lru_cache
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -76,6 +76,7 @@ from clue_drake.perception.errors import (
     object_view_bin,
     partial,
     pick,
+    room_row,
     split,
 )
 from clue_drake.perception.types import Detection, Frame
@@ -243,6 +244,15 @@ def resolve_prompt(prompt: str, lookup: LabelLookup) -> tuple[str, str] | None:
     return None if best is None else best[1]
 
 
+class RoomSighting(NamedTuple):
+    """One room in view, as the simulated room classifier sees it."""
+
+    true_type: str
+    predicted: str
+    share: float  # centre-weighted share of the view
+    confusions: dict[str, float]  # the classifier's row for it in this view
+
+
 class SimulatedScorer:
     """:class:`~clue_drake.perception.types.ImageTextScorer` from the label image; with
     ``noise_scale`` > 0 also the per-view noise, the per-instance/per-room bias and the
@@ -296,29 +306,36 @@ class SimulatedScorer:
             labels, _, meaning = self._resolve(q)
             if rooms is not None and meaning is not None and meaning[0] == "room":
                 # The view shows rooms the classifier takes for this type, not rooms that are.
-                out.append(sum(share for _, predicted, share in rooms.values()
-                               if predicted == meaning[1]))
+                out.append(sum(r.share for r in rooms.values() if r.predicted == meaning[1]))
             else:
                 out.append(sum(per_label.get(int(v), 0.0) for v in labels) / total)
         return np.array(out)
 
-    def classify_rooms(self, frame: Frame, sums=None) -> dict[str, tuple[str, str, float]]:
-        """room id -> (true type, type the room classifier sees, centre-weighted view
-        share) for every room in view; draws correlated by the camera's viewpoint bin."""
+    def classify_rooms(self, frame: Frame, sums=None) -> dict[str, "RoomSighting"]:
+        """room id -> :class:`RoomSighting` for every room in view: what the room
+        classifier takes it for, from its surfaces and the objects in view; draws
+        correlated by the camera's viewpoint bin."""
         per_label, total = sums or self._weighted_sums(frame)
         e = self.errors
         frame_hash = _frame_hash(frame.label)
         view = camera_view_bin(frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
         shares: dict[str, list] = {}
+        cues: dict[str, float] = {}
         for v, wsum in per_label.items():
             info = self.lookup.get(v)
-            if info is not None and info.room_id and info.room_type:
+            if info is None:
+                continue
+            if info.room_id and info.room_type:
                 shares.setdefault(info.room_id, [info.room_type, 0.0])[1] += wsum / total
+            if info.kind == "object" and info.category in e.room_object_cues:
+                cue = e.room_object_cues[info.category]
+                cues[cue] = cues.get(cue, 0.0) + wsum / total
         out = {}
         for room_id, (room_type, share) in sorted(shares.items()):
+            row = room_row(e.room_confusions.get(room_type, {}), room_type, cues, e.room_object_pull)
             u = correlated_rng(self.seed, _ROOM_STREAM, frame_hash, room_id, view,
                                e.viewpoint_correlation).random()
-            out[room_id] = (room_type, pick(e.room_confusions.get(room_type, {}), u, room_type), share)
+            out[room_id] = RoomSighting(room_type, pick(row, u, room_type), share, row)
         return out
 
     def _view_bias(self, per_label: dict[int, float], total: float, prompt: str) -> float:
