@@ -181,11 +181,14 @@ def scorer_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: int
     clean = SimulatedScorer(lookup, dataclasses.replace(params, score_noise=0.0), seed=seed)
     e = scorer.errors
     seen, dominant, residuals, expected_correct = {}, [0, 0], [], 0.0
+    expected = {}  # (true, predicted) -> sum over sightings of that view's rate
     for frame in frames:
         rooms = scorer.classify_rooms(frame)
         for r in rooms.values():
             seen[r.true_type, r.predicted] = seen.get((r.true_type, r.predicted), 0) + 1
             expected_correct += 1 - sum(r.confusions.values())
+            for predicted, p in r.confusions.items():
+                expected[r.true_type, predicted] = expected.get((r.true_type, predicted), 0.0) + p
         if rooms:
             r = max(rooms.values(), key=lambda r: r.share)
             dominant[0] += r.true_type == r.predicted
@@ -202,10 +205,12 @@ def scorer_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: int
             "accuracy_expected": round(expected_correct / n, 4) if n else None,
             "accuracy_configured_without_object_cues": configured_accuracy,
             "accuracy_of_dominant_room": round(dominant[0] / dominant[1], 4) if dominant[1] else None,
-            "confusions": {f"{t}->{p}": {"measured": round(k / sum(by_type[t].values()), 4),
-                                         "configured": round(e.room_confusions.get(t, {}).get(p, 0.0), 4),
-                                         "rooms_seen": sum(by_type[t].values())}
-                           for (t, p), k in sorted(seen.items()) if t != p},
+            "confusions": {f"{t}->{p}": {
+                "measured": round(seen.get((t, p), 0) / sum(by_type[t].values()), 4),
+                "configured": round(e.room_confusions.get(t, {}).get(p, 0.0), 4),
+                "expected_with_object_cues": round(rate / sum(by_type[t].values()), 4),
+                "rooms_seen": sum(by_type[t].values())}
+                for (t, p), rate in sorted(expected.items())},
             "rooms_seen": n,
         },
         "target_score_std_about_noiseless": round(float(np.std(residuals)), 4),
