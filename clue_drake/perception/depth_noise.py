@@ -17,6 +17,7 @@ Everything scales with ``noise_scale``; at 0 the image is returned unchanged.
 
 import zlib
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -55,8 +56,10 @@ class DepthNoiseParams:
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"DepthNoiseParams.{name}: must be in [0, 1], got {getattr(self, name)!r}")
 
-    def axial_sigma(self, z: np.ndarray, noise_scale: float = 1.0) -> np.ndarray:
-        return noise_scale * (self.axial_a + self.axial_b * (z - self.axial_z0) ** 2)
+    def axial_sigma(self, z, noise_scale: float = 1.0):
+        """σ_z at range ``z`` (m; array or float), times ``noise_scale``."""
+        return np.float32(noise_scale) * (np.float32(self.axial_a)
+                                          + np.float32(self.axial_b) * np.square(z - np.float32(self.axial_z0)))
 
 
 def depth_edges(depth: np.ndarray, jump: float) -> np.ndarray:
@@ -66,6 +69,15 @@ def depth_edges(depth: np.ndarray, jump: float) -> np.ndarray:
     far = np.where(z > 0, z, np.float32(1e6))
     spread = cv2.morphologyEx(far, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))  # max - min
     return (z > 0) & (spread > jump * z)
+
+
+@lru_cache(maxsize=1)
+def _normal_bank() -> np.ndarray:
+    """2^21 standard normals drawn once: an image takes a window at a seeded offset,
+    because drawing 300 k fresh normals per frame costs more than the rest of the model."""
+    bank = np.random.default_rng(12).standard_normal(1 << 21, dtype=np.float32)
+    bank.setflags(write=False)
+    return bank
 
 
 def add_depth_noise(depth: np.ndarray, params: DepthNoiseParams, noise_scale: float, seed: int,
@@ -78,11 +90,17 @@ def add_depth_noise(depth: np.ndarray, params: DepthNoiseParams, noise_scale: fl
     depth = np.asarray(depth, np.float32)
     rng = np.random.default_rng([seed, zlib.crc32(depth.tobytes())])
     valid = np.isfinite(depth) & (depth > 0)
-    noisy = depth + np.where(valid, params.axial_sigma(depth, noise_scale), 0).astype(np.float32) \
-        * rng.standard_normal(depth.shape, dtype=np.float32)
-    drop = np.full(depth.shape, min(1.0, noise_scale * params.random_dropout), np.float32)
-    drop[depth_edges(depth, params.edge_jump)] = min(1.0, noise_scale * params.edge_dropout)
+    bank = _normal_bank()
+    if depth.size > bank.size:
+        raise ValueError(f"add_depth_noise: images up to {bank.size} pixels, got {depth.size}")
+    start = int(rng.integers(0, bank.size - depth.size + 1))
+    noise = bank[start:start + depth.size].reshape(depth.shape) * params.axial_sigma(
+        np.where(valid, depth, np.float32(params.axial_z0)), noise_scale)
+    noisy = np.where(valid, depth + noise, depth)
+    u = rng.random(depth.shape, dtype=np.float32)
+    dropped = u < min(1.0, noise_scale * params.random_dropout)
+    dropped |= depth_edges(depth, params.edge_jump) & (u < min(1.0, noise_scale * params.edge_dropout))
     if shiny is not None:
-        drop[shiny] = np.maximum(drop[shiny], min(1.0, noise_scale * params.shiny_dropout))
-    noisy[valid & (rng.random(depth.shape, dtype=np.float32) < drop)] = 0.0
+        dropped |= shiny & (u < min(1.0, noise_scale * params.shiny_dropout))
+    np.putmask(noisy, valid & dropped, np.float32(0.0))
     return noisy
