@@ -7,6 +7,7 @@ a default pair)::
 
     backend: real
     seed: 0
+    noise_scale: 1.0   # simulated error model and depth noise; docs/perception.md
     blip2_path: /models/blip2-itm-vit-g
     grounding_dino_path: /models/grounding-dino-tiny
     sam_path: /models/slimsam-77   # "" for box masks
@@ -15,6 +16,8 @@ a default pair)::
 
 from dataclasses import dataclass, field
 
+from clue_drake.perception.depth_noise import DepthNoiseParams
+from clue_drake.perception.errors import PerceptionErrorParams
 from clue_drake.perception.localize import LocalizeParams
 from clue_drake.perception.simulated import (
     SimulatedDetector,
@@ -33,6 +36,14 @@ class PerceptionConfig:
     """"simulated" (label image + error model, no GPU) or "real" (transformers models)."""
     simulated: SimulatedPerceptionParams = field(default_factory=SimulatedPerceptionParams)
     """Error rates of the simulated scorer and detector."""
+    noise_scale: float = 1.0
+    """Scales every source of ``errors`` (and the depth noise) at once: 0 = the
+    near-oracle model of ``simulated`` alone, 1 = the documented defaults
+    (docs/perception.md), 2 = harsh."""
+    errors: PerceptionErrorParams = field(default_factory=PerceptionErrorParams)
+    """Error sources of the simulated backend at noise_scale 1."""
+    depth_noise: DepthNoiseParams = field(default_factory=DepthNoiseParams)
+    """The depth camera's noise at noise_scale 1 (either backend: it models the sensor)."""
     blip2_path: str = ""
     """Folder (or cached hub id) of a Blip2ForImageTextRetrieval checkpoint."""
     grounding_dino_path: str = ""
@@ -55,6 +66,10 @@ class PerceptionConfig:
             raise ValueError(f"PerceptionConfig.backend: expected one of {BACKENDS}, "
                              f"got {self.backend!r}")
         self.simulated.validate()
+        if not 0 <= self.noise_scale <= 4:
+            raise ValueError(f"PerceptionConfig.noise_scale: expected 0..4, got {self.noise_scale!r}")
+        self.errors.validate()
+        self.depth_noise.validate()
         self.localize.validate()
 
 
@@ -68,8 +83,9 @@ def make_perception(config: PerceptionConfig, lookup: LabelLookup | None = None,
         if lookup is None:
             raise ValueError("make_perception: backend 'simulated' needs the scene's LabelLookup "
                              "(pass lookup=HouseRenderer(...).lookup or the scene's lookup)")
-        return (SimulatedScorer(lookup, config.simulated, seed=seed),
-                SimulatedDetector(lookup, config.simulated, seed=seed))
+        kw = {"seed": seed, "errors": config.errors, "noise_scale": config.noise_scale}
+        return (SimulatedScorer(lookup, config.simulated, **kw),
+                SimulatedDetector(lookup, config.simulated, **kw))
     # Imported here so the simulated path never needs torch or transformers.
     from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, SamSegmenter
 
