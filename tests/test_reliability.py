@@ -211,3 +211,13 @@ def test_stale_lock_of_a_dead_holder_is_taken_over_with_a_notice(tmp_path, capsy
         assert json.loads((tmp_path / benchmark.LOCK_FILE).read_text())["pid"] == os.getpid()
     err = capsys.readouterr().err
     assert "taking over the lock" in err and str(dead["pid"]) in err and "no longer running" in err
+
+
+def test_results_file_damaged_inside_is_an_error_but_a_torn_tail_is_not(tmp_path):
+    good = [json.dumps(_row(f"e{i}", "clue")) for i in range(2)]
+    path = tmp_path / benchmark.RESULTS_FILE
+    path.write_text(good[0] + "\n" + good[1] + "\n" + '{"episode_id": "e2", "meth')
+    assert [r["episode_id"] for r in benchmark.read_results(tmp_path)] == ["e0", "e1"]
+    path.write_text(good[0] + "\nnot json\n" + good[1] + "\n")
+    with pytest.raises(ValueError, match=r"results.jsonl: line 2: not a JSON result row"):
+        benchmark.read_results(tmp_path)

@@ -73,8 +73,8 @@ def is_error(row: dict) -> bool:
 def read_results(out_dir) -> list[dict]:
     """The last row of each pair in the results file (an ``error`` row superseded by its
     rerun), in file order; a torn last line (a killed writer on a filesystem without
-    atomic appends) is ignored and that pair reruns. A row that is not a result row is
-    an error naming the line and field."""
+    atomic appends) is ignored and that pair reruns. Any other line that is not a result
+    row is an error naming the line (and field)."""
     path = Path(out_dir) / RESULTS_FILE
     if not path.exists():
         return []
@@ -82,12 +82,18 @@ def read_results(out_dir) -> list[dict]:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"{path}: cannot read results: {e}") from e
+    lines = text.split("\n")
+    lines.pop()  # "" after the last newline, or a torn last line
     rows = {}
-    for line_no, line in enumerate(text.splitlines(), 1):
+    for line_no, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
         try:
             row = json.loads(line)
-        except json.JSONDecodeError:
-            continue
+        except json.JSONDecodeError as e:
+            # Only the last line can be torn by a kill; garbage inside the file is damage.
+            raise ValueError(f"{path}: line {line_no}: not a JSON result row ({e.msg}); "
+                             "repair or remove the line, then rerun") from e
         _check_row(row, path, line_no)
         key = pair_key(row["episode_id"], row["method"])
         rows.pop(key, None)  # re-inserted last: file order of each pair's latest row
