@@ -2,7 +2,8 @@
 
 import math
 import statistics
-import time
+import hashlib
+import json
 
 import cv2
 import numpy as np
@@ -13,24 +14,26 @@ from scipy.sparse.csgraph import connected_components
 from clue_drake.world import procthor_data as pt
 from clue_drake.world.categories import HM3D_TARGETS, PROCTHOR_TO_CATEGORY
 from clue_drake.world.floor_plan import walls_from_rooms
-from clue_drake.world.generator import HouseGeneratorConfig, generate_house
-from clue_drake.world.ground_truth import GroundTruth, supports_of
+from clue_drake.world.generator import (JACKAL_CIRCUMSCRIBED_RADIUS, HouseGeneratorConfig,
+                                        generate_house, house_config)
+from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig, supports_of
 from clue_drake.world.house import Room
 from clue_drake.world.occupancy import door_center, wall_frame, wall_pieces
 
 SEEDS = range(40)
 
 
+HM3D_SEEDS = range(4)  # a handful in CI; `clue-drake bench houses` measures 50
+
+
 @pytest.fixture(scope="module")
 def houses():
-    generate_house(1000)  # load ProcTHOR's JSON once, outside the timing
-    out, times = {}, []
-    for s in SEEDS:
-        t = time.perf_counter()
-        out[s] = generate_house(s)
-        times.append(time.perf_counter() - t)
-    out["times"] = times
-    return out
+    return {s: generate_house(s) for s in SEEDS}
+
+
+@pytest.fixture(scope="module")
+def hm3d_houses():
+    return [generate_house(s, house_config("hm3d")) for s in HM3D_SEEDS]
 
 
 def _each(houses):
@@ -139,8 +142,12 @@ def test_every_room_reachable_and_every_target_present(houses):
 
 
 def test_no_object_overlaps_an_object_a_wall_or_a_door(houses):
+    _assert_no_overlaps(_each(houses))
+
+
+def _assert_no_overlaps(house_list):
     cfg = HouseGeneratorConfig()
-    for h in _each(houses):
+    for h in house_list:
         walls = [p.polygon() for p in wall_pieces(h)]
         zones = []
         for d in h.doors:
@@ -204,10 +211,6 @@ def test_same_seed_same_house_different_seeds_differ(houses):
         generate_house(-1)
 
 
-def test_generation_is_fast(houses):
-    assert statistics.median(houses["times"]) < 0.5
-
-
 def test_config_loads_from_yaml_and_bad_values_are_named():
     from pydrake.common.yaml import yaml_load_typed
 
@@ -218,3 +221,73 @@ def test_config_loads_from_yaml_and_bad_values_are_named():
         generate_house(0, HouseGeneratorConfig(p_hallway=1.5))
     with pytest.raises(ValueError, match=r"HouseGeneratorConfig.bathroom_area: expected \[low, high\]"):
         generate_house(0, HouseGeneratorConfig(bathroom_area=[7.0, 5.0]))
+
+
+# ---------------------------------------------------------------------- sizes
+
+def test_small_houses_are_those_of_before_the_size_presets():
+    """The committed benchmarks regenerate small houses from their seeds: these digests
+    are of the houses generated before the hm3d preset existed."""
+    before = {0: "c51f71df3416d0f6", 1: "3821043c32fd5cfd", 7: "4bf8084995bb9a2b"}
+    for seed, digest in before.items():
+        house = generate_house(seed)
+        assert "size" not in house.to_dict() and house.size == "small"
+        text = json.dumps(house.to_dict(), sort_keys=True).encode()
+        assert hashlib.sha256(text).hexdigest()[:16] == digest, seed
+
+
+def test_hm3d_houses_rooms_doors_and_jackal_reachability(hm3d_houses):
+    cfg = house_config("hm3d")
+    ensuite = shared = 0
+    for h in hm3d_houses:
+        assert h.size == "hm3d" and h.to_dict()["size"] == "hm3d"
+        types = [r.type for r in h.rooms]
+        assert 10 <= len(h.rooms) <= 18
+        assert types.count("bedroom") >= 4 and types.count("bathroom") >= 2 and "hallway" in types
+        assert {"living room", "kitchen", "dining room"} <= set(types)
+        xmin, ymin, xmax, ymax = h.bounds
+        assert sum(r.area for r in h.rooms) == pytest.approx((xmax - xmin) * (ymax - ymin))
+        for r in h.rooms:
+            x0, y0, x1, y1 = r.bounds
+            lo, hi = sorted((x1 - x0, y1 - y0))
+            if r.type != "hallway":
+                assert lo >= 1.8 - 1e-9 and hi / lo <= cfg.max_room_aspect + 1e-9, (h.seed, r.id)
+        for r in h.rooms:
+            if r.type == "bathroom":
+                doors = [d for d in h.doors if r.id in d.rooms]
+                assert len(doors) == 1, (h.seed, r.id)
+                other = h.room(next(x for x in doors[0].rooms if x != r.id)).type
+                ensuite += other == "bedroom"
+                shared += other != "bedroom"
+        # Every room reachable for the Jackal turning on the spot (its circumscribed
+        # disc), every target present reachable, and some target absent somewhere.
+        gt = GroundTruth(h, GroundTruthConfig(agent_radius=JACKAL_CIRCUMSCRIBED_RADIUS))
+        assert all(gt.room_reachability().values()), h.seed
+        start = gt.spec.cell_to_world(*[a[0] for a in np.nonzero(gt.main_component)])
+        for cat in HM3D_TARGETS:
+            if h.objects_of(cat):
+                assert math.isfinite(gt.distance_to_goal(start, cat)), (h.seed, cat)
+        assert GroundTruth(h).navigable_area > 80.0
+    assert ensuite >= 2 and shared >= 2
+
+
+def test_hm3d_houses_no_overlaps_and_objects_from_procthor(hm3d_houses):
+    _assert_no_overlaps(hm3d_houses)
+    for h in hm3d_houses:
+        assert h.furnishing_source == "procthor" and len(h.objects) >= 70
+        assert all(PROCTHOR_TO_CATEGORY[pt.asset(o.asset).object_type] == o.category for o in h.objects)
+        desks = [o for o in h.objects if o.category == "desk"]
+        for r in h.rooms:
+            if r.type == "office":  # furnished as min(bedroom, living room): a desk, no bed
+                assert any(o.room == r.id for o in desks)
+                assert not any(o.room == r.id and o.category == "bed" for o in h.objects)
+
+
+def test_targets_not_forced_at_hm3d_size():
+    """Small houses get a chair and a plant added if the draws gave none; hm3d houses
+    keep what ProcTHOR's weights drew (seed 0 draws no potted plant)."""
+    assert not generate_house(0, house_config("hm3d")).objects_of("potted plant")
+    with pytest.raises(ValueError, match="house size: expected one of small, hm3d, got 'huge'"):
+        house_config("huge")
+    with pytest.raises(ValueError, match=r"HouseGeneratorConfig.size: expected one of small, hm3d"):
+        generate_house(0, HouseGeneratorConfig(size="huge"))

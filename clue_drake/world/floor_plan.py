@@ -23,8 +23,7 @@ from clue_drake.world.house import Door, Room, Wall
 
 _SNAP = 0.05  # floor-plan coordinates are multiples of this (m)
 
-_PUBLIC = ("living room", "kitchen", "dining room", "hallway")
-_PRIVATE = ("bedroom", "bathroom")
+_PUBLIC = ("living room", "kitchen", "dining room", "hallway", "laundry room")
 
 
 def _snap(v: float) -> float:
@@ -62,8 +61,48 @@ def _draw_room_list(rng, cfg):
     return [(t, float(rng.uniform(*r))) for t, r in rooms]
 
 
+def _draw_hm3d_units(rng, cfg):
+    """The hm3d preset's rooms as layout units, each a list of (type, area): one room,
+    or a wet block of two or three bathrooms / laundry room cut from one rectangle
+    after the house is cut (alone, small rooms would be slivers of a 5 m deep wing). A
+    block's bathroom that does not reach the hallway opens into the bedroom beside it:
+    an en-suite. Counts are redrawn until the house (hallway included) has
+    ``room_count`` rooms."""
+    while True:
+        n_bed = int(rng.integers(cfg.bedrooms[0], cfg.bedrooms[1] + 1))
+        n_bath = 1 + int(rng.binomial(n_bed - 1, cfg.p_ensuite)) + int(
+            rng.integers(cfg.shared_bathrooms[0], cfg.shared_bathrooms[1] + 1))
+        office = rng.random() < cfg.p_office
+        laundry = rng.random() < cfg.p_laundry
+        n = 3 + n_bed + n_bath + office + laundry + 1
+        if cfg.room_count[0] <= n <= cfg.room_count[1]:
+            break
+
+    def room(t, r):
+        return (t, float(rng.uniform(*r)))
+
+    units = [[room("living room", cfg.living_room_area)], [room("kitchen", cfg.kitchen_area)],
+             [room("dining room", cfg.dining_room_area)]]
+    units += [[room("bedroom", cfg.bedroom_area)] for _ in range(n_bed)]
+    if office:
+        units.append([room("office", cfg.office_area)])
+    wet = [room("bathroom", cfg.bathroom_area) for _ in range(n_bath)]
+    if laundry:
+        wet.append(room("laundry room", cfg.laundry_area))
+    starts = list(range(0, len(wet) - 1, 2))  # pairs, the last block a triple if odd
+    if len(wet) % 2:
+        starts = starts[:-1] if len(starts) > 1 else starts
+    units += [wet[i:j] for i, j in zip(starts, starts[1:] + [len(wet)])]
+    return units
+
+
 def _plan_rects(rng, cfg) -> list[tuple[str, tuple]]:
-    rooms = _draw_room_list(rng, cfg)
+    if cfg.size == "hm3d":
+        units = _draw_hm3d_units(rng, cfg)
+        rooms = [u[0] if len(u) == 1 else (f"block {k}", sum(a for _, a in u))
+                 for k, u in enumerate(units)]
+    else:
+        rooms = _draw_room_list(rng, cfg)
     order = rng.permutation(len(rooms))
     rooms = [rooms[i] for i in order]
     aspect = float(rng.uniform(*cfg.house_aspect))
@@ -71,7 +110,10 @@ def _plan_rects(rng, cfg) -> list[tuple[str, tuple]]:
     out: list[tuple[str, tuple]] = []
     if rng.random() < cfg.p_hallway:
         public = [r for r in rooms if r[0] in _PUBLIC]
-        private = [r for r in rooms if r[0] in _PRIVATE]
+        private = [r for r in rooms if r[0] not in _PUBLIC]
+        if cfg.size == "hm3d":  # a double-loaded corridor: private rooms fill both sides
+            while sum(a for _, a in public) + private[0][1] < sum(a for _, a in private):
+                public.append(private.pop(0))
         h = _snap(rng.uniform(*cfg.hallway_width))
         aspect = max(aspect, 1.0)  # the corridor runs along the longer side
         width = _snap((aspect * h + math.sqrt((aspect * h) ** 2 + 4 * aspect * total)) / 2)
@@ -86,6 +128,13 @@ def _plan_rects(rng, cfg) -> list[tuple[str, tuple]]:
     else:
         width = _snap(math.sqrt(total * aspect))
         _partition((0.0, 0.0, width, _snap(total / width)), rooms, out)
+    if cfg.size == "hm3d":
+        blocks, out = out, []
+        for t, r in blocks:
+            if t.startswith("block "):
+                _partition(r, units[int(t.split()[1])], out)
+            else:
+                out.append((t, r))
     if rng.random() < 0.5:  # transpose for variety: corridors and cuts both ways
         out = [(t, (y0, x0, y1, x1)) for t, (x0, y0, x1, y1) in out]
     return out

@@ -49,9 +49,9 @@ def furnish(house: House, rng, cfg: HouseGeneratorConfig) -> list[HouseObject] |
     furnishers = [_RoomFurnisher(hf, r) for r in house.rooms]
     if not all(_furnish_room(rf, house) for rf in furnishers):
         return None
-    if not (_ensure_target(hf, furnishers, "chair", "Chair")
-            and _ensure_target(hf, furnishers, "potted plant", "HousePlant")):
-        return None
+    if cfg.size == "small" and not (_ensure_target(hf, furnishers, "chair", "Chair")
+                                    and _ensure_target(hf, furnishers, "potted plant", "HousePlant")):
+        return None  # hm3d houses keep the targets their draws gave, as ProcTHOR's weights make them
     return hf.objects
 
 
@@ -112,20 +112,22 @@ def _rotate(xy: np.ndarray, yaw: float) -> np.ndarray:
 
 
 def _weight(ptype: str, room_type: str) -> int:
-    """ProcTHOR's 0/1/2 weight of a type for one of our room types. A dining room takes
-    min(kitchen, living room): the types common to both (chairs, tables, shelves)."""
-    ann = pt.placement_annotations()[ptype]
-    if room_type == "dining room":
-        return min(ann.weight("Kitchen"), ann.weight("LivingRoom"))
-    key = pt.PROCTHOR_ROOMS.get(room_type)
-    return ann.weight(key) if key else 0
+    """ProcTHOR's 0/1/2 weight of a type for one of our room types. Room types ProcTHOR
+    lacks take the minimum over the ProcTHOR rooms of ``pt.DERIVED_ROOMS`` (a dining
+    room: the types common to kitchen and living room), less the types it drops."""
+    return _room_weight(pt.placement_annotations()[ptype], room_type, {ptype})
 
 
 def _group_weight(group: pt.AssetGroup, room_type: str) -> int:
-    if room_type == "dining room":
-        return min(group.weight("Kitchen"), group.weight("LivingRoom"))
+    return _room_weight(group, room_type, group.object_types)
+
+
+def _room_weight(item, room_type: str, types) -> int:
+    if room_type in pt.DERIVED_ROOMS:
+        rooms, dropped = pt.DERIVED_ROOMS[room_type]
+        return 0 if set(types) & set(dropped) else min(item.weight(r) for r in rooms)
     key = pt.PROCTHOR_ROOMS.get(room_type)
-    return group.weight(key) if key else 0
+    return item.weight(key) if key else 0
 
 
 def _assets(ptype: str, cfg) -> tuple[pt.AssetBox, ...]:
@@ -454,14 +456,16 @@ class _HouseFurnisher:
 
 def _priority_types(room_type: str, house: House) -> list[str]:
     pri = pt.sampler_constants()["PRIORITY_ASSET_TYPES"]
-    if room_type == "dining room":
-        return ["DiningTable"]
+    if room_type in _DERIVED_PRIORITY:
+        return [_DERIVED_PRIORITY[room_type]]
     types = list(pri.get(pt.PROCTHOR_ROOMS.get(room_type, ""), []))
     if room_type == "living room" and any(r.type == "dining room" for r in house.rooms):
         types.remove("DiningTable")  # the dining room has it
     return types
 
 
+# The one priority type of each room type ProcTHOR lacks (what makes the room that room).
+_DERIVED_PRIORITY = {"dining room": "DiningTable", "office": "Desk", "laundry room": "WashingMachine"}
 _REQUIRED = {"bathroom": ("Toilet",), "bedroom": ("Bed",), "living room": ("Television", "Sofa")}
 # The mapped types ProcTHOR never stands on the floor (onFloor False, not on walls).
 _SMALL_TYPES = ("HousePlant", "Vase", "Laptop", "Microwave")

@@ -30,12 +30,15 @@ from clue_drake.world.categories import HM3D_TARGETS
 from clue_drake.world.floor_plan import floor_plan
 from clue_drake.world.furnishing import furnish
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
-from clue_drake.world.house import House
+from clue_drake.world.house import HOUSE_SIZES, House
 
 
 @dataclass
 class HouseGeneratorConfig:
-    """Parameters of :func:`generate_house`. Ranges are [low, high], drawn uniformly."""
+    """Parameters of :func:`generate_house`. Ranges are [low, high], drawn uniformly.
+    :func:`house_config` gives the size presets; the defaults are ``small``."""
+
+    size: str = "small"  # "small" (4-7 rooms) or "hm3d" (10-18 rooms, HM3D-scale)
 
     living_room_area: list[float] = field(default_factory=lambda: [20.0, 30.0])  # m^2, ~5x5 m
     kitchen_area: list[float] = field(default_factory=lambda: [9.0, 15.0])  # m^2
@@ -63,8 +66,38 @@ class HouseGeneratorConfig:
     # L-shaped counters have a bounding box far larger than the counter: skip deeper ones.
     max_counter_depth: float = 0.8  # m
     placement_tries: int = 25  # poses tried per object or group
+    # The hm3d preset's room list (world/floor_plan.py, _draw_hm3d_units); unused at small.
+    bedrooms: list[int] = field(default_factory=lambda: [3, 5])
+    p_ensuite: float = 0.5  # per bedroom after the first, which always has one
+    shared_bathrooms: list[int] = field(default_factory=lambda: [1, 2])
+    p_office: float = 0.6
+    p_laundry: float = 0.5
+    office_area: list[float] = field(default_factory=lambda: [9.0, 14.0])  # m^2
+    laundry_area: list[float] = field(default_factory=lambda: [4.5, 7.0])  # m^2
+    room_count: list[int] = field(default_factory=lambda: [10, 18])  # hallway included
     agent_radius: float = 0.18  # r: the robot disc every room must stay reachable for (m)
     max_attempts: int = 30  # furnishings drawn before giving up on a seed
+
+
+# Half the diagonal of the Jackal's 0.420 x 0.310 m chassis box (models/jackal.sdf),
+# rounded up: a disc this wide fits wherever the Jackal can turn on the spot.
+JACKAL_CIRCUMSCRIBED_RADIUS = 0.27
+
+
+def house_config(size: str = "small") -> HouseGeneratorConfig:
+    """The generator preset for a house size (docs/houses.md, "Sizes")."""
+    if size == "small":
+        return HouseGeneratorConfig()
+    if size == "hm3d":
+        # Rooms about HM3D's (docs/houses.md): larger rooms, always a corridor with
+        # rooms on both sides; bathrooms down to 1.8 m wide, as real ones are; every
+        # room reachable for the Jackal turning on the spot, not only Habitat's disc.
+        return HouseGeneratorConfig(
+            size="hm3d", living_room_area=[40.0, 60.0], kitchen_area=[15.0, 24.0],
+            bedroom_area=[15.0, 24.0], bathroom_area=[5.0, 8.0], dining_room_area=[15.0, 22.0],
+            office_area=[10.0, 16.0], bedrooms=[4, 6], p_hallway=1.0, min_room_side=1.8,
+            agent_radius=JACKAL_CIRCUMSCRIBED_RADIUS)
+    raise ValueError(f"house size: expected one of {', '.join(HOUSE_SIZES)}, got {size!r}")
 
 
 def _check_config(cfg: HouseGeneratorConfig) -> None:
@@ -73,12 +106,20 @@ def _check_config(cfg: HouseGeneratorConfig) -> None:
     def bad(name, msg):
         raise ValueError(f"HouseGeneratorConfig.{name}: {msg}, got {getattr(cfg, name)!r}")
 
+    if cfg.size not in HOUSE_SIZES:
+        bad("size", f"expected one of {', '.join(HOUSE_SIZES)}")
     for name in ("living_room_area", "kitchen_area", "bedroom_area", "bathroom_area",
-                 "dining_room_area", "hallway_width", "house_aspect", "door_width"):
+                 "dining_room_area", "office_area", "laundry_area", "hallway_width",
+                 "house_aspect", "door_width"):
         v = getattr(cfg, name)
         if len(v) != 2 or not 0 < v[0] <= v[1]:
             bad(name, "expected [low, high] with 0 < low <= high")
-    for name in ("p_second_bedroom", "p_dining_room", "p_hallway", "p_extra_door"):
+    for name in ("bedrooms", "shared_bathrooms", "room_count"):
+        v = getattr(cfg, name)
+        if len(v) != 2 or not 1 <= v[0] <= v[1]:
+            bad(name, "expected [low, high] integers with 1 <= low <= high")
+    for name in ("p_second_bedroom", "p_dining_room", "p_hallway", "p_extra_door",
+                 "p_ensuite", "p_office", "p_laundry"):
         if not 0.0 <= getattr(cfg, name) <= 1.0:
             bad(name, "expected a probability in [0, 1]")
     for name in ("min_room_side", "wall_thickness", "wall_height", "door_height",
@@ -96,26 +137,37 @@ def _check_config(cfg: HouseGeneratorConfig) -> None:
 
 
 def _valid(house: House, cfg) -> bool:
+    """Every room reachable; every target present has a reachable view point (small
+    houses hold every target, hm3d houses those their furnishing drew, at least one)."""
     gt = GroundTruth(house, GroundTruthConfig(agent_radius=cfg.agent_radius))
     if not all(gt.room_reachability().values()):
         return False
-    return all(any((gt.instance_view_mask(o) & gt.main_component).any() for o in house.objects_of(cat))
-               for cat in HM3D_TARGETS)
+    present = [cat for cat in HM3D_TARGETS if house.objects_of(cat)]
+    return bool(present) and all(
+        any((gt.instance_view_mask(o) & gt.main_component).any() for o in house.objects_of(cat))
+        for cat in present)
 
 
-def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfig()) -> House:
-    """A furnished house, the same for the same ``seed`` and ``config``."""
+def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfig(),
+                   redraws: dict | None = None) -> House:
+    """A furnished house, the same for the same ``seed`` and ``config``. ``redraws``, if
+    given, counts the redrawn houses by cause: "furnishing" (a room's required
+    furniture did not fit) and "passability" (a room or a target unreachable for
+    ``agent_radius``)."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"generate_house: seed must be a non-negative integer, got {seed!r}")
     _check_config(config)
     rng = np.random.default_rng(int(seed))
     for _ in range(config.max_attempts):
         rooms, walls, doors = floor_plan(rng, config)
-        house = House(rooms, walls, doors, [], seed=int(seed), furnishing_source="procthor")
+        house = House(rooms, walls, doors, [], seed=int(seed), furnishing_source="procthor",
+                      size=config.size)
         objects = furnish(house, rng, config)
-        if objects is None:
-            continue
-        house.objects = objects
-        if _valid(house, config):
-            return house
+        if objects is not None:
+            house.objects = objects
+            if _valid(house, config):
+                return house
+        if redraws is not None:
+            cause = "furnishing" if objects is None else "passability"
+            redraws[cause] = redraws.get(cause, 0) + 1
     raise RuntimeError(f"generate_house(seed={seed}): no valid house in {config.max_attempts} attempts")

@@ -16,6 +16,7 @@ seat opens towards +y, a TV's screen looks along +y).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import asdict, dataclass, field
@@ -27,6 +28,10 @@ from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.world.house_geometry import check_house_geometry
 
 SCHEMA_VERSION = 1
+
+
+# The generator's size presets (world/generator.py, house_config); docs/houses.md.
+HOUSE_SIZES = ("small", "hm3d")
 
 
 class HouseFileError(ValueError):
@@ -114,6 +119,9 @@ class House:
     # (docs/architecture.md, "Honest evaluation").
     furnishing_source: str = "procthor"
     version: int = SCHEMA_VERSION
+    # The generator's size preset ("small", "hm3d"); "custom" for a hand-made house.
+    # Written to the file only when not "small", so small house files stay as they were.
+    size: str = "small"
 
     def room(self, room_id: str) -> Room:
         for r in self.rooms:
@@ -148,6 +156,7 @@ class House:
             "version": self.version,
             "seed": self.seed,
             "furnishing_source": self.furnishing_source,
+            **({"size": self.size} if self.size != "small" else {}),
             "rooms": [asdict(r) for r in self.rooms],
             "walls": [asdict(w) for w in self.walls],
             "doors": [asdict(d) for d in self.doors],
@@ -214,7 +223,7 @@ def _unique_ids(source, name, items):
 def _parse_house(data, source: str) -> House:
     d = _fields(source, "house", data,
                 {"version", "rooms", "walls", "doors", "objects"},
-                {"seed", "furnishing_source"})
+                {"seed", "furnishing_source", "size"})
     if d["version"] != SCHEMA_VERSION:
         _fail(source, "version", f"unsupported version {d['version']!r} (this build reads {SCHEMA_VERSION})")
     for key in ("rooms", "walls", "doors", "objects"):
@@ -308,13 +317,24 @@ def _parse_house(data, source: str) -> House:
     fs = d.get("furnishing_source", "procthor")
     if not isinstance(fs, str):
         _fail(source, "furnishing_source", f"expected a string, got {fs!r}")
-    house = House(rooms, walls, doors, objects, seed, fs, SCHEMA_VERSION)
+    size = d.get("size", "small")
+    if size not in (*HOUSE_SIZES, "custom"):
+        _fail(source, "size", f"expected one of {', '.join((*HOUSE_SIZES, 'custom'))}, got {size!r}")
+    house = House(rooms, walls, doors, objects, seed, fs, SCHEMA_VERSION, size)
     check_house_geometry(house, source, _fail)
     return house
 
 
 # ----------------------------------------------------------------------------------
 # Files.
+
+def house_file_sha256(path) -> str:
+    """The SHA-256 of a house file's bytes: which house a result row ran in."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError as e:
+        raise HouseFileError(f"{path}: cannot read house file: {e}") from e
+
 
 def load_house(path) -> House:
     """Read and validate a house file (``.json``, ``.yaml`` or ``.yml``)."""

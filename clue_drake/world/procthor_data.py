@@ -31,6 +31,13 @@ PROCTHOR_ROOMS: MappingProxyType = MappingProxyType({
     "bedroom": "Bedroom",
     "bathroom": "Bathroom",
 })
+# Our room types ProcTHOR's databases lack, furnished from the ones they have: a type's
+# weight is its minimum over these ProcTHOR rooms, 0 for the dropped types (docs/houses.md).
+DERIVED_ROOMS: MappingProxyType = MappingProxyType({
+    "dining room": (("Kitchen", "LivingRoom"), ()),
+    "office": (("Bedroom", "LivingRoom"), ()),
+    "laundry room": (("Bathroom",), ("Toilet",)),
+})
 _GROUP_ROOM_KEYS = {"Kitchen": "kitchens", "LivingRoom": "livingRooms",
                     "Bedroom": "bedrooms", "Bathroom": "bathrooms"}
 
