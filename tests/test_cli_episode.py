@@ -6,6 +6,7 @@ from pathlib import Path
 
 from clue_drake.cli import main
 from clue_drake.viz.recording import external_resources
+from clue_drake.world.house import house_file_sha256
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = str(REPO / "diagrams" / "clue.yaml")
@@ -24,6 +25,7 @@ def test_episode_run_prints_json_and_records_a_self_contained_replay(tmp_path, c
     assert result["target_estimated"] is True  # open vocabulary, resolved to couch
     assert result["steps"] == 12 and result["end_reason"] == "timeout"
     assert result["house_file"] == TWO_ROOMS
+    assert result["house_file_sha256"] == house_file_sha256(TWO_ROOMS) and result["house_size"] == "small"
     text = html.read_text()
     assert len(text) > 1_000_000  # Meshcat's viewer is inlined
     assert external_resources(text) == []

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 from clue_drake.util.args import int_at_least
+from clue_drake.world.house import HOUSE_SIZES
 
 
 def _int_ranges(text: str) -> list[int]:
@@ -26,10 +27,13 @@ def _int_ranges(text: str) -> list[int]:
 def register(sub):
     e = sub.add_parser("episodes", help="make episode sets")
     esub = e.add_subparsers(dest="episodes_command", metavar="ACTION", required=True)
-    g = esub.add_parser("generate", help="deterministic episodes from house seeds",
-                        description="Episodes cycle through the six HM3D targets; starts are "
-                                    "drawn on each house's navigable grid from --seed.")
-    g.add_argument("--houses", default="0-19", help="house seeds, e.g. 0-19 (default)")
+    g = esub.add_parser("generate", help="deterministic episodes from house seeds or files",
+                        description="Episodes cycle through the HM3D targets each house holds; "
+                                    "starts are drawn on each house's navigable grid from --seed.")
+    g.add_argument("--houses", help="house seeds, e.g. 0-19 (default 0-19 without --house-files)")
+    g.add_argument("--size", choices=HOUSE_SIZES, default="small", help="size preset of the seeds' houses")
+    g.add_argument("--house-files", nargs="+", default=[], metavar="FILE",
+                   help="house files (house generate, or your own) to draw episodes in too")
     g.add_argument("--per-house", type=int_at_least(1), default=6, help="episodes per house (default 6)")
     g.add_argument("--seed", type=int_at_least(0), default=0)
     g.add_argument("--out", required=True, help="episodes JSON file")
@@ -62,8 +66,10 @@ def register(sub):
 def _generate(args) -> int:
     from clue_drake.eval.episodes import generate_episodes, save_episodes
 
-    episodes = generate_episodes(house_seeds=_int_ranges(args.houses),
-                                 episodes_per_house=args.per_house, seed=args.seed)
+    houses = args.houses if args.houses is not None or args.house_files else "0-19"
+    episodes = generate_episodes(house_seeds=_int_ranges(houses) if houses else [],
+                                 episodes_per_house=args.per_house, seed=args.seed,
+                                 size=args.size, house_files=args.house_files)
     save_episodes(episodes, args.out)
     print(f"{len(episodes)} episodes -> {args.out}")
     return 0

@@ -1,8 +1,8 @@
 """``clue-drake house generate|check|view``: make, validate and look at house files.
 
-``check`` prints a summary of a house file (rooms by type, objects by category,
-navigable area, reachability of every room for the Habitat agent radius, where the
-furniture statistics came from) and exits 1 if some room is unreachable; a file that
+``check`` prints a summary of a house file (size preset, rooms by type, objects by
+category and in all, navigable area, reachability of every room for the Habitat agent
+radius, where the furniture statistics came from) and exits 1 if some room is unreachable; a file that
 breaks the schema fails with one line naming the file and the field (exit 2).
 """
 
@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import Path
 
 from clue_drake.util.args import float_at_least, int_at_least
+from clue_drake.world.house import HOUSE_SIZES
 
 
 def register(sub):
@@ -22,6 +23,8 @@ def register(sub):
     g = hsub.add_parser("generate", help="generate a furnished house from a seed")
     g.add_argument("--seed", type=int_at_least(0), required=True, help="random seed (same seed, same house)")
     g.add_argument("--out", type=Path, required=True, help="output file, .json or .yaml/.yml")
+    g.add_argument("--size", choices=HOUSE_SIZES, default="small",
+                   help="house size preset: small (4-7 rooms, the default) or hm3d (10-18 rooms)")
     g.set_defaults(func=_generate)
 
     c = hsub.add_parser("check", help="validate a house file and summarise it")
@@ -36,14 +39,15 @@ def register(sub):
 
 
 def _generate(args) -> int:
-    from clue_drake.world.generator import generate_house
+    from clue_drake.world.generator import generate_house, house_config
     from clue_drake.world.house import save_house
 
     if args.out.suffix.lower() not in (".json", ".yaml", ".yml"):
         raise ValueError(f"{args.out}: output must end in .json, .yaml or .yml")
-    house = generate_house(args.seed)
+    house = generate_house(args.seed, house_config(args.size))
     save_house(house, args.out)
-    print(f"wrote {args.out}: {len(house.rooms)} rooms, {len(house.objects)} objects (seed {args.seed})")
+    print(f"wrote {args.out}: {len(house.rooms)} rooms, {len(house.objects)} objects "
+          f"(seed {args.seed}, size {args.size})")
     return 0
 
 
@@ -54,7 +58,11 @@ def house_summary(house) -> dict:
     gt = GroundTruth(house)
     reach = gt.room_reachability()
     return {
+        "size": house.size,
+        "rooms": len(house.rooms),
         "rooms_by_type": dict(sorted(Counter(r.type for r in house.rooms).items())),
+        "ensuite_bathrooms": sum(_is_ensuite(house, r) for r in house.rooms),
+        "objects": len(house.objects),
         "objects_by_category": dict(sorted(Counter(o.category for o in house.objects).items())),
         "doors": len(house.doors),
         "navigable_area_m2": round(gt.navigable_area, 3),
@@ -63,6 +71,14 @@ def house_summary(house) -> dict:
         "furnishing_source": house.furnishing_source,
         "seed": house.seed,
     }
+
+
+def _is_ensuite(house, room) -> bool:
+    """A bathroom whose every door opens into one bedroom."""
+    if room.type != "bathroom":
+        return False
+    others = {rid for d in house.doors if room.id in d.rooms for rid in d.rooms if rid != room.id}
+    return len(others) == 1 and house.room(others.pop()).type == "bedroom"
 
 
 def _check(args) -> int:

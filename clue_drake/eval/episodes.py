@@ -1,8 +1,10 @@
 """Episode sets: deterministic from seeds, saved to a file and reloadable.
 
-An episode is (house seed, target category present in the house, start pose on the
-navigable grid, perception seed). Houses are regenerated from their seed, so an
-episode file is small and self-contained.
+An episode is (house, target category present in the house, start pose on the
+navigable grid, perception seed). The house is a generator seed and size preset
+(regenerated, so an episode file is small and self-contained) or a house file
+(``house_file``, e.g. a user's own or an edited house; its seed is then null).
+Files written before ``house_size``/``house_file`` existed read as small seeded houses.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 
 from clue_drake.util.io import atomic_write_text
 from clue_drake.world.categories import CATEGORIES, HM3D_TARGETS
+from clue_drake.world.house import HOUSE_SIZES
 
 EPISODES_VERSION = 1
 
@@ -23,28 +26,43 @@ EPISODES_VERSION = 1
 @dataclass
 class EpisodeSpec:
     episode_id: str
-    house_seed: int
+    house_seed: int | None
     target: str
     start: list[float]  # [x, y, yaw] in the world frame
     seed: int  # seeds perception noise and every other random choice in the run
     start_distance: float  # geodesic d0 to the nearest goal view point, metres
+    house_size: str = "small"  # the generator preset of house_seed
+    house_file: str = ""  # a house file instead of house_seed (then house_seed is None)
 
 
-def generate_episodes(*, house_seeds, episodes_per_house: int, targets=HM3D_TARGETS,
-                      seed: int = 0, min_start_distance: float = 1.5) -> list[EpisodeSpec]:
-    """``episodes_per_house`` episodes in each house, cycling through ``targets`` so
-    every target gets its share; starts are sampled at least ``min_start_distance``
-    (geodesic) from the target's view points."""
-    from clue_drake.world.generator import generate_house
+_OPTIONAL = {"house_size": "small", "house_file": ""}
+
+
+def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_TARGETS,
+                      seed: int = 0, min_start_distance: float = 1.5, size: str = "small",
+                      house_files=()) -> list[EpisodeSpec]:
+    """``episodes_per_house`` episodes in each house (the seeds' houses at ``size``, then
+    the house files), cycling through the ``targets`` each house holds so every target
+    gets its share; starts are sampled at least ``min_start_distance`` (geodesic) from
+    the target's view points. A house holding none of ``targets`` is a ValueError."""
+    from clue_drake.world.generator import generate_house, house_config
     from clue_drake.world.ground_truth import GroundTruth
+    from clue_drake.world.house import load_house
 
     rng = np.random.default_rng(seed)
+    cfg = house_config(size)
+    houses = [(int(s), f"h{int(s):04d}", "", lambda s=s: generate_house(int(s), cfg))
+              for s in house_seeds]
+    houses += [(None, f"f{i:03d}", str(f), lambda f=f: load_house(f)) for i, f in enumerate(house_files)]
     episodes = []
     k = 0
-    for house_seed in house_seeds:
-        house = generate_house(int(house_seed))
+    for house_seed, tag, house_file, make in houses:
+        house = make()
         gt = GroundTruth(house)
         present = [t for t in targets if house.objects_of(t)]
+        if not present:
+            raise ValueError(f"house {house_file or f'seed {house_seed}'}: holds none of the "
+                             f"targets {list(targets)}")
         for _ in range(episodes_per_house):
             target = present[k % len(present)]
             k += 1
@@ -52,16 +70,18 @@ def generate_episodes(*, house_seeds, episodes_per_house: int, targets=HM3D_TARG
             yaw = float(rng.uniform(-np.pi, np.pi))
             d0 = gt.distance_to_goal((x, y), target)
             episodes.append(EpisodeSpec(
-                episode_id=f"h{int(house_seed):04d}-{len(episodes):04d}-{target.replace(' ', '_')}",
-                house_seed=int(house_seed), target=target,
+                episode_id=f"{tag}-{len(episodes):04d}-{target.replace(' ', '_')}",
+                house_seed=house_seed, target=target,
                 start=[round(float(x), 4), round(float(y), 4), round(yaw, 4)],
-                seed=int(rng.integers(0, 2**31 - 1)), start_distance=round(float(d0), 4)))
+                seed=int(rng.integers(0, 2**31 - 1)), start_distance=round(float(d0), 4),
+                house_size=house.size if house_file else size, house_file=house_file))
     return episodes
 
 
 def save_episodes(episodes: list[EpisodeSpec], path) -> None:
-    atomic_write_text(path, json.dumps(
-        {"version": EPISODES_VERSION, "episodes": [asdict(e) for e in episodes]}, indent=1))
+    """Optional fields at their defaults are left out, so small seeded sets read as before."""
+    rows = [{k: v for k, v in asdict(e).items() if _OPTIONAL.get(k, object()) != v} for e in episodes]
+    atomic_write_text(path, json.dumps({"version": EPISODES_VERSION, "episodes": rows}, indent=1))
 
 
 def _is_int(v) -> bool:
@@ -76,7 +96,12 @@ def _field_error(e: dict) -> str | None:
     """The first field of episode ``e`` whose value cannot be run, with why."""
     checks = (
         ("episode_id", isinstance(e["episode_id"], str) and e["episode_id"] != "", "a non-empty string"),
-        ("house_seed", _is_int(e["house_seed"]) and e["house_seed"] >= 0, "an integer >= 0"),
+        ("house_seed", (_is_int(e["house_seed"]) and e["house_seed"] >= 0)
+         or (e["house_seed"] is None and e["house_file"] != ""),
+         "an integer >= 0 (null only with a house_file)"),
+        ("house_size", e["house_size"] in HOUSE_SIZES or (e["house_file"] and e["house_size"] == "custom"),
+         f"one of {', '.join(HOUSE_SIZES)}"),
+        ("house_file", isinstance(e["house_file"], str), "a path string"),
         ("target", e["target"] in CATEGORIES, f"a category the houses hold ({', '.join(CATEGORIES)})"),
         ("start", isinstance(e["start"], list) and len(e["start"]) == 3
          and all(_is_number(v) for v in e["start"]), "[x, y, yaw], finite numbers"),
@@ -106,8 +131,10 @@ def load_episodes(path) -> list[EpisodeSpec]:
     if not isinstance(episodes, list) or not episodes:
         raise ValueError(f"{path}: episodes: expected a non-empty list of episodes")
     for i, e in enumerate(episodes):
-        if not isinstance(e, dict) or set(e) != fields:
-            raise ValueError(f"{path}: episodes[{i}]: expected fields {sorted(fields)}")
+        if not isinstance(e, dict) or not set(fields) - set(_OPTIONAL) <= set(e) <= fields:
+            raise ValueError(f"{path}: episodes[{i}]: expected fields {sorted(fields)} "
+                             f"({', '.join(_OPTIONAL)} optional)")
+        e = {**_OPTIONAL, **e}
         if (problem := _field_error(e)) is not None:
             raise ValueError(f"{path}: episodes[{i}].{problem}")
         out.append(EpisodeSpec(**e))

@@ -31,7 +31,7 @@ from clue_drake.systems.exploration import AddExplorationSystems, ExplorationHan
 from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
 from clue_drake.systems.perception import AddPerception, Perception, noisy_depth_port
 from clue_drake.util.timing import StageTimer
-from clue_drake.world.generator import generate_house
+from clue_drake.world.generator import generate_house, house_config
 from clue_drake.world.ground_truth import GroundTruth
 from clue_drake.world.house import House, load_house
 from clue_drake.world.labels import LabelLookup
@@ -78,7 +78,9 @@ class ClueDiagram:
 
 
 def scenario_house(scenario: Scenario) -> House:
-    return load_house(scenario.house.file) if scenario.house.file else generate_house(scenario.house.seed)
+    if scenario.house.file:
+        return load_house(scenario.house.file)
+    return generate_house(scenario.house.seed, house_config(scenario.house.size))
 
 
 def episode_start(scenario: Scenario, ground_truth: GroundTruth, category: str) -> np.ndarray:

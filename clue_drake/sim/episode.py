@@ -24,6 +24,7 @@ from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.eval.metrics import episode_metrics
 from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
 from clue_drake.sim.scenario import Scenario, load_scenario, preset_scenario
+from clue_drake.world.house import house_file_sha256
 
 
 def _median_ms(samples) -> float:
@@ -143,6 +144,8 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "entropy": normalized_entropy(k.p_room_vector()),
         "house_seed": scenario.house.seed if not scenario.house.file else None,
         "house_file": scenario.house.file,
+        "house_file_sha256": house_file_sha256(scenario.house.file) if scenario.house.file else None,
+        "house_size": clue.house.size,
         "furnishing_source": clue.house.furnishing_source,
         "render_engine": clue.jackal.render_engine,
         "seed": scenario.seed,
@@ -160,7 +163,8 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
 def episode_scenario(episode: EpisodeSpec, method: str, scenario_path: str | None = None) -> Scenario:
     """The scenario for one (episode, method) pair of a benchmark."""
     base = load_scenario(scenario_path, method=method) if scenario_path else preset_scenario(method)
-    base.house.seed, base.house.file = episode.house_seed, ""
+    base.house.seed, base.house.file = episode.house_seed or 0, episode.house_file
+    base.house.size = episode.house_size
     base.target = episode.target
     base.start = list(episode.start)
     base.seed = episode.seed

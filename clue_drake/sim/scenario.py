@@ -50,6 +50,7 @@ class HouseSource:
 
     seed: int = 0
     file: str = ""
+    size: str = "small"  # the generator's size preset for ``seed`` (docs/houses.md)
 
 
 @dataclass

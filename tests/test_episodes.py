@@ -1,0 +1,81 @@
+"""Episode sets from house seeds at a size preset and from house files."""
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+
+import clue_drake
+from clue_drake.cli import main
+from clue_drake.eval.episodes import generate_episodes, load_episodes, save_episodes
+from clue_drake.sim.episode import episode_scenario
+from clue_drake.world.generator import generate_house, house_config
+from clue_drake.world.house import House, house_file_sha256, load_house, save_house
+
+TWO_ROOMS = Path(clue_drake.__file__).parent / "data" / "houses" / "two_rooms.json"
+
+
+def _house_without(tmp_path, categories, name):
+    d = json.loads(TWO_ROOMS.read_text())
+    d["objects"] = [o for o in d["objects"] if o["category"] not in categories]
+    path = tmp_path / name
+    save_house(House.from_dict(d), path)
+    return path
+
+
+def test_episodes_in_house_files_only_ask_for_targets_the_house_holds(tmp_path):
+    no_tv = _house_without(tmp_path, {"tv"}, "no_tv.json")
+    episodes = generate_episodes(house_files=[no_tv], episodes_per_house=6, seed=3)
+    assert [e.target for e in episodes] == ["chair", "bed", "potted plant", "toilet", "couch", "chair"]
+    assert {e.house_file for e in episodes} == {str(no_tv)} and {e.house_seed for e in episodes} == {None}
+    path = tmp_path / "e.json"
+    save_episodes(episodes, path)
+    assert load_episodes(path) == episodes
+    scenario = episode_scenario(episodes[0], "clue")
+    assert scenario.house.file == str(no_tv) and scenario.house.seed == 0
+    # The result row's hash is the file's bytes' SHA-256.
+    assert house_file_sha256(no_tv) == hashlib.sha256(no_tv.read_bytes()).hexdigest()
+    bare = _house_without(tmp_path, {"chair", "bed", "potted plant", "toilet", "tv", "couch"}, "bare.json")
+    with pytest.raises(ValueError, match=r"bare.json: holds none of the targets"):
+        generate_episodes(house_files=[bare], episodes_per_house=1)
+
+
+def test_hm3d_episode_sets_and_files_of_before_the_size_field(tmp_path, capsys):
+    out = tmp_path / "e.json"
+    assert main(["episodes", "generate", "--houses", "0", "--size", "hm3d", "--per-house", "6",
+                 "--out", str(out)]) == 0
+    episodes = load_episodes(out)
+    house = generate_house(0, house_config("hm3d"))
+    assert not house.objects_of("potted plant")  # so no episode asks for one
+    assert [e.target for e in episodes] == ["chair", "bed", "toilet", "tv", "couch", "chair"]
+    assert {e.house_size for e in episodes} == {"hm3d"}
+    assert episode_scenario(episodes[0], "vlfm").house.size == "hm3d"
+    # A small seeded set is written as before (no house_size/house_file keys) and an
+    # old file reads as small seeded houses.
+    small = tmp_path / "s.json"
+    save_episodes(generate_episodes(house_seeds=[1], episodes_per_house=1), small)
+    row = json.loads(small.read_text())["episodes"][0]
+    assert "house_size" not in row and "house_file" not in row
+    assert load_episodes(small)[0].house_size == "small"
+    row["house_size"] = "huge"
+    small.write_text(json.dumps({"version": 1, "episodes": [row]}))
+    with pytest.raises(ValueError, match=r"episodes\[0\].house_size: expected one of small, hm3d"):
+        load_episodes(small)
+
+
+def test_house_files_record_their_size(tmp_path, capsys):
+    out = tmp_path / "h.json"
+    assert main(["house", "generate", "--seed", "2", "--size", "hm3d", "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["size"] == "hm3d"
+    assert main(["house", "check", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.split("\n", 1)[1])
+    assert summary["size"] == "hm3d" and 10 <= summary["rooms"] <= 18
+    assert summary["rooms"] == sum(summary["rooms_by_type"].values())
+    assert summary["objects"] == sum(summary["objects_by_category"].values()) >= 70
+    assert summary["navigable_area_m2"] > 80 and 1 <= summary["ensuite_bathrooms"] <= summary["rooms_by_type"]["bathroom"]
+    d = json.loads(out.read_text())
+    d["size"] = "huge"
+    out.write_text(json.dumps(d))
+    with pytest.raises(ValueError, match=r"h.json: size: expected one of small, hm3d, custom, got 'huge'"):
+        load_house(out)
