@@ -1,4 +1,4 @@
-"""``clue-drake bench render|stages|tick|perception``: print measured figures as JSON."""
+"""``clue-drake bench render|stages|tick|perception|houses``: print measured figures as JSON."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ BENCHMARKS = {
     "stages": "median time per tick of each mapping stage beside the render time",
     "tick": "closed-loop tick per render engine beside the VTK depth + label render",
     "perception": "per-frame time of each perception backend, simulated detector error rates",
+    "houses": "generated houses at a size preset beside small: rooms, area, objects, episodes, render",
 }
 
 
