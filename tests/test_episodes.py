@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import clue_drake
 from clue_drake.cli import main
 from clue_drake.eval.episodes import generate_episodes, load_episodes, save_episodes
 from clue_drake.sim.episode import episode_scenario
+from clue_drake.world.categories import HM3D_TARGETS
 from clue_drake.world.generator import generate_house, house_config
 from clue_drake.world.house import House, house_file_sha256, load_house, save_house
 
@@ -47,8 +49,8 @@ def test_hm3d_episode_sets_and_files_of_before_the_size_field(tmp_path, capsys):
                  "--out", str(out)]) == 0
     episodes = load_episodes(out)
     house = generate_house(0, house_config("hm3d"))
-    assert not house.objects_of("potted plant")  # so no episode asks for one
-    assert [e.target for e in episodes] == ["chair", "bed", "toilet", "tv", "couch", "chair"]
+    assert [e.target for e in episodes] == [t for t in HM3D_TARGETS if house.objects_of(t)]
+    assert all(math.isfinite(e.start_distance) and e.start_distance >= 1.5 for e in episodes)
     assert {e.house_size for e in episodes} == {"hm3d"}
     assert episode_scenario(episodes[0], "vlfm").house.size == "hm3d"
     # A small seeded set is written as before (no house_size/house_file keys) and an

@@ -90,13 +90,14 @@ def house_config(size: str = "small") -> HouseGeneratorConfig:
         return HouseGeneratorConfig()
     if size == "hm3d":
         # Rooms about HM3D's (docs/houses.md): larger rooms, always a corridor with
-        # rooms on both sides; bathrooms down to 1.8 m wide, as real ones are; every
+        # rooms on both sides of a longer house; bathrooms down to 1.8 m wide and rooms
+        # up to 2.5 times as long as wide, as real ones are (else most plans fail); every
         # room reachable for the Jackal turning on the spot, not only Habitat's disc.
         return HouseGeneratorConfig(
             size="hm3d", living_room_area=[40.0, 60.0], kitchen_area=[15.0, 24.0],
             bedroom_area=[15.0, 24.0], bathroom_area=[5.0, 8.0], dining_room_area=[15.0, 22.0],
-            office_area=[10.0, 16.0], bedrooms=[4, 6], p_hallway=1.0, min_room_side=1.8,
-            agent_radius=JACKAL_CIRCUMSCRIBED_RADIUS)
+            office_area=[10.0, 16.0], bedrooms=[4, 6], p_hallway=1.0, house_aspect=[1.3, 1.8],
+            min_room_side=1.8, max_room_aspect=2.5, agent_radius=JACKAL_CIRCUMSCRIBED_RADIUS)
     raise ValueError(f"house size: expected one of {', '.join(HOUSE_SIZES)}, got {size!r}")
 
 
