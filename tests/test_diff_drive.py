@@ -128,3 +128,64 @@ def test_unicycle_arc_and_free_space():
     assert not free.segment((2.0, 1.0), (4.0, 1.0))  # both ends free, crosses the wall
     assert free.segment((2.0, 1.0), (2.9, 1.9))
     assert not free.point((-0.01, 1.0))  # outside the grid
+
+
+def _door_mask(opening: float):
+    """4 m x 2 m of floor at 1 cm cells, a 0.1 m wall across x = [2.0, 2.1) with a
+    centred opening ``opening`` wide."""
+    spec = GridSpec((0.0, -1.0), 0.01, (200, 400))
+    free = np.ones(spec.shape, dtype=bool)
+    rows = np.arange(spec.rows)
+    y = spec.origin[1] + (rows + 0.5) * spec.resolution
+    free[np.abs(y) > opening / 2, 200:210] = False
+    return GridLayer(spec, free)
+
+
+@pytest.mark.parametrize("extra, passes", [(0.10, True), (-0.05, False)])
+def test_box_base_passes_a_door_wider_than_its_chassis_only(extra, passes):
+    params = DiffDriveBaseParams(collision="box")
+    door = _door_mask(params.chassis_width + extra)
+    base = DiffDriveBase(params, schedule=SCHEDULE, collision_free=door, initial_pose=(1.0, 0.0, 0.0))
+    sim = _sim(base, [0.5, 0.0])
+    sim.AdvanceTo(4.0)  # 1.89 m of driving if nothing is in the way
+    x = _out(base, sim, base.state_output)[0]
+    if passes:
+        assert x > 2.5 and _out(base, sim, base.contact_count_output)[0] == 0
+    else:  # the chassis front stops at the wall face (x = 2.0), to a cell
+        assert x + params.chassis_length / 2 == pytest.approx(2.0, abs=0.02)
+        assert _out(base, sim, base.contact_count_output)[0] > 0
+    assert params.circumscribed_radius == pytest.approx(math.hypot(0.42, 0.31) / 2)
+
+
+def test_box_base_cannot_turn_where_its_corners_would_hit():
+    params = DiffDriveBaseParams(collision="box")
+    door = _door_mask(params.chassis_width + 0.04)
+    base = DiffDriveBase(params, schedule=SCHEDULE, collision_free=door, initial_pose=(2.05, 0.0, 0.0))
+    sim = _sim(base, [0.0, 1.0])  # turn on the spot inside the doorway
+    sim.AdvanceTo(2.0)  # unblocked, 1.83 rad
+    x, y, th = _out(base, sim, base.state_output)
+    assert 0.0 < th < 0.5 and (x, y) == (2.05, 0.0)
+    assert _out(base, sim, base.contact_count_output)[0] > 0
+    with pytest.raises(ValueError, match=r"DiffDriveBaseParams.collision: expected one of disc, box"):
+        DiffDriveBaseParams(collision="sphere")
+
+
+def test_discrete_actions_move_exactly_a_quarter_metre_or_thirty_degrees():
+    params = DiffDriveBaseParams(actions="discrete")
+    base = DiffDriveBase(params, schedule=SCHEDULE, initial_pose=(1.0, 2.0, 0.0))
+    sim = _sim(base, [0.5, 0.0])
+    sim.AdvanceTo(3 * SCHEDULE.period - 1e-9)  # updates at 0, period, 2 period: 3 actions
+    np.testing.assert_allclose(_out(base, sim, base.state_output), [1.75, 2.0, 0.0], atol=1e-12)
+    assert _out(base, sim, base.odometry_output)[0] == pytest.approx(0.75)
+    base.command_input.FixValue(base.GetMyContextFromRoot(sim.get_mutable_context()), [0.0, -0.3])
+    sim.AdvanceTo(5 * SCHEDULE.period - 1e-9)  # 2 turns to the right
+    np.testing.assert_allclose(_out(base, sim, base.state_output), [1.75, 2.0, -math.radians(60)],
+                               atol=1e-12)
+    np.testing.assert_allclose(_out(base, sim, base.velocity_output), [0.0, 0.0])
+    # Against a wall a forward action slides or stops, as a continuous step does.
+    walled = DiffDriveBase(params, schedule=SCHEDULE, collision_free=_wall_mask(),
+                           initial_pose=(2.9, 1.0, 0.0))
+    wsim = _sim(walled, [0.5, 0.0])
+    wsim.AdvanceTo(0.0)
+    assert _out(walled, wsim, walled.state_output)[0] == pytest.approx(2.9)
+    assert _out(walled, wsim, walled.contact_count_output)[0] == 1

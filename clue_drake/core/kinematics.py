@@ -1,5 +1,6 @@
 """Planar kinematics of the differential-drive base: the exact unicycle step and
-point/segment queries on a navigable mask (used by ``systems.diff_drive``)."""
+point/segment queries on a navigable mask, box-footprint queries on a free mask
+(used by ``systems.diff_drive``)."""
 
 import math
 
@@ -52,3 +53,40 @@ class FreeSpace:
         row, col = self.spec.world_to_cell(pts)
         inside = self.spec.contains(row, col)
         return bool(inside.all() and self.mask[row, col].all())
+
+
+class FootprintFreeSpace:
+    """Pose and motion queries for a rectangular footprint (the Jackal's chassis box)
+    that rotates with the base, on a mask of obstacle-free cells (not inflated): the
+    box is free when every point of a grid over it, half a cell apart, lies in a free
+    cell. A motion is checked at intermediate poses no corner moves more than half a
+    cell between, so no obstacle cell slips through the box."""
+
+    def __init__(self, free: GridLayer, length: float, width: float):
+        data = np.asarray(free.data)
+        if data.ndim != 2:
+            raise ValueError(f"free must be a 2D mask, got shape {data.shape}")
+        if not (length > 0 and width > 0):
+            raise ValueError(f"FootprintFreeSpace: length and width must be > 0, got {length}, {width}")
+        self.spec, self.mask = free.spec, data.astype(bool)
+        step = 0.5 * self.spec.resolution
+        gx = np.linspace(-length / 2, length / 2, math.ceil(length / step) + 1)
+        gy = np.linspace(-width / 2, width / 2, math.ceil(width / step) + 1)
+        self._local = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
+        self._step, self._turn = step, step / math.hypot(length / 2, width / 2)
+
+    def pose(self, pose) -> bool:
+        x, y, th = (float(v) for v in pose)
+        c, s = math.cos(th), math.sin(th)
+        pts = self._local @ np.array([[c, s], [-s, c]]) + (x, y)
+        row, col = self.spec.world_to_cell(pts)
+        inside = self.spec.contains(row, col)
+        return bool(inside.all() and self.mask[row, col].all())
+
+    def motion(self, a, b) -> bool:
+        """Every pose on the straight interpolation a -> b (heading the short way) is free."""
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        turn = wrap_angle(b[2] - a[2])
+        n = max(1, math.ceil(max(np.hypot(*(b[:2] - a[:2])) / self._step, abs(turn) / self._turn)))
+        return all(self.pose((*(a[:2] + k / n * (b[:2] - a[:2])), a[2] + k / n * turn))
+                   for k in range(1, n + 1))

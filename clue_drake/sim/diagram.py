@@ -15,7 +15,7 @@ broken by discrete/abstract state updated on the tick, so there is no algebraic 
 LCM is never created; Meshcat only when given.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
@@ -32,7 +32,7 @@ from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
 from clue_drake.systems.perception import AddPerception, Perception, noisy_depth_port
 from clue_drake.util.timing import StageTimer
 from clue_drake.world.generator import generate_house, house_config
-from clue_drake.world.ground_truth import GroundTruth
+from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
 from clue_drake.world.house import House, load_house
 from clue_drake.world.labels import LabelLookup
 from clue_drake.world.scene import AddJackalWithCamera, JackalHandles, add_house
@@ -109,8 +109,16 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     if not house.objects_of(category):
         raise ValueError(f"Scenario.target: the house has no {category!r} "
                          f"(categories present: {sorted({o.category for o in house.objects})})")
-    gt = ground_truth or GroundTruth(house)
+    # The box footprint: ground truth and planner keep the chassis' circumscribed disc
+    # clear, so it can turn anywhere on a path; the base collides as the box (docs/houses.md).
+    box = scenario.base.collision == "box"
+    r_box = scenario.base.circumscribed_radius
+    gt_config = GroundTruthConfig(agent_radius=r_box) if box else GroundTruthConfig()
+    gt = ground_truth or GroundTruth(house, gt_config)
     start = episode_start(scenario, gt, category)
+    planning = scenario.exploration.planning
+    exploration_config = scenario.exploration if not box else replace(
+        scenario.exploration, planning=replace(planning, agent_radius=max(planning.agent_radius, r_box)))
 
     schedule, timer = scenario.schedule, StageTimer()
     builder = DiagramBuilder()
@@ -118,7 +126,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     lookup = add_house(scene_graph, house)
     jackal = AddJackalWithCamera(builder=builder, scene_graph=scene_graph, params=scenario.camera)
     base = AddDiffDriveBase(builder=builder, params=scenario.base, schedule=schedule,
-                            collision_free=GridLayer(gt.spec, gt.navigable),
+                            collision_free=GridLayer(gt.spec, gt.clearance > 0 if box else gt.navigable),
                             initial_pose=tuple(start), pose_input=jackal.pose_input,
                             name="diff_drive_base")
     classes = [category] + [c for c in knowledge.contextual_objects if c != category]
@@ -136,7 +144,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(
         builder=builder, target=category, max_ticks=scenario.max_steps,  # the episode's budget
-        config=scenario.exploration, schedule=schedule, timer=timer,
+        config=exploration_config, schedule=schedule, timer=timer,
         geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),

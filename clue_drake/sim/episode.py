@@ -146,6 +146,8 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "house_file": scenario.house.file,
         "house_file_sha256": house_file_sha256(scenario.house.file) if scenario.house.file else None,
         "house_size": clue.house.size,
+        "collision": scenario.base.collision,
+        "actions": scenario.base.actions,
         "furnishing_source": clue.house.furnishing_source,
         "render_engine": clue.jackal.render_engine,
         "seed": scenario.seed,

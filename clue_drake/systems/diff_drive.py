@@ -7,12 +7,24 @@ The base is not simulated dynamically. Each period it integrates the unicycle mo
 ``ẋ = v cos θ, ẏ = v sin θ, θ̇ = ω`` exactly over short sub-steps, with v and ω
 slewed towards the clamped command at the acceleration limits.
 
-Contact rule (SLIDE): the robot centre may only lie in cells that are True in
-``collision_free`` (a navigable mask already inflated by the robot radius). A sub-step
-whose straight path leaves those cells is replaced by its x-only, else its y-only
-component, else no translation; heading always turns (the inflated robot is a disc).
-A slide keeps the wheel speed v; a full stop stalls it to 0. A period with any blocked
-sub-step counts as one contact, as Habitat counts a collided step.
+Contact rule (SLIDE), for ``collision``:
+
+- ``disc`` (Habitat's, the default): the robot centre may only lie in cells that are
+  True in ``collision_free`` (a navigable mask already inflated by the robot radius);
+  heading always turns.
+- ``box``: the Jackal's chassis box (``chassis_length`` x ``chassis_width``, rotating
+  with the base) may only cover cells that are True in ``collision_free`` (the
+  obstacle-free cells, not inflated); a turn that would hit is not made either.
+
+A sub-step whose motion is blocked is replaced by its x-only, else its y-only
+component, else no translation. A slide keeps the wheel speed v; a full stop stalls it
+to 0. A period with any blocked sub-step counts as one contact, as Habitat counts a
+collided step.
+
+``actions: discrete`` is Habitat's action space instead of (v, ω) per tick: each update
+makes one action, forward ``forward_step`` (0.25 m) or turn ``turn_step`` (30°) towards
+the commanded ω, or none when the command is zero (see ``_discrete_action``), under
+the same contact rule; ``velocity`` then reads 0.
 """
 
 import math
@@ -23,7 +35,7 @@ from pydrake.common.containers import namedview
 from pydrake.systems.framework import BasicVector, DiagramBuilder, InputPort, LeafSystem
 
 from clue_drake.core.grid import GridLayer
-from clue_drake.core.kinematics import FreeSpace, integrate_unicycle
+from clue_drake.core.kinematics import FootprintFreeSpace, FreeSpace, integrate_unicycle, wrap_angle
 from clue_drake.systems.schedule import TickSchedule
 
 
@@ -38,16 +50,32 @@ class DiffDriveBaseParams:
     max_accel: float = 1.0  # m/s², |dv/dt| bound
     max_yaw_accel: float = 3.0  # rad/s², |dω/dt| bound
     substep: float = 0.05  # s, longest integration step inside one update period
+    collision: str = "disc"  # "disc" (Habitat-comparable) or "box" (the chassis, see above)
+    chassis_length: float = 0.420  # m, the chassis box of models/jackal.sdf
+    chassis_width: float = 0.310  # m
+    actions: str = "continuous"  # "continuous" (v, ω) per tick or "discrete" (Habitat's)
+    forward_step: float = 0.25  # m, Habitat ObjectNav's MOVE_FORWARD
+    turn_step: float = math.radians(30.0)  # rad, Habitat ObjectNav's TURN_LEFT/RIGHT
 
     def __post_init__(self):
         self.validate()
 
     def validate(self) -> None:
         """Raises ValueError on a bad field (also for values loaded from YAML)."""
-        for name in ("max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "substep"):
+        for name in ("max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "substep",
+                     "chassis_length", "chassis_width", "forward_step", "turn_step"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"DiffDriveBaseParams.{name} must be a positive number, got {value!r}")
+        for name, allowed in (("collision", ("disc", "box")), ("actions", ("continuous", "discrete"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"DiffDriveBaseParams.{name}: expected one of {', '.join(allowed)}, "
+                                 f"got {getattr(self, name)!r}")
+
+    @property
+    def circumscribed_radius(self) -> float:
+        """Half the chassis diagonal: the disc the box sweeps turning on the spot."""
+        return math.hypot(self.chassis_length, self.chassis_width) / 2
 
 
 BaseState = namedview("BaseState", ["x", "y", "theta", "v", "omega", "path_length", "contacts"])
@@ -81,7 +109,13 @@ class DiffDriveBase(LeafSystem):
         schedule = schedule or TickSchedule()
         self.period = float(schedule.period)
         self._n_sub = max(1, math.ceil(self.period / self.params.substep - 1e-9))
-        self._free = FreeSpace(collision_free) if collision_free is not None else None
+        if collision_free is None:
+            self._free = None
+        elif self.params.collision == "box":
+            self._free = FootprintFreeSpace(collision_free, self.params.chassis_length,
+                                            self.params.chassis_width)
+        else:
+            self._free = FreeSpace(collision_free)
         self._initial = self._checked_pose(initial_pose)
 
         self.command_input = self.DeclareVectorInputPort("command", 2)
@@ -103,7 +137,7 @@ class DiffDriveBase(LeafSystem):
         pose = np.asarray(pose, dtype=float).reshape(-1)
         if pose.shape != (3,) or not np.isfinite(pose).all():
             raise ValueError(f"DiffDriveBase: pose must be finite [x, y, theta], got {pose.tolist()}")
-        if self._free is not None and not self._free.point(pose[:2]):
+        if self._free is not None and not self._pose_free(pose):
             raise ValueError(f"DiffDriveBase: pose {pose.tolist()} is not in a collision-free cell")
         return pose
 
@@ -127,16 +161,22 @@ class DiffDriveBase(LeafSystem):
         v_cmd, w_cmd = self.command_input.Eval(context)
         v_cmd = float(np.clip(v_cmd, -p.max_speed, p.max_speed))
         w_cmd = float(np.clip(w_cmd, -p.max_yaw_rate, p.max_yaw_rate))
-        dt = self.period / self._n_sub
         pose, v, w = np.array([s.x, s.y, s.theta]), s.v, s.omega
         blocked = False
-        for _ in range(self._n_sub):
-            v += float(np.clip(v_cmd - v, -p.max_accel * dt, p.max_accel * dt))
-            w += float(np.clip(w_cmd - w, -p.max_yaw_accel * dt, p.max_yaw_accel * dt))
-            new = integrate_unicycle(pose, v, w, dt)
-            if self._free is not None and not self._free.segment(pose[:2], new[:2]):
+        if p.actions == "discrete":
+            steps, v, w = [self._discrete_action(pose, v_cmd, w_cmd)], 0.0, 0.0
+        else:
+            steps, dt = [], self.period / self._n_sub
+        for k in range(len(steps) or self._n_sub):
+            if steps:
+                new = steps[k]
+            else:
+                v += float(np.clip(v_cmd - v, -p.max_accel * dt, p.max_accel * dt))
+                w += float(np.clip(w_cmd - w, -p.max_yaw_accel * dt, p.max_yaw_accel * dt))
+                new = integrate_unicycle(pose, v, w, dt)
+            if self._free is not None and not self._motion_free(pose, new):
                 blocked = True
-                new[:2] = self._slide(pose[:2], new[:2])
+                new = self._slide(pose, new)
                 if np.array_equal(new[:2], pose[:2]):
                     v = 0.0  # stalled against the obstacle; a slide keeps its wheel speed
             s.path_length += float(np.hypot(*(new[:2] - pose[:2])))
@@ -146,10 +186,32 @@ class DiffDriveBase(LeafSystem):
         s.contacts += blocked
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(s[:])
 
+    def _discrete_action(self, pose, v_cmd: float, w_cmd: float) -> np.ndarray:
+        """The pose after one Habitat action chosen from the (v, ω) command: a turn
+        when the command would turn more than half a turn step over one forward step
+        (or turns on the spot), else forward when v > 0, else none."""
+        p = self.params
+        if w_cmd != 0.0 and (v_cmd <= 0.0 or abs(w_cmd) * p.forward_step / v_cmd > p.turn_step / 2):
+            return np.array([pose[0], pose[1], wrap_angle(pose[2] + math.copysign(p.turn_step, w_cmd))])
+        if v_cmd > 0.0:
+            return np.array([pose[0] + p.forward_step * math.cos(pose[2]),
+                             pose[1] + p.forward_step * math.sin(pose[2]), pose[2]])
+        return np.array(pose, dtype=float)
+
+    def _pose_free(self, pose) -> bool:
+        return self._free.pose(pose) if self.params.collision == "box" else self._free.point(pose[:2])
+
+    def _motion_free(self, a, b) -> bool:
+        return self._free.motion(a, b) if self.params.collision == "box" else self._free.segment(a[:2], b[:2])
+
     def _slide(self, a, b) -> np.ndarray:
-        for candidate in ((b[0], a[1]), (a[0], b[1])):
-            if self._free.segment(a, candidate):
-                return np.array(candidate)
+        """x-only, else y-only translation; with the box, at the new heading if that is
+        free, else at the old one."""
+        headings = (b[2], a[2]) if self.params.collision == "box" else (b[2],)
+        for th in headings:
+            for candidate in ((b[0], a[1], th), (a[0], b[1], th), (a[0], a[1], th)):
+                if self._motion_free(a, np.array(candidate)):
+                    return np.array(candidate)
         return a.copy()
 
 
