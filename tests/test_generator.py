@@ -287,12 +287,12 @@ def test_hm3d_houses_no_overlaps_and_objects_from_procthor(hm3d_houses):
 def test_targets_not_forced_at_hm3d_size():
     """Small houses get a chair and a plant added if the draws gave none; hm3d houses
     keep what ProcTHOR's weights drew. With priority furniture only (no floor-object
-    draws), seed 2 draws no potted plant at hm3d size, and gets one added at small."""
+    draws), seed 1 draws no potted plant at hm3d size, and gets one added at small."""
     def sparse(size):
         return dataclasses.replace(house_config(size), max_floor_objects=[0], max_floor_objects_weights=[1.0])
 
-    assert not generate_house(2, sparse("hm3d")).objects_of("potted plant")
-    assert generate_house(2, sparse("small")).objects_of("potted plant")
+    assert not generate_house(1, sparse("hm3d")).objects_of("potted plant")
+    assert generate_house(1, sparse("small")).objects_of("potted plant")
     with pytest.raises(ValueError, match="house size: expected one of small, hm3d, got 'huge'"):
         house_config("huge")
     with pytest.raises(ValueError, match=r"HouseGeneratorConfig.size: expected one of small, hm3d"):

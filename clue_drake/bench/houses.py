@@ -55,6 +55,7 @@ def measure_size(size: str, seeds, *, per_house: int, render_houses: int, frames
         times.append(time.perf_counter() - t)
         rows.append({
             "rooms": len(house.rooms), "types": Counter(r.type for r in house.rooms),
+            "ensuite": house.ensuite_bathrooms(),
             "navigable": GroundTruth(house).navigable_area, "objects": len(house.objects),
             "on_objects": sum(o.position[2] > 0 and o.category != "picture" for o in house.objects),
             "targets": {c for c in HM3D_TARGETS if house.objects_of(c)},
@@ -68,6 +69,7 @@ def measure_size(size: str, seeds, *, per_house: int, render_houses: int, frames
         "houses": len(rows),
         "rooms": _stats([r["rooms"] for r in rows]),
         "rooms_by_type_mean": {t: round(statistics.mean(r["types"][t] for r in rows), 2) for t in types},
+        "ensuite_bathrooms_mean": round(statistics.mean(r["ensuite"] for r in rows), 2),
         "navigable_area_m2": _stats([r["navigable"] for r in rows]),
         "objects": _stats([r["objects"] for r in rows]),
         "objects_on_objects": _stats([r["on_objects"] for r in rows]),

@@ -61,7 +61,7 @@ def house_summary(house) -> dict:
         "size": house.size,
         "rooms": len(house.rooms),
         "rooms_by_type": dict(sorted(Counter(r.type for r in house.rooms).items())),
-        "ensuite_bathrooms": sum(_is_ensuite(house, r) for r in house.rooms),
+        "ensuite_bathrooms": house.ensuite_bathrooms(),
         "objects": len(house.objects),
         "objects_by_category": dict(sorted(Counter(o.category for o in house.objects).items())),
         "doors": len(house.doors),
@@ -71,14 +71,6 @@ def house_summary(house) -> dict:
         "furnishing_source": house.furnishing_source,
         "seed": house.seed,
     }
-
-
-def _is_ensuite(house, room) -> bool:
-    """A bathroom whose every door opens into one bedroom."""
-    if room.type != "bathroom":
-        return False
-    others = {rid for d in house.doors if room.id in d.rooms for rid in d.rooms if rid != room.id}
-    return len(others) == 1 and house.room(others.pop()).type == "bedroom"
 
 
 def _check(args) -> int:

@@ -90,8 +90,6 @@ def _draw_hm3d_units(rng, cfg):
     if laundry:
         wet.append(room("laundry room", cfg.laundry_area))
     starts = list(range(0, len(wet) - 1, 2))  # pairs, the last block a triple if odd
-    if len(wet) % 2:
-        starts = starts[:-1] if len(starts) > 1 else starts
     units += [wet[i:j] for i, j in zip(starts, starts[1:] + [len(wet)])]
     return units
 

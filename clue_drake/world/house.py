@@ -138,6 +138,14 @@ class House:
     def objects_of(self, category: str) -> list[HouseObject]:
         return [o for o in self.objects if o.category == category]
 
+    def ensuite_bathrooms(self) -> int:
+        """Bathrooms whose every door opens into one bedroom."""
+        def ensuite(room):
+            others = {rid for d in self.doors if room.id in d.rooms for rid in d.rooms if rid != room.id}
+            return len(others) == 1 and self.room(others.pop()).type == "bedroom"
+
+        return sum(ensuite(r) for r in self.rooms if r.type == "bathroom")
+
     def room_at(self, xy) -> Room | None:
         for r in self.rooms:
             if r.contains(xy):
