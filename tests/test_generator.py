@@ -18,7 +18,7 @@ from clue_drake.world.floor_plan import walls_from_rooms
 from clue_drake.world.generator import (JACKAL_CIRCUMSCRIBED_RADIUS, HouseGeneratorConfig,
                                         generate_house, house_config)
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig, supports_of
-from clue_drake.world.house import Room
+from clue_drake.world.house import House, Room
 from clue_drake.world.occupancy import door_center, wall_frame, wall_pieces
 
 SEEDS = range(40)
@@ -242,6 +242,7 @@ def test_hm3d_houses_rooms_doors_and_jackal_reachability(hm3d_houses):
     ensuite = shared = 0
     for h in hm3d_houses:
         assert h.size == "hm3d" and h.to_dict()["size"] == "hm3d"
+        assert House.from_dict(h.to_dict()) == h  # the load-time geometry validator passes
         types = [r.type for r in h.rooms]
         assert 10 <= len(h.rooms) <= 18
         assert types.count("bedroom") >= 4 and types.count("bathroom") >= 2 and "hallway" in types
