@@ -24,6 +24,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from clue_drake.eval.episodes import EpisodeSpec
+from clue_drake.eval.provenance import differences, run_provenance
 from clue_drake.util.io import atomic_append_line
 
 RESULTS_FILE = "results.jsonl"
@@ -152,6 +153,22 @@ def drop_torn_tail(path) -> None:
             f.truncate(data.rfind(b"\n") + 1)
 
 
+def check_provenance(rows: list[dict], provenance: dict, scenario_path, results_path) -> None:
+    """Raises ValueError naming what differs when a row on file (of any method) has a
+    provenance other than this run's: appending would mix runs that are not comparable.
+    ``provenance`` maps this run's methods to theirs; other methods' are computed."""
+    for row in rows:
+        method = row["method"]
+        if method not in provenance:
+            provenance[method] = run_provenance(method, scenario_path)
+        diff = differences(row.get("provenance"), provenance[method])
+        if diff:
+            raise ValueError(
+                f"{results_path}: holds rows of another run than this one (first: episode "
+                f"{row['episode_id']!r}, method {method!r}): " + "; ".join(diff)
+                + ". Rerun with what wrote them, or write this run to another --out")
+
+
 def _run_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     from clue_drake.sim.episode import run_benchmark_pair
 
@@ -174,12 +191,15 @@ def run_benchmark(episodes: list[EpisodeSpec], methods: list[str], out_dir, *, w
 def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_address, progress):
     results_path = out_dir / RESULTS_FILE
     drop_torn_tail(results_path)
-    done = {pair_key(r["episode_id"], r["method"]) for r in read_results(out_dir)
-            if not is_error(r)}
+    provenance = {m: run_provenance(m, scenario_path) for m in methods}
+    on_file = read_results(out_dir)
+    check_provenance(on_file, provenance, scenario_path, results_path)
+    done = {pair_key(r["episode_id"], r["method"]) for r in on_file if not is_error(r)}
     todo = [(e, m) for e in episodes for m in methods if pair_key(e.episode_id, m) not in done]
     t0 = time.time()
 
     def record(row):
+        row["provenance"] = provenance[row["method"]]
         atomic_append_line(results_path, json.dumps(row, sort_keys=True))
 
     from tqdm import tqdm
