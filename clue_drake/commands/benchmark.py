@@ -40,8 +40,10 @@ def register(sub):
         description="Runs every (episode, method) pair not yet in OUT/results.jsonl, in N "
                     "worker processes or on a Ray cluster, appending one JSON line per finished "
                     "pair; a killed run resumes where it stopped, and pairs that failed (error "
-                    "rows) run again. Writes OUT/report.md at the end; exits 1 when some pair "
-                    "failed, 2 on bad input (checked before the first run).")
+                    "rows) run again. Every row carries its provenance (scenario, code, packages, "
+                    "machine); rows of another run are refused. Writes OUT/report.md at the end; "
+                    "exits 1 when some pair failed, 2 on bad input (checked before the first "
+                    "run), 130 on Ctrl-C (rerun to resume).")
     b.add_argument("--episodes", required=True, help="episodes JSON (clue-drake episodes generate)")
     b.add_argument("--methods", default="clue,vlfm,apexnav",
                    help="comma-separated presets (default clue,vlfm,apexnav)")
@@ -50,6 +52,10 @@ def register(sub):
     b.add_argument("--scenario", help="scenario YAML whose parameters every pair uses")
     b.add_argument("--limit", type=int_at_least(1), help="only the first N episodes (a quick run)")
     b.add_argument("--out", required=True, help="results folder")
+    b.add_argument("--record-failures", action="store_true",
+                   help="run every pair that did not succeed once more into an HTML recording, "
+                        "OUT/recordings/EPISODE-METHOD.html (clue-drake episode run --episode "
+                        "replays any pair, too)")
     b.add_argument("--no-progress", action="store_true")
     b.set_defaults(func=_benchmark)
 
@@ -70,7 +76,7 @@ def _generate(args) -> int:
 
 
 def _benchmark(args) -> int:
-    from clue_drake.eval.benchmark import run_benchmark
+    from clue_drake.eval.benchmark import BenchmarkInterrupted, run_benchmark
     from clue_drake.eval.episodes import load_episodes
     from clue_drake.eval.report import write_report
     from clue_drake.knowledge.loader import KnowledgeBase
@@ -89,9 +95,14 @@ def _benchmark(args) -> int:
     kb = KnowledgeBase.load(knowledge_file)
     for target in sorted({e.target for e in episodes}):
         kb.match(target)  # one the knowledge cannot resolve would fail every pair
-    summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
-                            scenario_path=args.scenario, ray_address=args.ray,
-                            progress=not args.no_progress)
+    try:
+        summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
+                                scenario_path=args.scenario, ray_address=args.ray,
+                                progress=not args.no_progress,
+                                record_failures=args.record_failures)
+    except BenchmarkInterrupted as e:
+        print(f"clue-drake: {e}", file=sys.stderr)
+        return 130  # 128 + SIGINT, as a shell reports a command ended by Ctrl-C
     summary["report"] = str(write_report(args.out, methods=methods))
     print(json.dumps(summary, indent=1))
     if summary["pairs_failed"]:

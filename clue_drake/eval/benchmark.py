@@ -16,6 +16,7 @@ import fcntl
 import json
 import multiprocessing
 import os
+import signal
 import socket
 import sys
 import time
@@ -29,6 +30,7 @@ from clue_drake.util.io import atomic_append_line
 
 RESULTS_FILE = "results.jsonl"
 LOCK_FILE = "benchmark.lock"
+RECORDINGS_DIR = "recordings"
 
 
 def pair_key(episode_id: str, method: str) -> str:
@@ -133,10 +135,12 @@ def results_lock(out_dir):
                              .isoformat(timespec="seconds")})
         os.ftruncate(fd, 0)
         os.pwrite(fd, holder.encode(), 0)
-        yield
-        # Emptied, never removed: a waiting opener of a removed file would lock a
-        # different inode than the next benchmark's.
-        os.ftruncate(fd, 0)
+        try:
+            yield
+        finally:
+            # Emptied (on Ctrl-C too), never removed: a waiting opener of a removed file
+            # would lock a different inode than the next benchmark's.
+            os.ftruncate(fd, 0)
     finally:
         os.close(fd)  # releases the flock
 
@@ -175,20 +179,53 @@ def _run_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     return run_benchmark_pair(EpisodeSpec(**episode), method, scenario_path)
 
 
+class BenchmarkInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a benchmark; its text says how far it got and how to go on."""
+
+    def __init__(self, finished: int, todo: int, total: int):
+        super().__init__(f"interrupted: {finished} of the {todo} pairs to run finished "
+                         f"({total - todo + finished} of {total} on file); run the same "
+                         "command again to resume")
+
+
+def _ignore_sigint() -> None:
+    # Workers leave Ctrl-C to the parent, which ends them: no traceback per worker.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def recording_path(out_dir, episode_id: str, method: str) -> Path:
+    return Path(out_dir) / RECORDINGS_DIR / f"{episode_id}-{method}.html"
+
+
+def record_pair(episode: EpisodeSpec, method: str, scenario_path: str | None, path) -> dict:
+    """Runs one pair again into a Meshcat recording saved as HTML at ``path`` (the
+    replay of a benchmark pair: same scenario, start and seed); returns its row."""
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from clue_drake.sim.episode import episode_scenario, run_episode
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return run_episode(episode_scenario(episode, method, scenario_path),
+                       meshcat=Meshcat(MeshcatParams(host="localhost")), record_path=path)
+
+
 def run_benchmark(episodes: list[EpisodeSpec], methods: list[str], out_dir, *, workers: int = 1,
                   scenario_path: str | None = None, ray_address: str | None = None,
-                  progress: bool = True) -> dict:
+                  progress: bool = True, record_failures: bool = False) -> dict:
     """Runs the pairs not yet done in ``out_dir/results.jsonl`` (no row, or an error
-    row); returns counts and time."""
+    row); returns counts and time. ``record_failures``: every pair of this run that
+    did not succeed (and did not crash) runs once more into a recording,
+    ``out_dir/recordings/EPISODE-METHOD.html``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with results_lock(out_dir):
         return _run_locked(episodes, methods, out_dir, workers=workers,
                            scenario_path=scenario_path, ray_address=ray_address,
-                           progress=progress)
+                           progress=progress, record_failures=record_failures)
 
 
-def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_address, progress):
+def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_address, progress,
+                record_failures):
     results_path = out_dir / RESULTS_FILE
     drop_torn_tail(results_path)
     provenance = {m: run_provenance(m, scenario_path) for m in methods}
@@ -198,13 +235,51 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     todo = [(e, m) for e in episodes for m in methods if pair_key(e.episode_id, m) not in done]
     t0 = time.time()
 
+    written, failures = [], []
+
     def record(row):
         row["provenance"] = provenance[row["method"]]
         atomic_append_line(results_path, json.dumps(row, sort_keys=True))
+        written.append(row)
+        if not row["success"] and not is_error(row):
+            failures.append((row["episode_id"], row["method"]))
 
     from tqdm import tqdm
 
-    bar = tqdm(total=len(todo), desc="episodes", unit="pair", disable=not progress)
+    bar = tqdm(total=len(todo), desc="(episode, method) pairs", unit="pair",
+               disable=not progress)
+    try:
+        _run_todo(todo, workers, scenario_path, ray_address, record, bar)
+        bar.close()
+        recorded = _record_failures(failures, episodes, out_dir, scenario_path, progress) \
+            if record_failures else []
+    except KeyboardInterrupt:
+        bar.close()
+        raise BenchmarkInterrupted(len(written), len(todo), len(episodes) * len(methods)) from None
+    total = len(episodes) * len(methods)
+    wanted = {pair_key(e.episode_id, m) for e in episodes for m in methods}
+    failed = sum(1 for r in read_results(out_dir)
+                 if is_error(r) and pair_key(r["episode_id"], r["method"]) in wanted)
+    return {"pairs_total": total, "pairs_skipped": total - len(todo),
+            "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(time.time() - t0, 2),
+            "workers": workers, "ray_address": ray_address or "",
+            **({"recordings": [str(p) for p in recorded]} if record_failures else {})}
+
+
+def _record_failures(failures, episodes, out_dir, scenario_path, progress) -> list[Path]:
+    """One recording per failed pair, in this process (a Meshcat per pair, one at a time)."""
+    from tqdm import tqdm
+
+    by_id = {e.episode_id: e for e in episodes}
+    paths = []
+    for episode_id, method in tqdm(failures, desc="recording failed pairs", unit="pair",
+                                   disable=not progress):
+        paths.append(recording_path(out_dir, episode_id, method))
+        record_pair(by_id[episode_id], method, scenario_path, paths[-1])
+    return paths
+
+
+def _run_todo(todo, workers, scenario_path, ray_address, record, bar) -> None:
     if ray_address:
         _run_on_ray(todo, scenario_path, ray_address, record, bar)
     elif workers <= 1:
@@ -214,19 +289,18 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     else:
         # spawn: each worker starts clean (no forked VTK/EGL or Meshcat state).
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                 initializer=_ignore_sigint) as pool:
             futures = [pool.submit(_run_pair, e.__dict__, m, scenario_path) for e, m in todo]
-            for f in as_completed(futures):
-                record(f.result())
-                bar.update()
-    bar.close()
-    total = len(episodes) * len(methods)
-    wanted = {pair_key(e.episode_id, m) for e in episodes for m in methods}
-    failed = sum(1 for r in read_results(out_dir)
-                 if is_error(r) and pair_key(r["episode_id"], r["method"]) in wanted)
-    return {"pairs_total": total, "pairs_skipped": total - len(todo),
-            "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(time.time() - t0, 2),
-            "workers": workers, "ray_address": ray_address or ""}
+            try:
+                for f in as_completed(futures):
+                    record(f.result())
+                    bar.update()
+            except KeyboardInterrupt:
+                # Else leaving the pool would wait for the pairs in flight.
+                for worker in multiprocessing.active_children():
+                    worker.terminate()
+                raise
 
 
 def _run_on_ray(todo, scenario_path, address, record, bar):

@@ -1,0 +1,47 @@
+"""Ctrl-C on `clue-drake benchmark`, as a user presses it: one line saying how many pairs
+finished and that a rerun resumes, exit 130, the lock released, every finished pair on
+file (serial and with worker processes)."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from clue_drake.eval import benchmark
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_ctrl_c_is_one_line_and_exit_130(tmp_path, workers):
+    episodes = tmp_path / "episodes.json"
+    episodes.write_text(json.dumps({"version": 1, "episodes": [
+        {"episode_id": f"e{i}", "house_seed": i, "target": "bed", "start": [1.0, 1.0, 0.0],
+         "seed": i, "start_distance": 4.0} for i in range(2)]}))
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text("method: clue\nmax_steps: 400\n")  # long enough to be interrupted
+    out = tmp_path / "bench"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "clue_drake.cli", "benchmark", "--episodes", str(episodes),
+         "--methods", "clue,vlfm", "--scenario", str(scenario), "--out", str(out),
+         "--workers", str(workers), "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Once the pairs run (the lock names its holder), as a user would.
+    deadline = time.time() + 120
+    while not (out / benchmark.LOCK_FILE).is_file() or not (out / benchmark.LOCK_FILE).read_text():
+        assert proc.poll() is None and time.time() < deadline
+        time.sleep(0.2)
+    time.sleep(3)
+    os.kill(proc.pid, signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert stdout == ""
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in stderr, stderr
+    on_file = len(benchmark.read_results(out))
+    assert lines[0] == (f"clue-drake: interrupted: {on_file} of the 4 pairs to run finished "
+                        f"({on_file} of 4 on file); run the same command again to resume")
+    assert on_file < 4
+    assert (out / benchmark.LOCK_FILE).read_text() == ""
