@@ -51,6 +51,9 @@ def register(sub):
                    help="real-time rate (default 1.0 with --meshcat, else as fast as possible)")
     r.add_argument("--record", metavar="FILE.html",
                    help="save a self-contained HTML replay of the episode (implies Meshcat)")
+    r.add_argument("--video", metavar="FILE.mp4|FILE.gif",
+                   help="save a video: egocentric RGB with detections, depth and the top-down "
+                        "value map, one frame per tick, the metrics on the last")
     r.add_argument("--wait", action="store_true",
                    help="with --meshcat: keep the Meshcat server up after the episode until "
                         "Ctrl-C (README.md, 'Meshcat from another machine': an SSH tunnel)")
@@ -110,6 +113,10 @@ def run(args) -> int:
 
     if args.wait and not args.meshcat:
         raise ValueError("--wait keeps the live Meshcat up: it needs --meshcat")
+    if args.video:
+        from clue_drake.viz.video import check_video_path
+
+        check_video_path(args.video)  # before the run, not after it
     if args.episode:
         scenario = _episode_scenario(args)
     else:
@@ -127,7 +134,7 @@ def run(args) -> int:
     realtime = args.realtime if args.realtime is not None else (1.0 if args.meshcat else 0.0)
     result = run_episode(scenario, meshcat=meshcat, record_path=args.record,
                          progress=args.progress, realtime_rate=realtime,
-                         knowledge_base=knowledge_base)
+                         knowledge_base=knowledge_base, video_path=args.video)
     if args.json:
         print(json.dumps(result, indent=1))
     else:
@@ -135,8 +142,9 @@ def run(args) -> int:
               f"(success {result['success']:.0f}, SPL {result['spl']:.3f}, "
               f"{result['steps']} steps, {result['path_length']:.1f} m driven, "
               f"DTG {result['distance_to_goal']:.2f} m)")
-    if args.record:
-        print(f"recording: {args.record}", file=sys.stderr)
+    for kind, path in (("recording", args.record), ("video", args.video)):
+        if path:
+            print(f"{kind}: {path}", file=sys.stderr)
     if args.wait:
         _wait_for_ctrl_c(meshcat)
     return 0

@@ -91,9 +91,10 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
 
 def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress: bool = False,
                 realtime_rate: float = 0.0, house=None, ground_truth=None,
-                knowledge_base=None) -> dict:
+                knowledge_base=None, video_path=None) -> dict:
     """Builds and runs one episode; returns its metrics and diagnostics as a dict
-    (what ``clue-drake episode run --json`` prints)."""
+    (what ``clue-drake episode run --json`` prints). ``video_path`` (.mp4 or .gif):
+    also a video of it, one frame per tick (viz/video.py)."""
     t0 = time.perf_counter()
     clue = build_clue_diagram(scenario, house=house, ground_truth=ground_truth,
                               knowledge_base=knowledge_base, meshcat=meshcat)
@@ -103,7 +104,18 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
             raise ValueError("run_episode: record_path needs a meshcat to record into")
         # Through the visualizer: it also keyframes the maps into Meshcat's one recording.
         clue.visualizer.StartRecording()
-    out = simulate(clue, progress=progress, realtime_rate=realtime_rate)
+    video = None
+    if video_path is not None:
+        from clue_drake.viz.video import EpisodeVideo
+
+        video = EpisodeVideo(video_path, clue)
+    try:
+        out = simulate(clue, progress=progress, realtime_rate=realtime_rate,
+                       on_tick=video.on_tick if video else None)
+    except BaseException:
+        if video:
+            video.abort()
+        raise
     if record_path is not None:
         from clue_drake.viz.recording import save_recording_html
 
@@ -112,6 +124,8 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
 
     result = score_episode(clue, out)
     result["build_s"] = round(build_s, 3)
+    if video:
+        video.finish(result)
     return result
 
 
