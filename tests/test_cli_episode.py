@@ -27,6 +27,11 @@ def test_episode_run_prints_json_and_records_a_self_contained_replay(tmp_path, c
     text = html.read_text()
     assert len(text) > 1_000_000  # Meshcat's viewer is inlined
     assert external_resources(text) == []
+    # Its caption: title, metrics, legend and the value maps' fixed colour scale.
+    caption = text[text.index('<div id="clue-caption"'):][:5000]
+    assert "vlfm \u2192 sofa (couch) \u00b7 house file two_rooms.json \u00b7 seed 2" in caption
+    assert "timeout \u00b7 success 0 \u00b7 SPL 0.000 \u00b7 12 steps" in caption
+    assert "verification viewpoints" in caption and "<span>0.0</span><span>0.5</span>" in caption
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path, capsys):

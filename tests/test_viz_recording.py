@@ -272,3 +272,20 @@ def test_params_load_from_yaml():
     assert (params.map_period_ticks, params.coloring.cell_size, params.coloring.vmax) == (3, 0.1, 0.5)
     with pytest.raises(ValueError, match="keyframe_period_ticks"):
         NavigationVisualizerParams(keyframe_period_ticks=0).validate()
+
+
+def test_maps_are_drawn_only_inside_the_area(fresh):
+    """A house's footprint as ``area``: no map cell outside it reaches Meshcat."""
+    area = np.zeros(SPEC.shape, bool)
+    area[:, :12] = True  # x < -0.4 m, on an edge of the 0.2 m overlay cells
+    viz = NavigationVisualizer(meshcat=fresh, area=GridLayer(SPEC, area))
+    meshes = []
+    viz._mesh_sender = lambda mesh: meshes.append(mesh) or (lambda path: None)
+    context = viz.CreateDefaultContext()
+    viz.GetInputPort("v_sem").FixValue(context, _value_map(30))  # observed to x = 0.5 m
+    viz.GetInputPort("geometric_map").FixValue(context, _geometric_map())
+    viz.ForcedPublish(context)
+    assert len(meshes) == 2
+    for mesh in meshes:
+        assert mesh.vertices[0].min() == pytest.approx(-1.0)
+        assert mesh.vertices[0].max() == pytest.approx(-0.4)  # the area's edge, not 0.6 or 1

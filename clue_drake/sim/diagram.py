@@ -155,7 +155,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
 
         visualizer = AddNavigationVisualizer(
             builder=builder, meshcat=meshcat, ports=navigation_ports(mapping, exploration, perception),
-            schedule=schedule)
+            schedule=schedule, area=GridLayer(gt.spec, gt.footprint))
     else:
         visualizer = None
 

@@ -116,14 +116,14 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
         if video:
             video.abort()
         raise
-    if record_path is not None:
-        from clue_drake.viz.recording import save_recording_html
-
-        clue.visualizer.StopRecording()
-        save_recording_html(meshcat, record_path)
-
     result = score_episode(clue, out)
     result["build_s"] = round(build_s, 3)
+    if record_path is not None:
+        from clue_drake.viz.recording import episode_title, metrics_line, save_recording_html
+
+        clue.visualizer.StopRecording()
+        save_recording_html(meshcat, record_path, caption=clue.visualizer.caption(
+            episode_title(result), [metrics_line(result)]))
     if video:
         video.finish(result)
     return result

@@ -25,9 +25,9 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import (DiagramBuilder, EventStatus, LeafSystem, OutputPort,
                                        PortDataType)
 
-from clue_drake.core.grid import GridLayer
+from clue_drake.core.grid import UNKNOWN, GridLayer
 from clue_drake.systems.schedule import TickSchedule
-from clue_drake.viz.map_colors import (ColorMesh, MapColoring, category_rgb,
+from clue_drake.viz.map_colors import (VALUE_RANGE, ColorMesh, MapColoring, category_rgb,
                                        geometric_map_colors, markers_mesh, ribbon_mesh,
                                        srgb_to_linear, value_map_colors)
 
@@ -53,8 +53,10 @@ class NavigationVisualizerParams:
     """name of the Meshcat slider that picks the map layer ("" = no slider)."""
     delete_on_initialization_event: bool = True
     """clear the drawing when a simulation initialises (a new episode)."""
-    coloring: MapColoring = field(default_factory=MapColoring)
-    """map colours, overlay cell size and height."""
+    coloring: MapColoring = field(default_factory=lambda: MapColoring(
+        vmin=VALUE_RANGE[0], vmax=VALUE_RANGE[1]))
+    """map colours, overlay cell size and height; one fixed scale, so a frame's colours
+    mean what they mean in every other."""
     layer_z_step: float = 0.002
     """(m) each map layer this much above the previous one."""
     marker_z: float = 0.1
@@ -218,8 +220,13 @@ class NavigationVisualizer(LeafSystem):
     """
 
     def __init__(self, *, meshcat: Meshcat, params: NavigationVisualizerParams | None = None,
-                 goal_size: int | None = None, schedule: TickSchedule | None = None):
+                 goal_size: int | None = None, schedule: TickSchedule | None = None,
+                 area: GridLayer | None = None):
+        """``area``: the cells (non-zero) where maps are drawn, e.g. the house's
+        footprint, so no map spreads beyond the walls; None: everywhere."""
         super().__init__()
+        self._area = area
+        self._area_masks: dict[tuple, np.ndarray] = {}  # per map grid: its cells in ``area``
         self.set_name("navigation_visualizer")
         self._params = params or NavigationVisualizerParams()
         self._params.validate()
@@ -266,6 +273,21 @@ class NavigationVisualizer(LeafSystem):
     @property
     def is_recording(self) -> bool:
         return self._recording
+
+    def caption(self, title: str, lines: list[str]) -> str:
+        """The recording's caption (viz/recording.py) with this visualizer's legend and
+        colour scale."""
+        from clue_drake.viz.recording import caption_html
+
+        p, c = self._params, self._params.coloring
+        legend = {"frontiers": p.frontier_rgb, "goal": p.goal_rgb, "path": p.path_rgb,
+                  "verification viewpoints": p.viewpoint_rgb,
+                  "obstacles (geometric map)": c.occupied_rgb, "free (geometric map)": c.free_rgb}
+        value_range = (c.vmin if c.vmin is not None else "lowest seen",
+                       c.vmax if c.vmax is not None else "highest seen")
+        return caption_html(title, lines + ["detections: spheres coloured by category; map "
+                                            "layer: the slider in the controls"],
+                            legend, c.colormap, value_range, "value maps")
 
     def Delete(self) -> None:
         """Removes everything this visualizer drew."""
@@ -342,11 +364,24 @@ class NavigationVisualizer(LeafSystem):
             raise ValueError(f"NavigationVisualizer: input '{name}' must be a GridLayer, "
                              f"got {type(layer).__name__}")
         coloring = self._params.coloring
+        if self._area is not None:
+            layer = self._clipped(layer, UNKNOWN if name == "geometric_map" else np.nan)
         cells = (geometric_map_colors(layer, coloring) if name == "geometric_map"
                  else value_map_colors(layer, coloring))
         z = coloring.z + index * self._params.layer_z_step
         self._show(self._tracks[name], (cells.spec, cells.keys),
                    lambda: self._mesh_sender(cells.mesh(z)), t)
+
+    def _clipped(self, layer: GridLayer, outside) -> GridLayer:
+        """``layer`` with its cells outside ``area`` set to ``outside`` (unobserved)."""
+        spec = layer.spec
+        key = (tuple(spec.origin), spec.resolution, tuple(spec.shape))
+        if key not in self._area_masks:
+            xy = np.stack(spec.cell_centers(), axis=-1)
+            self._area_masks[key] = np.nan_to_num(self._area.value_at(xy)) != 0
+        data = layer.data.astype(np.float32 if np.isnan(outside) else layer.data.dtype)
+        data[~self._area_masks[key]] = outside
+        return GridLayer(spec, data)
 
     def _draw_markers(self, name: str, points: np.ndarray, radius: float, rgb, t: float,
                       extra_key=()) -> None:
@@ -395,10 +430,12 @@ def AddNavigationVisualizer(*, builder: DiagramBuilder, meshcat: Meshcat,
                             ports: dict[str, OutputPort],
                             params: NavigationVisualizerParams | None = None,
                             schedule: TickSchedule | None = None,
-                            name: str = "navigation_visualizer") -> NavigationVisualizer:
+                            name: str = "navigation_visualizer",
+                            area: GridLayer | None = None) -> NavigationVisualizer:
     """Adds a :class:`NavigationVisualizer` named ``name`` and connects ``ports``, a dict
     from its input names (MAP_LAYERS and MARKER_PORTS) to output ports; the others stay
-    unconnected and are not drawn. A vector-valued ``goal`` port gets a vector input."""
+    unconnected and are not drawn. A vector-valued ``goal`` port gets a vector input;
+    ``area`` as :class:`NavigationVisualizer`'s."""
     unknown = sorted(set(ports) - set(MAP_LAYERS) - set(MARKER_PORTS))
     if unknown:
         raise ValueError(f"AddNavigationVisualizer: unknown port name(s) {unknown}; "
@@ -407,7 +444,7 @@ def AddNavigationVisualizer(*, builder: DiagramBuilder, meshcat: Meshcat,
     goal_size = (goal.size() if goal is not None and goal.get_data_type() == PortDataType.kVectorValued
                  else None)
     visualizer = NavigationVisualizer(meshcat=meshcat, params=params, goal_size=goal_size,
-                                      schedule=schedule)
+                                      schedule=schedule, area=area)
     visualizer.set_name(name)
     builder.AddSystem(visualizer)
     for port_name, output in ports.items():

@@ -5,7 +5,7 @@ labels, the depth image, and the top-down view (the paper's Fig. 2) of the fused
 map v_sem over the geometric map's obstacles, with the robot, its trajectory, the planned
 path and the goal. Maps are drawn only on the house's cells (the ground truth's
 footprint), so nothing spreads beyond its walls, and on one fixed colour scale for the
-whole episode (:data:`VALUE_RANGE`), so colours compare across frames. A title names
+whole episode (``viz.map_colors.VALUE_RANGE``), so colours compare across frames. A title names
 the method, target, house and tick; the last frame adds the episode's metrics.
 
 Frames are drawn with matplotlib (Agg) and streamed to imageio as they come (no frame
@@ -22,10 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer
+from clue_drake.viz.map_colors import VALUE_RANGE
+from clue_drake.viz.recording import episode_title, metrics_line
 
-VALUE_RANGE = (0.0, 0.5)
-"""v_sem shown from 0 (dark) to 0.5 (bright); scores above it saturate (they are ~0.1-0.4,
-viz/map_colors.py)."""
 DEPTH_RANGE = (0.0, 5.0)
 """(m) depth colour scale: the camera's useful range."""
 FORMATS = (".mp4", ".gif")
@@ -92,10 +91,11 @@ class EpisodeVideo:
         self._last = None  # the last tick's outputs, drawn again under the metrics
 
     def _title(self, extra: str) -> str:
-        s, clue = self._clue.scenario, self._clue
-        house = f"house file {Path(s.house.file).name}" if s.house.file else f"house seed {s.house.seed}"
-        target = s.target if s.target == clue.target_category else f"{s.target} ({clue.target_category})"
-        return f"{s.method} \u2192 {target} \u00b7 {house} \u00b7 seed {s.seed} \u00b7 {extra}"
+        s = self._clue.scenario
+        return episode_title({"method": s.method, "target": s.target, "seed": s.seed,
+                              "target_category": self._clue.target_category,
+                              "house_file": s.house.file, "house_seed": s.house.seed}
+                             ) + f" \u00b7 {extra}"
 
     def on_tick(self, k: int, root_context) -> None:
         """Draws the frame of tick ``k`` from the diagram's outputs at ``root_context``."""
@@ -177,11 +177,8 @@ class EpisodeVideo:
 
     def finish(self, result: dict) -> Path:
         """Adds a last frame with ``result``'s metrics, closes and publishes the file."""
-        footer = (f"{result['end_reason']} \u00b7 success {result['success']:.0f} \u00b7 "
-                  f"SPL {result['spl']:.3f} \u00b7 {result['steps']} steps \u00b7 "
-                  f"{result['path_length']:.1f} m driven \u00b7 DTG {result['distance_to_goal']:.2f} m")
         if self.frames:
-            self._draw(self._last, "end of episode", footer)
+            self._draw(self._last, "end of episode", metrics_line(result))
         self._close()
         os.replace(self._tmp, self.path)
         return self.path
