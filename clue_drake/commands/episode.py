@@ -24,7 +24,7 @@ def register(sub):
                     "--episode FILE:ID replays one benchmark episode exactly as `benchmark` "
                     "ran it (its house, target, start and seed; the same --scenario and "
                     "--method), e.g. with --record or --meshcat.",
-        epilog="example: clue-drake episode run --episode out/episodes.json:h0001-0001-bed "
+        epilog="example: clue-drake episode run --episode out/episodes.json:h0000-0000-chair "
                "--method vlfm --record bed.html")
     r.add_argument("--scenario", default=None,
                    help=f"scenario YAML (see diagrams/; default {DEFAULT_SCENARIO.name} there; "
