@@ -177,3 +177,21 @@ def test_perfect_benchmark_exits_zero_with_a_report(tmp_path, monkeypatch, capsy
     assert json.loads(capsys.readouterr().out)["pairs_run"] == 8
     assert "| vlfm | 4 | 100.0 | 51.0–100.0 |" in (out / "report.md").read_text()
     assert main(["report", str(out)]) == 0
+
+
+def test_failure_taxonomy_contacts_and_unequal_n(tmp_path):
+    def row(i, method, end_reason, contacts):
+        return {"episode_id": f"e{i}", "method": method, "target": "bed", "house_seed": 0,
+                "success": int(end_reason == "success"), "spl": 0.0, "soft_spl": 0.0,
+                "distance_to_goal": 1.0, "path_length": 3.0, "steps": 40,
+                "end_reason": end_reason, "contacts": contacts}
+
+    _write_rows(tmp_path, [row(0, "clue", "success", 0), row(1, "clue", "false_positive", 2),
+                           row(2, "clue", "timeout", 0), row(3, "clue", "stuck", 1),
+                           row(0, "vlfm", "no_frontier", 0), row(1, "vlfm", "success", 0)])
+    text = write_report(tmp_path).read_text()
+    assert ("| method | n | success | false positive | out of steps | no frontier | stuck | error "
+            "| other | contacts / episode | episodes with a contact |") in text
+    assert "| clue | 4 | 25.0 | 25.0 | 25.0 | 0.0 | 25.0 | 0.0 | 0 | 0.75 | 50.0 |" in text
+    assert "| vlfm | 2 | 50.0 | 0.0 | 0.0 | 50.0 | 0.0 | 0.0 | 0 | 0.00 | 0.0 |" in text
+    assert "different numbers of episodes (clue 4, vlfm 2)" in text

@@ -22,6 +22,18 @@ from clue_drake.eval.provenance import report_lines as provenance_lines
 from clue_drake.util.io import atomic_write_text
 
 
+# Failure categories as VLFM and ApexNav report them: name -> (end_reason, meaning).
+# "Missed target" (the target was seen but not reached) needs per-episode sightings that
+# rows do not carry yet, so it is not counted.
+FAILURES = {
+    "false positive": ("false_positive", "stopped away from every target instance"),
+    "out of steps": ("timeout", "the step budget ran out"),
+    "no frontier": ("no_frontier", "nothing left to explore"),
+    "stuck": ("stuck", "the path follower gave up"),
+    "error": ("error", "the run crashed"),
+}
+
+
 def _pct(x: float) -> str:
     return "—" if not np.isfinite(x) else f"{100 * x:.1f}"
 
@@ -115,12 +127,27 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         n_ep = len({r["episode_id"] for r in rows if r["target"] == t})
         lines.append(f"| {t} ({n_ep}) | {_num(target_entropy(t), 3)} | " + " | ".join(cells) + " |")
 
-    lines += ["", "## Why episodes ended", "",
-              "| method | " + " | ".join(reasons := sorted({r['end_reason'] for r in rows})) + " |",
-              "|---|" + "---|" * len(reasons)]
+    lines += ["", "## Why episodes failed (VLFM's and ApexNav's categories), and contacts", "",
+              "Share of each method's episodes, in %. " + "; ".join(
+                  f"{name}: {why}" for name, (_, why) in FAILURES.items()) + ".", "",
+              "| method | n | success | " + " | ".join(FAILURES) + " | other "
+              "| contacts / episode | episodes with a contact |",
+              "|---|---|---|" + "---|" * (len(FAILURES) + 3)]
     for m in methods:
-        c = Counter(r["end_reason"] for r in rows if r["method"] == m)
-        lines.append(f"| {m} | " + " | ".join(str(c.get(k, 0)) for k in reasons) + " |")
+        rs = [r for r in rows if r["method"] == m]
+        c = Counter(r["end_reason"] for r in rs)
+        known = {"success"} | {reason for reason, _ in FAILURES.values()}
+        share = [bounded_mean([r["end_reason"] == reason for r in rs]) for reason, _ in FAILURES.values()]
+        contacts = [r["contacts"] for r in rs if isinstance(r.get("contacts"), (int, float))]
+        lines.append(f"| {m} | {len(rs)} | {_pct(bounded_mean([r['success'] for r in rs]))} | "
+                     + " | ".join(_pct(x) for x in share)
+                     + f" | {sum(v for k, v in c.items() if k not in known)} "
+                     f"| {_num(bounded_mean(contacts), 2)} "
+                     f"| {_pct(bounded_mean([x > 0 for x in contacts]))} |")
+    if len({summary[m]["n"] for m in methods}) > 1:
+        lines += ["", "**Warning: the methods ran on different numbers of episodes ("
+                  + ", ".join(f"{m} {summary[m]['n']}" for m in methods)
+                  + "); compare them on the episodes they share.**"]
 
     stages = sorted({k for r in rows for k in r.get("stage_ms", {})})
     if stages:
@@ -132,28 +159,36 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
                 [r['stage_ms'][k] for r in rs if k in r.get('stage_ms', {})]), 1)
                 for k in stages) + " |")
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
     x = np.arange(len(methods))
     for ax, key, label in ((axes[0], "sr", "SR %"), (axes[1], "spl", "SPL %")):
         vals = np.array([summary[m][key] for m in methods]) * 100
         ci = np.array([summary[m][f"{key}_ci"] for m in methods]).reshape(-1, 2) * 100
         ax.bar(x, np.nan_to_num(vals), yerr=_error_bars(vals, ci), capsize=4, color="#4c78a8")
-        ax.set_xticks(x, methods, rotation=30, ha="right")
+        ax.set_xticks(x, [f"{m} (n={summary[m]['n']})" for m in methods], rotation=30, ha="right")
         ax.set_ylabel(label)
         ax.set_ylim(0, 100)
+        ax.set_title(f"{label.split()[0]} per method, 95% intervals", fontsize=10)
+    fig.suptitle(title, fontsize=11)
     fig.tight_layout()
     fig.savefig(out_dir / "sr_spl.png", dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(10, 3.8))
+    fig, ax = plt.subplots(figsize=(10, 4.2))
     width = 0.8 / max(len(methods), 1)
     for i, m in enumerate(methods):
         ax.bar(np.arange(len(targets)) + i * width,
                [100 * np.nan_to_num(per_target[(t, m)]) for t in targets], width, label=m)
-    ax.set_xticks(np.arange(len(targets)) + 0.4 - width / 2, targets)
+    n_episodes = {t: len({r["episode_id"] for r in rows if r["target"] == t}) for t in targets}
+    ax.set_xticks(np.arange(len(targets)) + 0.4 - width / 2,
+                  [f"{t}\n(n={n_episodes[t]})" for t in targets])
     ax.set_ylabel("SR %")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"{title}: success rate by target (targets by entropy H, low to high)",
+                 fontsize=10)
     if methods:
-        ax.legend(fontsize=7, ncol=4)
+        # Outside the axes, so it never hides a bar.
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(out_dir / "sr_by_target.png", dpi=110)
     plt.close(fig)
