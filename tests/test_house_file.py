@@ -108,7 +108,11 @@ def test_cli_check_exits_1_when_a_room_is_unreachable(tmp_path, capsys):
     path = tmp_path / "closed.yaml"
     save_house(House.from_dict(d), path)
     assert main(["house", "check", str(path)]) == 1
-    assert "all_rooms_reachable: False" in capsys.readouterr().out
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split() for line in lines if line.startswith("all_rooms_reachable")] == [
+        ["all_rooms_reachable", "no"]]
+    bathroom = [line.split() for line in lines if line.startswith("room_reachability.")]
+    assert ["no"] == [v for _, v in bathroom if v == "no"]  # one room, the bathroom, cut off
 
 
 def test_cli_generate_writes_the_seeded_house(tmp_path, capsys):

@@ -1,5 +1,6 @@
 """``clue-drake episodes generate``, ``clue-drake benchmark`` and ``clue-drake report``."""
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -43,7 +44,9 @@ def register(sub):
                     "rows) run again. Every row carries its provenance (scenario, code, packages, "
                     "machine); rows of another run are refused. Writes OUT/report.md at the end; "
                     "exits 1 when some pair failed, 2 on bad input (checked before the first "
-                    "run), 130 on Ctrl-C (rerun to resume).")
+                    "run), 130 on Ctrl-C (rerun to resume). Prints the run's counts as JSON.",
+        epilog="example: clue-drake benchmark --episodes out/episodes.json --methods clue,vlfm "
+               "--workers 2 --out out/bench  ->  {\"pairs_total\": 240, \"pairs_run\": 240, ...}")
     b.add_argument("--episodes", required=True, help="episodes JSON (clue-drake episodes generate)")
     b.add_argument("--methods", default="clue,vlfm,apexnav",
                    help="comma-separated presets (default clue,vlfm,apexnav)")
@@ -56,7 +59,8 @@ def register(sub):
                    help="run every pair that did not succeed once more into an HTML recording, "
                         "OUT/recordings/EPISODE-METHOD.html (clue-drake episode run --episode "
                         "replays any pair, too)")
-    b.add_argument("--no-progress", action="store_true")
+    b.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True,
+                   help="show a bar counting finished (episode, method) pairs (default on)")
     b.set_defaults(func=_benchmark)
 
     r = sub.add_parser("report", help="write report.md and plots from a results folder")
@@ -98,7 +102,7 @@ def _benchmark(args) -> int:
     try:
         summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
                                 scenario_path=args.scenario, ray_address=args.ray,
-                                progress=not args.no_progress,
+                                progress=args.progress,
                                 record_failures=args.record_failures)
     except BenchmarkInterrupted as e:
         print(f"clue-drake: {e}", file=sys.stderr)

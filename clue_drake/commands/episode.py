@@ -1,5 +1,6 @@
 """``clue-drake episode run``: one closed-loop episode, its metrics as JSON."""
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -57,7 +58,8 @@ def register(sub):
     r.add_argument("--wait", action="store_true",
                    help="with --meshcat: keep the Meshcat server up after the episode until "
                         "Ctrl-C (README.md, 'Meshcat from another machine': an SSH tunnel)")
-    r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.add_argument("--progress", action=argparse.BooleanOptionalAction, default=False,
+                   help="show a bar counting ticks (default off)")
     r.set_defaults(func=run)
 
 

@@ -13,6 +13,7 @@ from collections import Counter
 from pathlib import Path
 
 from clue_drake.util.args import float_at_least, int_at_least
+from clue_drake.util.text import figures_table
 
 
 def register(sub):
@@ -24,7 +25,14 @@ def register(sub):
     g.add_argument("--out", type=Path, required=True, help="output file, .json or .yaml/.yml")
     g.set_defaults(func=_generate)
 
-    c = hsub.add_parser("check", help="validate a house file and summarise it")
+    c = hsub.add_parser(
+        "check", help="validate a house file and summarise it",
+        description="Prints one line per figure: rooms by type, objects by category, doors, "
+                    "navigable area, whether every room is reachable for the Habitat agent "
+                    "radius (and each room's), where the furniture statistics came from. Exits "
+                    "1 if a room is unreachable, 2 if the file breaks the schema.",
+        epilog="example: clue-drake house check out/house7.json  ->  rooms_by_type.bedroom  2 "
+               "... all_rooms_reachable  yes")
     c.add_argument("file", type=Path)
     c.add_argument("--json", action="store_true", help="print the summary as JSON")
     c.set_defaults(func=_check)
@@ -72,8 +80,7 @@ def _check(args) -> int:
     if args.json:
         print(json.dumps(summary, indent=1))
     else:
-        for k, v in summary.items():
-            print(f"{k}: {v}")
+        print(figures_table(summary))
     return 0 if summary["all_rooms_reachable"] else 1
 
 
