@@ -127,6 +127,11 @@ def test_small_ablation_runs_two_short_episodes_per_method(kernel_dir):
     print(f"03_small_ablation: {seconds:.1f} s")
     for method in ("clue", "target_only", "vlfm"):
         assert re.search(rf"^{method}\s+n=2 ", text, re.M), method
-    assert "'pairs_run': 6" in text
-    assert len(re.findall(r" steps\s+(?:[1-9]|10)  SPL ", text)) == 6  # every run <= 10 steps
+    assert "6 pairs run in " in text
+    runs = re.findall(r" (\S+)\s+steps\s+([1-9]|10)  SPL ", text)  # every run <= 10 steps
+    assert len(runs) == 6
+    # The short run says what its chart shows, from the rows themselves.
+    succeeded = sum(reason == "success" for reason, _ in runs)
+    assert f"short run (10 steps): {succeeded} of 6 runs succeeded" in text
     assert png_count(nb) == 1
+    assert not list((kernel_dir / "tmp").glob("clue_ablation_*"))  # no folder left behind
