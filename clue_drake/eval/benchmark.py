@@ -5,6 +5,9 @@ atomic append, so a killed run loses at most the pairs in flight and a restart s
 every pair already on file, except those whose row is an ``error``: they run again, and
 the rerun's row supersedes the error (the file is append-only; the last row of a pair
 counts). One benchmark at a time writes a folder: ``benchmark.lock`` names its holder.
+Every row carries this run's provenance (``eval/provenance.py``), and a folder holding
+rows of another run is refused before anything runs. Ctrl-C ends the run with
+:class:`BenchmarkInterrupted`, which says how far it got.
 Work spreads over local processes, or over a Ray cluster when given ``ray_address``
 (the ``cluster`` extra).
 """
