@@ -43,8 +43,9 @@ class NavigationVisualizerParams:
 
     map_period_ticks: int = 1
     """live: maps are re-drawn at most every k ticks (markers every tick)."""
-    keyframe_period_ticks: int = 10
-    """recording: a map snapshot at most every k ticks (each is kept in the file)."""
+    keyframe_period_ticks: int = 25
+    """recording: a map snapshot at most every k ticks (each is kept in the file; 25, i.e.
+    10 s simulated: an 83-step episode's file is 4.0 MB, against 5.5 MB at 10)."""
     prefix: str = "/clue"
     """Meshcat path under which everything is drawn."""
     initial_layer: str = "v_sem"
