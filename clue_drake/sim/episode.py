@@ -92,9 +92,10 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
 
 def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress: bool = False,
                 realtime_rate: float = 0.0, house=None, ground_truth=None,
-                knowledge_base=None) -> dict:
+                knowledge_base=None, video_path=None) -> dict:
     """Builds and runs one episode; returns its metrics and diagnostics as a dict
-    (what ``clue-drake episode run --json`` prints)."""
+    (what ``clue-drake episode run --json`` prints). ``video_path`` (.mp4 or .gif):
+    also a video of it, one frame per tick (viz/video.py)."""
     t0 = time.perf_counter()
     clue = build_clue_diagram(scenario, house=house, ground_truth=ground_truth,
                               knowledge_base=knowledge_base, meshcat=meshcat)
@@ -104,15 +105,28 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
             raise ValueError("run_episode: record_path needs a meshcat to record into")
         # Through the visualizer: it also keyframes the maps into Meshcat's one recording.
         clue.visualizer.StartRecording()
-    out = simulate(clue, progress=progress, realtime_rate=realtime_rate)
-    if record_path is not None:
-        from clue_drake.viz.recording import save_recording_html
+    video = None
+    if video_path is not None:
+        from clue_drake.viz.video import EpisodeVideo
 
-        clue.visualizer.StopRecording()
-        save_recording_html(meshcat, record_path)
-
+        video = EpisodeVideo(video_path, clue)
+    try:
+        out = simulate(clue, progress=progress, realtime_rate=realtime_rate,
+                       on_tick=video.on_tick if video else None)
+    except BaseException:
+        if video:
+            video.abort()
+        raise
     result = score_episode(clue, out)
     result["build_s"] = round(build_s, 3)
+    if record_path is not None:
+        from clue_drake.viz.recording import episode_title, metrics_line, save_recording_html
+
+        clue.visualizer.StopRecording()
+        save_recording_html(meshcat, record_path, caption=clue.visualizer.caption(
+            episode_title(result), [metrics_line(result)]))
+    if video:
+        video.finish(result)
     return result
 
 
