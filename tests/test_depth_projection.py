@@ -165,3 +165,61 @@ def test_column_stride_two_barely_changes_a_full_size_frame():
     # no new cell appears (a subset of the same returns).
     assert not (obs_c & ~obs_f).any()
     assert obs_c.sum() >= 0.97 * obs_f.sum()
+
+
+def box_scene(camera_x, box):
+    """Depth of the level camera at (camera_x, 0) looking along +x over a floor with one
+    axis-aligned box ``box`` = (x0, x1, y0, y1, top) on it: each pixel's ray
+    (1, -xn, -yn) per metre of depth meets the floor at H / yn or the box where its
+    x, y and z slabs overlap."""
+    xn = (np.arange(INTR.width) - INTR.cx) / INTR.fx
+    yn = (np.arange(INTR.height) - INTR.cy) / INTR.fy
+    xn, yn = np.meshgrid(xn, yn)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        floor = np.where(yn > 0, H / yn, np.inf)
+        slabs = []
+        for origin, slope, lo, hi in ((camera_x, np.ones_like(xn), box[0], box[1]), (0.0, -xn, box[2], box[3]),
+                                      (H, -yn, 0.0, box[4])):
+            a, b = (lo - origin) / slope, (hi - origin) / slope
+            slabs.append((np.minimum(a, b), np.maximum(a, b)))
+    enter = np.maximum.reduce([s[0] for s in slabs])
+    leave = np.minimum.reduce([s[1] for s in slabs])
+    hit = (enter <= leave) & (enter > 0)
+    depth = np.where(hit, np.minimum(enter, floor), floor)
+    depth[depth < PARAMS.min_depth] = 0.0  # the camera reads 0 nearer than its range
+    return depth.astype(np.float32)
+
+
+def test_a_low_box_met_at_close_range_stays_mapped_and_the_path_avoids_it():
+    from shapely.geometry import LineString, box as rectangle
+
+    from clue_drake.core.geometric_map import GeometricMap
+    from clue_drake.core.grid import OCCUPIED
+    from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
+
+    box = (2.0, 2.4, -0.2, 0.2, 0.3)  # 0.3 m high: its top shows from (0.88 - 0.3) / 0.75 = 0.77 m
+    (r0, c0), (r1, c1) = cell((box[0] + 0.01, box[2] + 0.01)), cell((box[1] - 0.01, box[3] - 0.01))
+    footprint = (slice(r0, r1 + 1), slice(c0, c1 + 1))  # its 8 x 8 cells
+    far, near = (project_depth(box_scene(x, box), level_camera(x, 0.0, 0.0), INTR, SPEC, PARAMS)
+                 for x in (0.0, 1.8))
+    # From 2 m its front face and top give obstacle points (this 64-pixel camera's
+    # columns lie 6 cm apart there, so 6 of the face's 8 cells and 6 on the top, a
+    # cell row apart); from 1.8 m the box lies 0.2-0.6 m ahead, under the FoV and
+    # nearer than the 0.5 m minimum depth: that frame alone shows its cells as floor.
+    seen_far = full(far, "obstacles")[footprint]
+    assert seen_far[:, 0].sum() == 6 and seen_far.sum() == 12
+    assert not full(near, "obstacles")[footprint].any() and full(near, "visible")[footprint].all()
+    # Obstacles seen earlier are kept: driving up to the box does not erase it.
+    geo = GeometricMap(SPEC, PARAMS)
+    geo.update(far)
+    geo.update(near)
+    assert ((geo.codes[footprint] == OCCUPIED) == seen_far).all()
+    params = PlanningParams()
+    # The straight line between these passes 5 cm from the box (the floor right behind
+    # it is hidden by it, so the goal is beside it).
+    start, goal = np.array([1.3, 0.0]), np.array([2.7, 0.5])
+    field = compute_distance_field(traversable_mask(geo.layer(), params, agent_xy=start), SPEC, start)
+    path = field.path_to(goal, max_snap=0.1).waypoints
+    assert np.linalg.norm(path[-1] - goal) < 0.05
+    clearance = LineString(path).distance(rectangle(box[0], box[2], box[1], box[3]))
+    assert clearance >= params.agent_radius  # around the box, not through it

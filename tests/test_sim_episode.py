@@ -9,7 +9,8 @@ import pytest
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results, run_benchmark
 from clue_drake.eval.episodes import EpisodeSpec, load_episodes, save_episodes
 from clue_drake.sim.diagram import build_clue_diagram
-from clue_drake.sim.episode import run_episode, simulate
+from clue_drake.core.verification import NavMode
+from clue_drake.sim.episode import run_episode, score_episode, simulate
 from clue_drake.sim.scenario import PRESETS, Scenario, load_scenario, preset_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -111,13 +112,32 @@ def test_the_verifier_ends_the_run_and_the_logger_keeps_one_pose_per_tick():
     assert out["final_pose"][2] != out["trajectory"][-1][2]
 
 
-def test_whole_episode_finds_the_toilet_in_the_small_house():
-    r = run_episode(small_scenario(max_steps=500))
+def test_whole_episode_finds_the_toilet_in_the_small_house_and_counts_its_verification():
+    clue = build_clue_diagram(small_scenario(max_steps=500))
+    verifier = clue.exploration.navigation_verifier
+    modes = {}  # tick -> the verifier's mode after it
+    out = simulate(clue, on_tick=lambda k, c: modes.__setitem__(
+        k, verifier.GetOutputPort("mode").Eval(verifier.GetMyContextFromRoot(c))))
+    r = score_episode(clue, out)
     assert r["end_reason"] == "success", r
     assert r["success"] == 1.0 and r["distance_to_goal"] <= 0.2
     # SPL exactly as Habitat defines it, from the episode's own numbers.
     assert r["spl"] == pytest.approx(r["start_distance"] / max(r["start_distance"], r["path_length"]))
     assert 0 < r["steps"] < 500
+    # The verification cost adds up: one candidate, accepted on two agreeing views
+    # (m = 2), in VERIFY from the tick after it was made to the tick that accepted it.
+    events = {kind: tick for tick, kind, _ in out["navigator"].events}
+    assert [kind for _, kind, _ in out["navigator"].events] == ["candidate", "accept", "stop"]
+    assert r["verify_ticks"] == events["accept"] - events["candidate"] == sum(m == NavMode.VERIFY for m in modes.values())
+    assert (r["verify_views"], r["verify_accept"], r["verify_reject"], r["verify_defer"],
+            r["verify_single_view"], r["verify_right"]) == (2, 1, 0, 0, 0, 1)
+    # Metres in VERIFY: the odometry of the moves commanded in VERIFY ticks (tick k's
+    # command moves the base at tick k + 1, seen by the pose sample k + 2), at least
+    # the straight chords between those logged poses, at most the whole path.
+    xy = out["trajectory"][:, :2]
+    chords = sum(np.hypot(*(xy[k + 2] - xy[k + 1])) for k, m in modes.items()
+                 if m == NavMode.VERIFY and k + 2 < len(xy))
+    assert chords - 1e-9 <= r["verify_metres"] <= r["path_length"] and r["verify_metres"] > 0.5
 
 
 def test_same_seed_same_metrics():

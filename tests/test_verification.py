@@ -252,7 +252,8 @@ def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
     geo.data[70:90, 2:34] = FREE
     pose = np.array([1.0, 4.0, 0.0])
     field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
-    for outcome, seeks, event in ((ViewOutcome.MISS, 40, "defer"), (ViewOutcome.AGREE, 40, "accept")):
+    for outcome, seeks, events in ((ViewOutcome.MISS, 40, ["defer"]),
+                                   (ViewOutcome.AGREE, 40, ["single_view", "accept"])):
         nav = Navigator("toilet")
         nav.mode = NavMode.VERIFY
         nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],
@@ -262,8 +263,9 @@ def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
             labels.append(nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo,
                                    frontier_available=True).label)
         # One view of k' = 1: a miss is too little to reject (min_reject_views = 2),
-        # an agreeing one accepts (m' = min(2, 1) = 1).
-        assert labels.count("seek") == seeks and [e for _, e, _ in nav.events] == [event]
+        # an agreeing one accepts (m' = min(2, 1) = 1), logged as a single-view accept.
+        assert labels.count("seek") == seeks and [e for _, e, _ in nav.events] == events
+        assert nav.views_taken == 0  # the view given, none taken here
 
 
 def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_then_stops():

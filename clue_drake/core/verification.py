@@ -38,7 +38,8 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
 
   *The decision*: accept as soon as agree >= m' and agree >= rho k' (k' = k while
   views remain to be taken, m' = min(m, k')), reject as soon as that can no longer
-  happen; when no further viewpoint can be found, k' is the number of views taken.
+  happen; when no further viewpoint can be found, k' is the number of views taken
+  (so one agreeing view accepts; event "single_view", counted in the result rows).
   Rejection needs at least ``min_reject_views`` views that saw the candidate and did
   not agree (one miss is the detector's 10-40 % miss rate, not evidence); with fewer,
   or none at all, the candidate is deferred: ignored for ``defer_ticks`` only, so the
@@ -455,6 +456,8 @@ class Navigator:
     approach_ticks: int = 0
     no_frontier_ticks: int = 0
     events: list = field(default_factory=list)
+    views_taken: int = 0
+    """Views of candidates taken, all candidates together (a cost counter)."""
 
     def step(self, *, pose, detections: Sequence[Detection],
              reachability: Callable[[], DistanceField], geo: GridLayer,
@@ -600,6 +603,10 @@ class Navigator:
                     c.seek_ticks += 1
                     return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=seek, label="seek")
         decision = verification_decision(c.outcomes, len(c.outcomes), vp) if c.outcomes else None
+        if decision == "accept" and len(c.outcomes) < 2:
+            # Accepted on one view, for want of a second viewpoint: logged, so that
+            # reports count it (docs/verification.md, "Cost").
+            self.events.append((self.tick, "single_view", c.position.tolist()))
         return self._decide(decision, pose, reachability)
 
     def _here_as_viewpoint(self, pose, geo) -> np.ndarray:
@@ -661,6 +668,7 @@ class Navigator:
             c.current = max(c.current, outcome, key=rank.index)
             if c.phase_ticks >= vp.settle_ticks + vp.observe_ticks:
                 c.outcomes.append(c.current)
+                self.views_taken += 1
                 c.observed_bearings.append(c.bearings[-1])
                 decision = verification_decision(c.outcomes, vp.num_viewpoints, vp)
                 if decision is None:

@@ -18,8 +18,10 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import EventStatus
+from shapely.geometry import Point, Polygon
 
 from clue_drake.core.entropy import normalized_entropy
+from clue_drake.core.verification import NavMode
 from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.eval.metrics import episode_metrics
 from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
@@ -51,11 +53,22 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
         bar = tqdm(total=scenario.max_steps, desc=f"{scenario.method}: {clue.target_category}",
                    unit="tick", leave=False)
     tick_ends = []  # wall clock once initialised, then at each tick's end
+    verifier, base = clue.exploration.navigation_verifier, clue.base
+    # The cost of VERIFY: its ticks, and the metres the base drove on their commands
+    # (a tick's command moves the base at the next tick).
+    verify = {"ticks": 0, "metres": 0.0, "odometry": 0.0, "was_verifying": False}
 
     def monitor(root_context):
         k = len(tick_ends)
         if root_context.get_time() >= schedule.end_of_tick(k):
             tick_ends.append(time.perf_counter())
+            odometry = float(base.GetOutputPort("odometry").Eval(base.GetMyContextFromRoot(root_context))[0])
+            if verify["was_verifying"]:
+                verify["metres"] += odometry - verify["odometry"]
+            verify["odometry"] = odometry
+            mode = verifier.GetOutputPort("mode").Eval(verifier.GetMyContextFromRoot(root_context))
+            verify["was_verifying"] = mode == NavMode.VERIFY
+            verify["ticks"] += verify["was_verifying"]
             if bar is not None:
                 bar.update()
             if on_tick is not None:
@@ -70,7 +83,6 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
         bar.close()
     stopped = status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
     steps = schedule.tick_at(context.get_time())
-    verifier, base = clue.exploration.navigation_verifier, clue.base
     reason = (verifier.GetOutputPort("stop_reason").Eval(verifier.GetMyContextFromRoot(context))
               if stopped else "") or "budget"
     tick_wall = np.diff(tick_ends)
@@ -84,6 +96,9 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
         "final_pose": base.GetOutputPort("robot_state").Eval(bctx).copy(),
         "path_length": float(base.GetOutputPort("odometry").Eval(bctx)[0]),
         "contacts": int(base.GetOutputPort("contact_count").Eval(bctx)[0]),
+        "verify_ticks": verify["ticks"],
+        "verify_metres": verify["metres"],
+        "navigator": verifier.GetOutputPort("navigator").Eval(verifier.GetMyContextFromRoot(context)),
         "stage_ms": stage_ms,
         "wall_time_s": float(np.sum(tick_wall)),
     }
@@ -152,9 +167,34 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "agent_stop_reason": out["stop_reason"],
         "end_reason": end_reason,
         "contacts": out["contacts"],
+        **verification_cost(out, clue.house, category),
         "stage_ms": {n: round(v, 3) for n, v in out["stage_ms"].items()},
         "wall_time_s": round(out["wall_time_s"], 3),
     }
+
+
+def verification_cost(out: dict, house, category: str, radius: float = 1.0) -> dict:
+    """What verification cost and how well it judged, for the result row: ticks and
+    metres in VERIFY, views taken, decisions by kind ("single_view": an agreeing lone
+    view deferred for want of a second viewpoint, so also counted in "defer"), and how
+    many accept/reject decisions were right by the house's ground truth (a candidate
+    within ``radius`` of an instance of the target category is real; the 1.0 m of
+    Habitat's goal view points). Evaluation only: the agent never reads it."""
+    nav = out["navigator"]
+    instances = [Polygon(o.footprint()) for o in house.objects_of(category)]
+    kinds = ("accept", "reject", "defer", "single_view")
+    counts = dict.fromkeys(kinds, 0)
+    right = 0
+    for _, kind, position in nav.events:
+        if kind not in counts:
+            continue
+        counts[kind] += 1
+        if kind in ("accept", "reject"):
+            real = any(p.distance(Point(position)) <= radius for p in instances)
+            right += real == (kind == "accept")
+    return {"verify_ticks": out["verify_ticks"], "verify_metres": round(out["verify_metres"], 3),
+            "verify_views": nav.views_taken, **{f"verify_{k}": v for k, v in counts.items()},
+            "verify_right": right}
 
 
 def episode_scenario(episode: EpisodeSpec, method: str, scenario_path: str | None = None) -> Scenario:

@@ -36,6 +36,7 @@ from pydrake.common.yaml import yaml_load_typed
 from clue_drake.core.depth_projection import MappingParams
 from clue_drake.core.fusion import FusionParams
 from clue_drake.core.object_cues import ObjectCueParams
+from clue_drake.core.planning import PlanningParams
 from clue_drake.core.value_map import ValueMapParams
 from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.systems.diff_drive import DiffDriveBaseParams
@@ -82,7 +83,12 @@ class Scenario:
     value_map: ValueMapParams = field(default_factory=ValueMapParams)
     object_cues: ObjectCueParams = field(default_factory=ObjectCueParams)
     fusion: FusionParams = field(default_factory=FusionParams)
-    exploration: ExplorationSystemsConfig = field(default_factory=ExplorationSystemsConfig)
+    exploration: ExplorationSystemsConfig = field(default_factory=lambda: ExplorationSystemsConfig(
+        planning=PlanningParams(safety_margin=0.10)))
+    """The closed loop's margin is 0.10 m, not PlanningParams' 0.05: with 0.05 the agent
+    grazed objects it had seen, whose mapped edge lies up to a cell short of the real
+    one; 0.10 cut contacts per episode 2.4 -> 0.4 (clue), 1.3 -> 0.2 (vlfm), 1.3 -> 0
+    (apexnav) on the tuning set (docs/verification.md, "Contacts")."""
 
     def validate(self) -> None:
         """Raises ValueError naming the bad field (YAML loading skips __post_init__)."""
