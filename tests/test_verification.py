@@ -113,6 +113,7 @@ def test_false_positive_is_rejected_and_remembered():
     viewpoints = [g.point for g in goals if g.kind == GoalKind.POINT]
     distinct = np.unique(np.round(viewpoints, 3), axis=0)
     assert len(distinct) == 3  # three viewpoints visited, the last one decides
+    assert nav.views_taken == 3  # one view at each, counted
     assert all(1.5 - 1e-6 <= np.linalg.norm(v - TARGET_XY) <= 2.2 + 1e-6 for v in distinct)
     # A later sighting of the same spot is ignored; exploring goes on.
     goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY + [0.3, 0.2], 0.95)], pose, 3)
