@@ -113,6 +113,7 @@ def test_false_positive_is_rejected_and_remembered():
     viewpoints = [g.point for g in goals if g.kind == GoalKind.POINT]
     distinct = np.unique(np.round(viewpoints, 3), axis=0)
     assert len(distinct) == 3  # three viewpoints visited, the last one decides
+    assert nav.views_taken == 3  # one view at each, counted
     assert all(1.5 - 1e-6 <= np.linalg.norm(v - TARGET_XY) <= 2.2 + 1e-6 for v in distinct)
     # A later sighting of the same spot is ignored; exploring goes on.
     goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY + [0.3, 0.2], 0.95)], pose, 3)
@@ -252,7 +253,8 @@ def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
     geo.data[70:90, 2:34] = FREE
     pose = np.array([1.0, 4.0, 0.0])
     field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
-    for outcome, seeks, event in ((ViewOutcome.MISS, 40, "defer"), (ViewOutcome.AGREE, 40, "accept")):
+    for outcome, seeks, events in ((ViewOutcome.MISS, 40, ["defer"]),
+                                   (ViewOutcome.AGREE, 40, ["single_view", "accept"])):
         nav = Navigator("toilet")
         nav.mode = NavMode.VERIFY
         nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],
@@ -262,8 +264,9 @@ def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
             labels.append(nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo,
                                    frontier_available=True).label)
         # One view of k' = 1: a miss is too little to reject (min_reject_views = 2),
-        # an agreeing one accepts (m' = min(2, 1) = 1).
-        assert labels.count("seek") == seeks and [e for _, e, _ in nav.events] == [event]
+        # an agreeing one accepts (m' = min(2, 1) = 1), logged as a single-view accept.
+        assert labels.count("seek") == seeks and [e for _, e, _ in nav.events] == events
+        assert nav.views_taken == 0  # the view given, none taken here
 
 
 def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_then_stops():
