@@ -11,6 +11,7 @@ from clue_drake.eval.episodes import EpisodeSpec, load_episodes, save_episodes
 from clue_drake.sim.diagram import build_clue_diagram
 from clue_drake.sim.episode import run_episode, simulate
 from clue_drake.sim.scenario import PRESETS, Scenario, load_scenario, preset_scenario
+from clue_drake.systems.schedule import TickSchedule
 
 REPO = Path(__file__).resolve().parents[1]
 TWO_ROOMS = REPO / "clue_drake" / "data" / "houses" / "two_rooms.json"
@@ -109,6 +110,21 @@ def test_the_verifier_ends_the_run_and_the_logger_keeps_one_pose_per_tick():
     # The spin turns in place; the last move (at 4 T) is after the last sample.
     np.testing.assert_allclose(out["trajectory"][:, :2], [clue.start[:2]] * 5, atol=1e-9)
     assert out["final_pose"][2] != out["trajectory"][-1][2]
+
+
+def test_the_frame_is_rendered_once_per_tick(monkeypatch):
+    from clue_drake.systems.depth_noise import DepthNoise
+
+    renders = []
+    calc = DepthNoise._calc
+    # The noise runs on every fresh render of the depth image (its only input).
+    monkeypatch.setattr(DepthNoise, "_calc", lambda self, c, out: (renders.append(c.get_time()),
+                                                                    calc(self, c, out)))
+    simulate(build_clue_diagram(small_scenario(max_steps=4)))
+    # Once at initialisation and once 1 ms before each of ticks 1..4 (perception's
+    # phase), never again at the map's tick: the map projects perception's frame.
+    period = TickSchedule().period
+    np.testing.assert_allclose(renders, [0.0] + [k * period - 0.001 for k in range(1, 5)], atol=1e-9)
 
 
 def test_whole_episode_finds_the_toilet_in_the_small_house():

@@ -16,7 +16,7 @@ from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, ModelNotFoundError
 from clue_drake.perception.simulated import SimulatedDetector, SimulatedPerceptionParams, SimulatedScorer
 from clue_drake.perception.types import CameraIntrinsics
-from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics, noisy_depth_port
+from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics
 from clue_drake.systems.schedule import TickSchedule
 from clue_drake.world.labels import LabelInfo, LabelLookup
 # VTK through the project's factory: GLX where GL runs, so it can share pytest's process.
@@ -216,14 +216,18 @@ def test_add_perception_puts_depth_noise_between_camera_and_every_depth_reader(s
     config = PerceptionConfig(simulated=EXACT, noise_scale=scale)
     perception = AddPerception(builder=builder, camera=camera, config=config, lookup=LOOKUP,
                                prompts=PROMPTS, classes=CLASSES)
-    noisy_port = noisy_depth_port(builder)
     diagram = builder.Build()
-    context = diagram.CreateDefaultContext()
+    simulator = Simulator(diagram)
+    simulator.Initialize()  # perception's update stores the frame it scored
+    context = simulator.get_context()
     clean = camera.depth_image_32F_output_port().Eval(camera.GetMyContextFromRoot(context)).data[:, :, 0]
-    noisy = noisy_port.Eval(diagram.GetSubsystemByName("perception_depth_noise")
-                            .GetMyContextFromRoot(context)).data[:, :, 0]
-    seen = perception.frame(perception.GetMyContextFromRoot(context)).depth
-    np.testing.assert_array_equal(seen, noisy)  # perception reads what the map would read
+    noisy = diagram.GetSubsystemByName("perception_depth_noise").GetOutputPort("depth_image").Eval(
+        diagram.GetSubsystemByName("perception_depth_noise").GetMyContextFromRoot(context)).data[:, :, 0]
+    p_context = perception.GetMyContextFromRoot(context)
+    seen = perception.frame(p_context).depth
+    np.testing.assert_array_equal(seen, noisy)
+    # The map reads perception's stored frame: the noisy image perception scored.
+    np.testing.assert_array_equal(perception.GetOutputPort("depth_image").Eval(p_context).data[:, :, 0], noisy)
     valid = np.isfinite(clean) & (clean > 0)
     if scale == 0:
         np.testing.assert_array_equal(noisy, clean)

@@ -2,8 +2,9 @@
 
 ::
 
-    RgbdSensor(rgb, depth, label, X_WB) ─┬─> perception ──(scores, detections)─┐
-                                         └─> depth_projection (M_geo, frontiers) │
+    RgbdSensor(rgb, depth, label, X_WB) ──> perception ──(scores, detections)───┐
+                                 depth_image │                                  │
+                                             └─> depth_projection (M_geo, frontiers)
     value_map_integrator (v_target, v_room)  object_cue_layer (v_object) <──────┘
                    └──────────> semantic_fusion (v_sem)
     frontier_planner (path) <── navigation_verifier (explore/verify/approach/stop)
@@ -29,7 +30,7 @@ from clue_drake.sim.scenario import Scenario
 from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
 from clue_drake.systems.exploration import AddExplorationSystems, ExplorationHandles
 from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
-from clue_drake.systems.perception import AddPerception, Perception, noisy_depth_port
+from clue_drake.systems.perception import AddPerception, Perception
 from clue_drake.util.timing import StageTimer
 from clue_drake.world.generator import generate_house
 from clue_drake.world.ground_truth import GroundTruth
@@ -129,7 +130,8 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
-        depth_image=noisy_depth_port(builder), camera_pose=jackal.X_WC,
+        # Perception's frame, not the camera: one render per tick (docs/architecture.md).
+        depth_image=perception.GetOutputPort("depth_image"), camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(

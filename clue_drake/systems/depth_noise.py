@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
 
 from clue_drake.perception.depth_noise import DepthNoiseParams, add_depth_noise
+from clue_drake.util.timing import StageTimer, timed_stage
 from clue_drake.world.labels import LabelLookup
 
 
@@ -32,8 +33,9 @@ class DepthNoise(LeafSystem):
     """
 
     def __init__(self, params: DepthNoiseParams, *, noise_scale: float, seed: int,
-                 lookup: LabelLookup | None = None):
+                 lookup: LabelLookup | None = None, timer: StageTimer | None = None):
         super().__init__()
+        self._timer = timer
         params.validate()
         self._params, self._scale, self._seed = params, float(noise_scale), int(seed)
         self._shiny = (np.concatenate([lookup.labels_where(kind="object", category=c)
@@ -48,6 +50,7 @@ class DepthNoise(LeafSystem):
             prerequisites_of_calc={self.input_port_ticket(self._depth.get_index()),
                                    self.input_port_ticket(self._label.get_index())})
 
+    @timed_stage("depth_noise")
     def _calc(self, context, output) -> None:
         image = self._depth.Eval(context)
         if self._scale == 0:  # exactly the rendered image

@@ -6,11 +6,12 @@ whichever backend :class:`~clue_drake.perception.factory.PerceptionConfig` picks
 Timing. The render and the model inference are expensive, so they run in one periodic
 unrestricted update whose results live in state; the output ports only read state.
 The update runs at the schedule's "perception" phase, 1 ms *before* each tick k·T
-(:mod:`clue_drake.systems.schedule`), plus once at initialization: the mapping stages
-update at k·T and project the depth image of that instant, and the robot's pose only
-changes at ticks, so at every tick the mapping reads scores and detections of the very
-image it projects (with the update at k·T it would pair this image's visibility with
-the previous image's scores).
+(:mod:`clue_drake.systems.schedule`), plus once at initialization, and keeps the depth
+image it read in state: the mapping stages update at k·T and project that image (the
+robot's pose only changes at ticks, so it is the view at k·T), so at every tick the
+mapping reads the scores and detections of the very image it projects, and the frame is
+rendered once (with the update at k·T it would pair this image's visibility with the
+previous image's scores; with the map reading the camera it would render again).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ class Perception(LeafSystem):
         output_ports:
         - scores
         - detections
+        - depth_image
 
     - color_image: ImageRgba8U colour image. Only the real backend reads it; leave it
       unconnected for the simulated one (the colour image is then never rendered).
@@ -61,6 +63,9 @@ class Perception(LeafSystem):
     - detections: list[Detection] of ``classes`` whose localisation succeeded
       (``position_W`` set, the cluster's points in ``extras["points_xy"]``); rejected ones
       (too near, too far, too little valid depth) are dropped.
+    - depth_image: the ImageDepth32F these scores and detections came from, held in state:
+      the map projects it, so the frame is rendered once per tick and the map, the scores
+      and the detections all come from the same image.
 
     Prompts and classes are fixed at construction: a new target means a new diagram
     build, which the episode runner does anyway (knowledge changes with the target).
@@ -88,8 +93,10 @@ class Perception(LeafSystem):
 
         self._scores = self.DeclareDiscreteState(np.full(len(self._prompts), np.nan))
         self._detections = self.DeclareAbstractState(AbstractValue.Make([]))
+        self._frame_depth = self.DeclareAbstractState(AbstractValue.Make(ImageDepth32F()))
         self.DeclareStateOutputPort("scores", self._scores)
         self.DeclareStateOutputPort("detections", self._detections)
+        self.DeclareStateOutputPort("depth_image", self._frame_depth)
 
         self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
         self.DeclarePeriodicUnrestrictedUpdateEvent(schedule.period, schedule.offset("perception"),
@@ -131,6 +138,8 @@ class Perception(LeafSystem):
         state.get_mutable_discrete_state(self._scores).set_value(scores)
         state.get_mutable_abstract_state(self._detections).set_value(
             [d for d in detections if d.position_W is not None])
+        # The image value already evaluated by frame(): a copy, no second render.
+        state.get_mutable_abstract_state(self._frame_depth).set_value(self._depth.Eval(context))
 
 
 def camera_intrinsics(camera: RgbdSensor) -> CameraIntrinsics:
@@ -163,12 +172,13 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
 
     The depth goes through a :class:`~clue_drake.systems.depth_noise.DepthNoise` named
     ``name + "_depth_noise"`` (``config.depth_noise`` at ``config.noise_scale``); other
-    readers of depth should take it from :func:`noisy_depth_port`."""
+    readers of depth take perception's ``depth_image`` output (that noisy image, as
+    perception scored it)."""
     scorer, detector = make_perception(config, lookup, seed=seed)
     simulated = config.backend == "simulated"
     depth_noise = builder.AddNamedSystem(f"{name}_depth_noise", DepthNoise(
         config.depth_noise, noise_scale=config.noise_scale, seed=seed,
-        lookup=lookup if simulated else None))
+        lookup=lookup if simulated else None, timer=timer))
     builder.Connect(camera.depth_image_32F_output_port(), depth_noise.GetInputPort("depth_image"))
     perception = builder.AddNamedSystem(name, Perception(
         scorer=scorer, detector=detector, intrinsics=camera_intrinsics(camera),
@@ -184,10 +194,3 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
     else:
         builder.Connect(camera.color_image_output_port(), perception.GetInputPort("color_image"))
     return perception
-
-
-def noisy_depth_port(builder: DiagramBuilder, name: str = "perception"):
-    """The depth image after the camera noise of the :class:`Perception` ``name`` that
-    :func:`AddPerception` added: what the map must project, so that it sees what
-    perception sees."""
-    return builder.GetSubsystemByName(f"{name}_depth_noise").GetOutputPort("depth_image")

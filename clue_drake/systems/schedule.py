@@ -15,12 +15,9 @@ updated in the same tick (docs/architecture.md, "One tick")::
       5    T + 5 ms   end of tick: the verifier ends the run here once it has stopped
 
 Perception acts before the tick because the robot's pose only changes at ticks: the
-image at T - 1 ms is the one the mapping projects at T, so scores and visibility come
-from the same view. The depth projection renders that view again at T (the time has
-changed, so the render cache is stale). Every timing is in ``PHASES``: giving
-perception the mapping's phase makes the two share one render, at the price of the
-mapping reading the previous frame's scores unless it also takes its depth from
-perception's frame (docs/architecture.md, "One tick").
+image it renders at T - 1 ms is the view at T. It keeps that depth image in state and
+the depth projection projects it at T, so the frame is rendered once per tick and
+scores, detections and visibility all come from it (docs/architecture.md, "One tick").
 """
 
 import math
