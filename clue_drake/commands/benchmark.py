@@ -70,7 +70,7 @@ def _generate(args) -> int:
 
 
 def _benchmark(args) -> int:
-    from clue_drake.eval.benchmark import run_benchmark
+    from clue_drake.eval.benchmark import run_benchmark, throughput_note
     from clue_drake.eval.episodes import load_episodes
     from clue_drake.eval.report import write_report
     from clue_drake.knowledge.loader import KnowledgeBase
@@ -92,7 +92,7 @@ def _benchmark(args) -> int:
     summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
                             scenario_path=args.scenario, ray_address=args.ray,
                             progress=not args.no_progress)
-    summary["report"] = str(write_report(args.out, methods=methods))
+    summary["report"] = str(write_report(args.out, methods=methods, notes=throughput_note(summary)))
     print(json.dumps(summary, indent=1))
     if summary["pairs_failed"]:
         print(f"clue-drake: error: {summary['pairs_failed']} of {summary['pairs_total']} pairs "

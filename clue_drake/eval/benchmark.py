@@ -158,6 +158,33 @@ def _run_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     return run_benchmark_pair(EpisodeSpec(**episode), method, scenario_path)
 
 
+def _timed_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
+    t0 = time.perf_counter()
+    row = _run_pair(episode, method, scenario_path)
+    row["run_s"] = round(time.perf_counter() - t0, 3)  # the pair's time in its worker
+    return row
+
+
+def throughput(run_s: list[float], wall_s: float, workers: int) -> dict:
+    """Runs per hour of one benchmark invocation, and its parallel efficiency: the
+    pairs' own times (``run_s``) over ``workers`` x the wall time, 1.0 when no worker
+    ever waits. It does not see pairs slowing each other down on shared cores: for
+    that, compare ``runs_per_hour`` at 1 and N workers on the same pairs."""
+    busy = workers * wall_s
+    return {"runs_per_hour": round(3600 * len(run_s) / wall_s, 1) if wall_s > 0 else 0.0,
+            "mean_run_s": round(sum(run_s) / len(run_s), 2) if run_s else 0.0,
+            "parallel_efficiency": round(sum(run_s) / busy, 3) if busy > 0 else 0.0}
+
+
+def throughput_note(summary: dict) -> str:
+    """The report's line on how fast the last invocation ran."""
+    t = summary["throughput"]
+    where = f"Ray at {summary['ray_address']}" if summary["ray_address"] else f"{summary['workers']} worker(s)"
+    return (f"Last run: {summary['pairs_run']} pairs on {where} in {summary['wall_time_s']} s: "
+            f"{t['runs_per_hour']} runs per hour, {t['mean_run_s']} s per pair, parallel "
+            f"efficiency {t['parallel_efficiency']} (pair time / workers x wall time).")
+
+
 def run_benchmark(episodes: list[EpisodeSpec], methods: list[str], out_dir, *, workers: int = 1,
                   scenario_path: str | None = None, ray_address: str | None = None,
                   progress: bool = True) -> dict:
@@ -179,23 +206,26 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     todo = [(e, m) for e in episodes for m in methods if pair_key(e.episode_id, m) not in done]
     t0 = time.time()
 
+    run_s = []
+
     def record(row):
         atomic_append_line(results_path, json.dumps(row, sort_keys=True))
+        run_s.append(row["run_s"])
 
     from tqdm import tqdm
 
     bar = tqdm(total=len(todo), desc="episodes", unit="pair", disable=not progress)
     if ray_address:
-        _run_on_ray(todo, scenario_path, ray_address, record, bar)
+        workers = _run_on_ray(todo, scenario_path, ray_address, record, bar)
     elif workers <= 1:
         for e, m in todo:
-            record(_run_pair(e.__dict__, m, scenario_path))
+            record(_timed_pair(e.__dict__, m, scenario_path))
             bar.update()
     else:
         # spawn: each worker starts clean (no forked VTK/EGL or Meshcat state).
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(_run_pair, e.__dict__, m, scenario_path) for e, m in todo]
+            futures = [pool.submit(_timed_pair, e.__dict__, m, scenario_path) for e, m in todo]
             for f in as_completed(futures):
                 record(f.result())
                 bar.update()
@@ -204,20 +234,24 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     wanted = {pair_key(e.episode_id, m) for e in episodes for m in methods}
     failed = sum(1 for r in read_results(out_dir)
                  if is_error(r) and pair_key(r["episode_id"], r["method"]) in wanted)
+    wall = time.time() - t0
     return {"pairs_total": total, "pairs_skipped": total - len(todo),
-            "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(time.time() - t0, 2),
-            "workers": workers, "ray_address": ray_address or ""}
+            "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(wall, 2),
+            "workers": workers, "ray_address": ray_address or "",
+            "throughput": throughput(run_s, wall, workers)}
 
 
-def _run_on_ray(todo, scenario_path, address, record, bar):
+def _run_on_ray(todo, scenario_path, address, record, bar) -> int:
+    """Runs the pairs as Ray tasks; returns the cluster's CPUs (its workers)."""
     try:
         import ray
     except ImportError as e:
         raise RuntimeError("--ray needs Ray: pip install 'clue_drake[cluster]'") from e
     ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    remote = ray.remote(_run_pair)
+    remote = ray.remote(_timed_pair)  # one CPU per pair, Ray's default
     pending = [remote.remote(e.__dict__, m, scenario_path) for e, m in todo]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
-        record(ray.get(ready[0]))
+        record(ray.get(ready[0]))  # rows are written here, by the driver, as locally
         bar.update()
+    return max(int(ray.cluster_resources().get("CPU", 1)), 1)
