@@ -113,6 +113,8 @@ def test_bench_tick_reports_both_engines_beside_the_vtk_render():
     assert list(fig["render_depth_label_median_ms"]) == engines
     for e in engines:
         assert fig["tick_median_ms"][e] > 0 and fig["stage_ms_per_tick"][e]["render"] > 0
+        assert fig["stage_ms_per_tick"][e]["depth_noise"] > 0  # timed apart from the render
+        assert fig["goal_tick_within_1_5_own_render"][e] == (fig["tick_over_own_render"][e] <= 1.5)
     vtk_render = fig["render_depth_label_median_ms"]["vtk"]
     assert fig["vtk_tick_over_vtk_render"] == pytest.approx(
         fig["tick_median_ms"]["vtk"] / vtk_render, abs=0.01)

@@ -13,6 +13,11 @@ differ on a few pixels, which in time sends the runs down different paths, and t
 their ticks cost differently for reasons other than the render: ``same_trajectory``
 says whether the runs compared drove the same path (the main job's do for its first
 45 ticks, hence the default ``--ticks``).
+
+``--ticks 0`` runs whole episodes (to the agent's stop or the scenario's budget).
+``tick_over_own_render`` is the goal of issue 15: each engine's mean tick over the mean
+render of the same run (the ``render`` stage: the camera's depth + label render alone,
+its depth noise is ``depth_noise``), both totals over that run's ticks.
 """
 
 from __future__ import annotations
@@ -28,7 +33,8 @@ DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "diagrams" / "clue.yaml
 def add_arguments(parser) -> None:
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO),
                         help="scenario YAML (default: the main job's, diagrams/clue.yaml)")
-    parser.add_argument("--ticks", type=int, default=40, help="ticks per episode run")
+    parser.add_argument("--ticks", type=int, default=40,
+                        help="ticks per episode run (0: whole episodes, to the agent's stop)")
     parser.add_argument("--rounds", type=int, default=2, help="runs per engine, in turns")
     parser.add_argument("--frames", type=int, default=20, help="timed render frames per engine")
 
@@ -41,14 +47,15 @@ def run(args) -> dict:
     from clue_drake.sim.scenario import load_scenario
     from clue_drake.world.scene import gl_unavailable
 
-    if args.ticks < 1 or args.rounds < 1:
-        raise ValueError(f"--ticks and --rounds must be >= 1, got {args.ticks}, {args.rounds}")
+    if args.ticks < 0 or args.rounds < 1:
+        raise ValueError(f"--ticks must be >= 0 and --rounds >= 1, got {args.ticks}, {args.rounds}")
     scenario = load_scenario(args.scenario)
-    scenario.max_steps = args.ticks
+    scenario.max_steps = args.ticks or scenario.max_steps
     house = scenario_house(scenario)
     why = gl_unavailable()
     engines = ("vtk",) if why else ("gl", "vtk")
     medians = {e: [] for e in engines}
+    over_render = {e: [] for e in engines}
     stages, ticks, paths = {}, {}, {}
     for _ in range(args.rounds):
         for engine in engines:
@@ -56,6 +63,8 @@ def run(args) -> dict:
             clue = build_clue_diagram(scenario, house=house)
             out = simulate(clue)
             medians[engine].append(out["stage_ms"].pop("tick_total"))
+            over_render[engine].append(out["wall_time_s"] * 1e3 / max(out["steps"], 1)
+                                       / out["stage_ms"]["render"])
             stages[engine] = {k: round(v, 2) for k, v in out["stage_ms"].items()}
             ticks[engine] = out["steps"]
             paths[engine] = out["trajectory"]
@@ -68,8 +77,11 @@ def run(args) -> dict:
                                and np.allclose(p, paths["vtk"], atol=1e-6) for p in paths.values()),
         "tick_median_ms": {e: round(statistics.median(m), 2) for e, m in medians.items()},
         "stage_ms_per_tick": stages,
+        "tick_over_own_render": {e: round(statistics.median(r), 2) for e, r in over_render.items()},
         "render_depth_label_median_ms": {e: render[e]["depth_label_median_ms"] for e in engines},
     }
+    figures["goal_tick_within_1_5_own_render"] = {
+        e: r <= 1.5 for e, r in figures["tick_over_own_render"].items()}
     vtk_render = figures["render_depth_label_median_ms"]["vtk"]
     figures["vtk_tick_over_vtk_render"] = round(figures["tick_median_ms"]["vtk"] / vtk_render, 2)
     if why:

@@ -50,16 +50,20 @@ class DepthNoise(LeafSystem):
             prerequisites_of_calc={self.input_port_ticket(self._depth.get_index()),
                                    self.input_port_ticket(self._label.get_index())})
 
-    @timed_stage("depth_noise")
     def _calc(self, context, output) -> None:
+        # The inputs are evaluated (rendered) outside the timed noise, so that the
+        # render counts as the render of the image pull that asked for it.
         image = self._depth.Eval(context)
+        label = (self._label.Eval(context) if self._shiny is not None and self._label.HasValue(context)
+                 else None)
+        output.set_value(self._noisy(image, label))
+
+    @timed_stage("depth_noise")
+    def _noisy(self, image: ImageDepth32F, label: ImageLabel16I | None) -> ImageDepth32F:
         if self._scale == 0:  # exactly the rendered image
-            output.set_value(image)
-            return
-        shiny = None
-        if self._shiny is not None and self._label.HasValue(context):
-            shiny = np.isin(self._label.Eval(context).data[:, :, 0], self._shiny)
+            return image
+        shiny = None if label is None else np.isin(label.data[:, :, 0], self._shiny)
         noisy = add_depth_noise(image.data[:, :, 0], self._params, self._scale, self._seed, shiny)
         out = ImageDepth32F(image.width(), image.height())
         out.mutable_data[:, :, 0] = noisy
-        output.set_value(out)
+        return out
