@@ -71,6 +71,29 @@ def test_relaxes_margin_and_learnt_points_when_nothing_is_reachable():
     assert calls == [1] and np.allclose(planner.path.goal, [6.025, 4.025])
 
 
+def test_without_learnt_points_the_plan_uses_the_shared_field_and_is_the_same():
+    geo = room()
+    geo.data[:, 100:102] = OCCUPIED  # a wall at x = 5 m with a door at y in [3, 4)
+    geo.data[60:80, 100:102] = FREE
+    frontiers = np.array([[7.0, 1.0], [7.0, 6.5], [3.0, 7.0]])
+    pose = np.array([1.0, 1.0, 0.0])
+    alone = GoalPlanner()
+    alone.step(pose=pose, geo=geo, goal=EXPLORE, frontiers=frontiers, v_sem=flat(geo))
+    calls = []
+
+    def shared():
+        calls.append(1)
+        return reachability(geo, PlanningParams(), pose[:2])
+
+    sharing = GoalPlanner()
+    sharing.step(pose=pose, geo=geo, goal=EXPLORE, frontiers=frontiers, v_sem=flat(geo),
+                 virtual_obstacles=np.zeros((0, 2)), reachable=shared)
+    assert calls == [1]
+    np.testing.assert_array_equal(sharing.path.waypoints, alone.path.waypoints)
+    assert sharing.path.length == alone.path.length > 5.0  # through the door
+    np.testing.assert_array_equal(sharing.choice.costs, alone.choice.costs)
+
+
 def test_finds_a_gap_too_narrow_for_the_mappings_frontiers():
     # Seen floor west of a wall at x in [4.0, 4.1) with a 0.4 m gap at y in [3.8, 4.2)
     # that leads to unseen floor (x >= 4.5). Its frontier, the 2 cells of the gap's

@@ -70,7 +70,8 @@ class GoalPlanner:
         """Plans tick's path to ``goal`` from ``pose`` [x, y, theta] on ``geo``.
         ``frontiers`` (N, 2) world xy; ``v_sem`` gives the fused value map (read only
         when choosing a frontier); ``virtual_obstacles`` (M, 2) points to block;
-        ``reachable`` gives :func:`reachability` of this tick (computed here if None)."""
+        ``reachable`` gives :func:`reachability` of this tick (computed here if None;
+        without ``virtual_obstacles`` it is also the field the plan is made on)."""
         ex, pl = self.exploration, self.planning
         heading_for_frontier = self.path.label == "frontier" and self.choice.goal is not None
         # A goal frontier the agent reached but that is still there cannot be seen away.
@@ -79,9 +80,14 @@ class GoalPlanner:
             self.given_up.append(self.choice.goal.copy())
             heading_for_frontier = False
         frontiers = self._without_given_up(frontiers)
-        distances = compute_distance_field(
-            traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual_obstacles),
-            geo.spec, pose[:2])
+        if reachable is not None and (virtual_obstacles is None or np.size(virtual_obstacles) == 0):
+            # Without learnt points this tick's field is the reachability one: computed
+            # once per tick and shared with the verifier.
+            distances = reachable()
+        else:
+            distances = compute_distance_field(
+                traversable_mask(geo, pl, agent_xy=pose[:2], virtual_obstacles_xy=virtual_obstacles),
+                geo.spec, pose[:2])
         costs = distances.cost_to(frontiers, pl.goal_snap_radius)
         if goal.kind == GoalKind.POINT:
             unreachable = not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])
