@@ -47,10 +47,9 @@ def solve_open_tsp(cost, *, solution_limit: int = 50, time_limit_s: float = 2.0)
     manager = pywrapcp.RoutingIndexManager(n, 1, 0)
     routing = pywrapcp.RoutingModel(manager)
 
-    def arc_cost(from_index, to_index):
-        return int(arcs[manager.IndexToNode(from_index), manager.IndexToNode(to_index)])
-
-    routing.SetArcCostEvaluatorOfAllVehicles(routing.RegisterTransitCallback(arc_cost))
+    # The matrix, not a Python callback: the solver reads the same costs without
+    # calling back into Python for each arc (most of the solve's time).
+    routing.SetArcCostEvaluatorOfAllVehicles(routing.RegisterTransitMatrix(arcs.tolist()))
     search = pywrapcp.DefaultRoutingSearchParameters()
     search.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     search.local_search_metaheuristic = (
