@@ -86,7 +86,7 @@ def _generate(args) -> int:
 
 
 def _benchmark(args) -> int:
-    from clue_drake.eval.benchmark import BenchmarkInterrupted, run_benchmark
+    from clue_drake.eval.benchmark import BenchmarkInterrupted, run_benchmark, throughput_note
     from clue_drake.eval.episodes import load_episodes
     from clue_drake.eval.report import write_report
     from clue_drake.knowledge.loader import KnowledgeBase
@@ -113,7 +113,7 @@ def _benchmark(args) -> int:
     except BenchmarkInterrupted as e:
         print(f"clue-drake: {e}", file=sys.stderr)
         return 130  # 128 + SIGINT, as a shell reports a command ended by Ctrl-C
-    summary["report"] = str(write_report(args.out, methods=methods))
+    summary["report"] = str(write_report(args.out, methods=methods, notes=throughput_note(summary)))
     print(json.dumps(summary, indent=1))
     if summary["pairs_failed"]:
         print(f"clue-drake: error: {summary['pairs_failed']} of {summary['pairs_total']} pairs "
