@@ -16,9 +16,16 @@ from pydrake.systems.sensors import RgbdSensor
 
 from clue_drake.bench.render import sample_poses
 from clue_drake.world.generator import generate_house
-from clue_drake.world.scene import (R_BODY_OPTICAL, HouseRenderer, RgbdCameraParams, add_renderer,
-                                    camera_config, gl_unavailable, intrinsics,
-                                    render_engine_params)
+from clue_drake.world.scene import (
+    R_BODY_OPTICAL,
+    HouseRenderer,
+    RgbdCameraParams,
+    add_renderer,
+    camera_config,
+    gl_unavailable,
+    intrinsics,
+    render_engine_params,
+)
 
 ENGINES = ("vtk", "gl")
 CUBE_LABEL = 7

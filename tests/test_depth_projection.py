@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from clue_drake.core.depth_projection import (MappingParams, depth_to_world, pixel_stride,
-                                              project_depth, valid_depth)
+from clue_drake.core.depth_projection import MappingParams, depth_to_world, pixel_stride, project_depth, valid_depth
 from clue_drake.core.grid import GridSpec
 from clue_drake.perception.types import CameraIntrinsics
 
@@ -191,7 +190,8 @@ def box_scene(camera_x, box):
 
 
 def test_a_low_box_met_at_close_range_stays_mapped_and_the_path_avoids_it():
-    from shapely.geometry import LineString, box as rectangle
+    from shapely.geometry import LineString
+    from shapely.geometry import box as rectangle
 
     from clue_drake.core.geometric_map import GeometricMap
     from clue_drake.core.grid import OCCUPIED

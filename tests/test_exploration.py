@@ -4,8 +4,15 @@
 import numpy as np
 import pytest
 
-from clue_drake.core.exploration import (GEOMETRIC, SEMANTIC, ExplorationParams, choose_frontier,
-                                         frontier_scores, high_score_subset, is_semantic)
+from clue_drake.core.exploration import (
+    GEOMETRIC,
+    SEMANTIC,
+    ExplorationParams,
+    choose_frontier,
+    frontier_scores,
+    high_score_subset,
+    is_semantic,
+)
 from clue_drake.core.grid import GridLayer, GridSpec
 
 

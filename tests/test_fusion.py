@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 from clue_drake.core.entropy import normalized_entropy
-from clue_drake.core.fusion import (FusionMode, FusionParams, fuse, fusion_weights,
-                                    room_distribution)
+from clue_drake.core.fusion import FusionMode, FusionParams, fuse, fusion_weights, room_distribution
 from clue_drake.knowledge.rooms import ROOM_TYPES
 
 V_T, V_R, V_O = (np.full((2, 3), v, np.float32) for v in (0.3, 0.5, 0.2))

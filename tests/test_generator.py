@@ -1,10 +1,10 @@
 """The house generator over many seeds, and the ProcTHOR data it reads."""
 
-import math
-import statistics
 import dataclasses
 import hashlib
 import json
+import math
+import statistics
 
 import cv2
 import numpy as np
@@ -15,8 +15,7 @@ from scipy.sparse.csgraph import connected_components
 from clue_drake.world import procthor_data as pt
 from clue_drake.world.categories import HM3D_TARGETS, PROCTHOR_TO_CATEGORY
 from clue_drake.world.floor_plan import walls_from_rooms
-from clue_drake.world.generator import (JACKAL_CIRCUMSCRIBED_RADIUS, HouseGeneratorConfig,
-                                        generate_house, house_config)
+from clue_drake.world.generator import JACKAL_CIRCUMSCRIBED_RADIUS, HouseGeneratorConfig, generate_house, house_config
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig, supports_of
 from clue_drake.world.house import House, Room
 from clue_drake.world.occupancy import door_center, wall_frame, wall_pieces

@@ -9,8 +9,7 @@ import pytest
 
 from clue_drake.cli import main
 from clue_drake.knowledge import prompts
-from clue_drake.knowledge.build import (BuildConfig, InvalidAnswer, KnowledgeBuildError, build, chat_url,
-                                        parse_answer)
+from clue_drake.knowledge.build import BuildConfig, InvalidAnswer, KnowledgeBuildError, build, chat_url, parse_answer
 from clue_drake.knowledge.loader import KnowledgeBase
 from clue_drake.knowledge.rooms import ROOM_TYPES
 
@@ -87,7 +86,8 @@ def test_chat_url_with_or_without_v1():
 
 
 def test_parse_answer_is_strict_but_tolerates_fences_and_rounding():
-    fenced = "```json\n" + json.dumps({**TOILET, "p_room": {"Bathroom": 0.9, "bedroom": 0.05, "garage": 0.04}}) + "\n```"
+    rounded = {**TOILET, "p_room": {"Bathroom": 0.9, "bedroom": 0.05, "garage": 0.04}}
+    fenced = "```json\n" + json.dumps(rounded) + "\n```"
     k = parse_answer("toilet", fenced)
     assert list(k.p_room) == list(ROOM_TYPES)  # rooms left out are 0
     assert k.p_room["bathroom"] == pytest.approx(0.9 / 0.99) and k.p_room["kitchen"] == 0.0
@@ -96,7 +96,8 @@ def test_parse_answer_is_strict_but_tolerates_fences_and_rounding():
         (json.dumps({**TOILET, "p_room": {"bathroom": 1.7}}), "sum to 1.7000"),
         (json.dumps({**TOILET, "p_room": {"bathroom": 1.1, "garage": -0.1}}), "'p_room.bathroom'"),
         (json.dumps({**TOILET, "p_room": {"bathroom": 0.9, "attic": 0.1}}), "unknown room 'attic'"),
-        (json.dumps({**TOILET, "contextual_objects": {"sink": 0.9, "towel": 0.0, "mirror": 0.5}}), "'contextual_objects.towel'"),
+        (json.dumps({**TOILET, "contextual_objects": {"sink": 0.9, "towel": 0.0, "mirror": 0.5}}),
+         "'contextual_objects.towel'"),
         (json.dumps({**TOILET, "reasoning": "..."}), "unexpected field"),
         (json.dumps([TOILET]), "expected a JSON object"),
     ]:

@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
-from clue_drake.core.path_following import (Command, FollowerParams, StuckMonitor, StuckParams,
-                                            follow_path, turn_towards)
+from clue_drake.core.path_following import Command, FollowerParams, StuckMonitor, StuckParams, follow_path, turn_towards
 from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
 
 TICK = 0.4

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from perception_frames import CLASSES, LOOKUP, H, K, W, camera_pose, frame, snapshot
 
 from clue_drake.perception.errors import PerceptionErrorParams, boundary_error, iou, mask_box, partial, split
 from clue_drake.perception.simulated import SimulatedDetector, SimulatedPerceptionParams, SimulatedScorer
-from perception_frames import CLASSES, LOOKUP, camera_pose, frame, H, K, snapshot, W
 from clue_drake.perception.types import Frame
 
 FIXTURE = json.loads((Path(__file__).parent / "data" / "perception_scale0.json").read_text())

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
-from clue_drake.core.planning import (PlanningParams, cells_within, coarsen, compute_distance_field,
-                                      path_length_matrix, prune_path, traversable_mask)
+from clue_drake.core.planning import (
+    PlanningParams,
+    cells_within,
+    coarsen,
+    compute_distance_field,
+    path_length_matrix,
+    prune_path,
+    traversable_mask,
+)
 
 
 def free_map(rows, cols, res=0.05):

@@ -11,7 +11,6 @@ import pytest
 
 from clue_drake.cli import main
 from clue_drake.eval import benchmark
-from clue_drake.eval.episodes import EpisodeSpec, save_episodes
 from clue_drake.sim.scenario import Scenario, revalidate
 
 REPO = Path(__file__).resolve().parents[1]

@@ -51,7 +51,7 @@ def test_jackal_model_masses_and_dimensions():
     plant = MultibodyPlant(0.0)
     scene_graph = SceneGraph()
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    model = Parser(plant).AddModels(str(JACKAL_SDF))[0]
+    Parser(plant).AddModels(str(JACKAL_SDF))
     plant.Finalize()
     context = plant.CreateDefaultContext()
     assert plant.CalcTotalMass(context) == pytest.approx(16.5 + 4 * 0.477, abs=1e-12)

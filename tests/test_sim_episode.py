@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from clue_drake.core.verification import NavMode
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results, run_benchmark
 from clue_drake.eval.episodes import EpisodeSpec, load_episodes, save_episodes
 from clue_drake.sim.diagram import build_clue_diagram
-from clue_drake.core.verification import NavMode
 from clue_drake.sim.episode import run_episode, score_episode, simulate
 from clue_drake.sim.scenario import PRESETS, Scenario, load_scenario, preset_scenario
 from clue_drake.systems.schedule import TickSchedule
@@ -144,7 +144,8 @@ def test_whole_episode_finds_the_toilet_in_the_small_house_and_counts_its_verifi
     # (m = 2), in VERIFY from the tick after it was made to the tick that accepted it.
     events = {kind: tick for tick, kind, _ in out["navigator"].events}
     assert [kind for _, kind, _ in out["navigator"].events] == ["candidate", "accept", "stop"]
-    assert r["verify_ticks"] == events["accept"] - events["candidate"] == sum(m == NavMode.VERIFY for m in modes.values())
+    verify_ticks = sum(m == NavMode.VERIFY for m in modes.values())
+    assert r["verify_ticks"] == events["accept"] - events["candidate"] == verify_ticks
     assert (r["verify_views"], r["verify_accept"], r["verify_reject"], r["verify_defer"],
             r["verify_single_view"], r["verify_right"]) == (2, 1, 0, 0, 0, 1)
     # Metres in VERIFY: the odometry of the moves commanded in VERIFY ticks (tick k's

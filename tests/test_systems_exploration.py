@@ -15,9 +15,15 @@ from clue_drake.core.planning import PlannedPath, PlanningParams, compute_distan
 from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 from clue_drake.perception.types import Detection
 from clue_drake.systems.diff_drive import DiffDriveBase
-from clue_drake.systems.exploration import (AddExplorationSystems, ExplorationSystemsConfig,
-                                            FollowerStatus, FrontierPlanner, NavigationVerifier,
-                                            PathFollower, PlannerStatus)
+from clue_drake.systems.exploration import (
+    AddExplorationSystems,
+    ExplorationSystemsConfig,
+    FollowerStatus,
+    FrontierPlanner,
+    NavigationVerifier,
+    PathFollower,
+    PlannerStatus,
+)
 from clue_drake.systems.schedule import TickSchedule
 
 SCHEDULE = TickSchedule()

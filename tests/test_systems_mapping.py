@@ -3,24 +3,38 @@ RgbdSensor (clue_drake.systems.mapping)."""
 
 import numpy as np
 import pytest
-from pydrake.geometry import (Box, ClippingRange, DepthRange, DepthRenderCamera,
-                              GeometryInstance, PerceptionProperties, RenderCameraCore,
-                              RenderLabel, SceneGraph)
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    DepthRange,
+    DepthRenderCamera,
+    GeometryInstance,
+    PerceptionProperties,
+    RenderCameraCore,
+    RenderLabel,
+    SceneGraph,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
-from pydrake.common.value import AbstractValue
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, RgbdSensor
 
 from clue_drake.core.depth_projection import FrameProjection, MappingParams
+from clue_drake.core.fusion import FusionParams
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer
 from clue_drake.core.object_cues import ObjectCueParams
-from clue_drake.core.fusion import FusionParams
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics, Detection
-from clue_drake.systems.mapping import (AddMappingSystems, DepthProjection, ObjectCueLayer,
-                                        SemanticFusion, ValueMapIntegrator)
+from clue_drake.systems.mapping import (
+    AddMappingSystems,
+    DepthProjection,
+    ObjectCueLayer,
+    SemanticFusion,
+    ValueMapIntegrator,
+)
+
 # VTK through the project's factory: GLX where GL runs, so it can share pytest's process.
 from clue_drake.world.scene import make_render_engine
 

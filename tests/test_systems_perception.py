@@ -5,8 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.geometry import (Box, GeometryInstance, PerceptionProperties, RenderLabel, Rgba,
-                              SceneGraph)
+from pydrake.geometry import Box, GeometryInstance, PerceptionProperties, RenderLabel, Rgba, SceneGraph
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -19,6 +18,7 @@ from clue_drake.perception.types import CameraIntrinsics
 from clue_drake.systems.perception import AddPerception, Perception, camera_intrinsics
 from clue_drake.systems.schedule import TickSchedule
 from clue_drake.world.labels import LabelInfo, LabelLookup
+
 # VTK through the project's factory: GLX where GL runs, so it can share pytest's process.
 from clue_drake.world.scene import make_render_engine
 

@@ -10,10 +10,20 @@ from scipy.spatial import cKDTree
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import PlanningParams, compute_distance_field, traversable_mask
-from clue_drake.core.verification import (Candidate, GoalKind, NavigationParams, Navigator, NavMode,
-                                          StopReason,
-                                          VerificationParams, ViewOutcome, classify_view, sees,
-                                          select_viewpoints, verification_decision)
+from clue_drake.core.verification import (
+    Candidate,
+    GoalKind,
+    NavigationParams,
+    Navigator,
+    NavMode,
+    StopReason,
+    VerificationParams,
+    ViewOutcome,
+    classify_view,
+    sees,
+    select_viewpoints,
+    verification_decision,
+)
 from clue_drake.perception.types import Detection
 
 TARGET_XY = np.array([4.0, 4.0])

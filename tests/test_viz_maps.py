@@ -5,10 +5,21 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
-from clue_drake.viz.map_colors import (ColorMesh, MapColoring, category_rgb, downsample_codes,
-                                       downsample_values, geometric_map_colors, geometric_map_mesh,
-                                       grid_runs_mesh, markers_mesh, ribbon_mesh, srgb_to_linear,
-                                       value_map_colors, value_map_mesh)
+from clue_drake.viz.map_colors import (
+    ColorMesh,
+    MapColoring,
+    category_rgb,
+    downsample_codes,
+    downsample_values,
+    geometric_map_colors,
+    geometric_map_mesh,
+    grid_runs_mesh,
+    markers_mesh,
+    ribbon_mesh,
+    srgb_to_linear,
+    value_map_colors,
+    value_map_mesh,
+)
 
 # viridis at the middles of 4 levels: (k + 0.5) / 4
 VIRIDIS_4 = np.array([[0.278826, 0.175490, 0.483397],

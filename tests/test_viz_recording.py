@@ -16,8 +16,12 @@ from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
 from clue_drake.core.planning import PlannedPath
 from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 from clue_drake.perception.types import Detection
-from clue_drake.viz.meshcat_views import (MAP_LAYERS, AddNavigationVisualizer, NavigationVisualizer,
-                                          NavigationVisualizerParams)
+from clue_drake.viz.meshcat_views import (
+    MAP_LAYERS,
+    AddNavigationVisualizer,
+    NavigationVisualizer,
+    NavigationVisualizerParams,
+)
 from clue_drake.viz.recording import external_resources, save_recording_html
 
 SPEC = GridSpec((-1.0, -1.0), 0.05, (40, 40))  # 2 m x 2 m

@@ -267,8 +267,7 @@ def _simulated_times(frames, lookup, config: PerceptionConfig, seed: int) -> dic
 
 def _real_tiny_times(frames) -> dict:
     try:
-        from clue_drake.perception.real import (Blip2Scorer, GroundingDinoDetector, SamSegmenter,
-                                                default_device)
+        from clue_drake.perception.real import Blip2Scorer, GroundingDinoDetector, SamSegmenter, default_device
     except ImportError as e:  # the optional "models" extra is not installed
         return {"unavailable": f"{type(e).__name__}: {e}"}
     device = default_device()

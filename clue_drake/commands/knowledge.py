@@ -29,8 +29,10 @@ def register(sub):
     b.add_argument("--objects", nargs="+", help="object names (default: every category of the shipped file)")
     b.add_argument("--out", required=True, help="knowledge file to write")
     b.add_argument("--cache", help="JSON-lines answer cache (default: OUT.cache.jsonl)")
-    b.add_argument("--attempts", type=int_at_least(1), default=3, help="tries per object before giving up (default 3)")
-    b.add_argument("--timeout", type=float_at_least(0.0, inclusive=False), default=120.0, help="seconds per HTTP request (default 120)")
+    b.add_argument("--attempts", type=int_at_least(1), default=3,
+                   help="tries per object before giving up (default 3)")
+    b.add_argument("--timeout", type=float_at_least(0.0, inclusive=False), default=120.0,
+                   help="seconds per HTTP request (default 120)")
     b.add_argument("--api-key-env", help="name of the environment variable holding the API key")
     b.set_defaults(func=_build)
 
@@ -98,7 +100,7 @@ def _show(args) -> int:
 
 def _list(args) -> int:
     kb = KnowledgeBase.load(args.file)
-    rows = sorted(((kb.entropy(c), c, kb.entry(c).contextual_room) for c in kb.categories))
+    rows = sorted((kb.entropy(c), c, kb.entry(c).contextual_room) for c in kb.categories)
     if args.json:
         print(json.dumps([{"category": c, "H": h, "contextual_room": r} for h, c, r in rows], indent=1))
     else:

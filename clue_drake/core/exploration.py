@@ -24,8 +24,8 @@ mode's own currency: ``score_hysteresis`` in v_sem units for a greedy choice (VL
 0.01), ``distance_hysteresis`` metres of tour or path length for a TSP or nearest one.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 

@@ -17,16 +17,22 @@ episode with "no_frontier" in a half-seen house.
 
 import dataclasses
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from clue_drake.core.exploration import ExplorationParams, FrontierChoice, choose_frontier, frontier_scores
 from clue_drake.core.geometric_map import extract_frontiers
 from clue_drake.core.grid import GridLayer
-from clue_drake.core.planning import (DistanceField, PlannedPath, PlanningParams,
-                                      compute_distance_field, path_length_matrix, traversable_mask)
+from clue_drake.core.planning import (
+    DistanceField,
+    PlannedPath,
+    PlanningParams,
+    compute_distance_field,
+    path_length_matrix,
+    traversable_mask,
+)
 from clue_drake.core.verification import GoalKind, NavGoal
 
 

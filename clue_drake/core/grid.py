@@ -32,7 +32,7 @@ class GridSpec:
 
     @staticmethod
     def from_bounds(xmin: float, ymin: float, xmax: float, ymax: float,
-                    resolution: float = 0.05, margin: float = 0.0) -> "GridSpec":
+                    resolution: float = 0.05, margin: float = 0.0) -> GridSpec:
         """The smallest grid covering the rectangle grown by ``margin``."""
         x0, y0 = xmin - margin, ymin - margin
         cols = int(np.ceil((xmax + margin - x0) / resolution - 1e-9))
@@ -40,7 +40,7 @@ class GridSpec:
         return GridSpec((float(x0), float(y0)), float(resolution), (max(rows, 1), max(cols, 1)))
 
     @staticmethod
-    def centered(center_xy, size_m: float, resolution: float = 0.05) -> "GridSpec":
+    def centered(center_xy, size_m: float, resolution: float = 0.05) -> GridSpec:
         """A square grid of side ``size_m`` centred on ``center_xy``."""
         n = int(round(size_m / resolution))
         half = n * resolution / 2

@@ -6,7 +6,8 @@ further along the path than the robot's closest point, held at the next sharp ve
 (one turning more than ``turn_in_place_angle``) until the robot gets there; when the
 aim point is more than ``turn_in_place_angle`` off the heading it turns on the spot,
 otherwise it drives the pure-pursuit arc (omega = 2 v sin(alpha) / L) and slows
-linearly over the last ``slowdown_distance`` before the path's end or a sharp vertex. Speeds stay within the Jackal's navigation limits.
+linearly over the last ``slowdown_distance`` before the path's end or a sharp vertex.
+Speeds stay within the Jackal's navigation limits.
 
 The stuck monitor compares, over a sliding window of ticks, how far the base was told
 to drive with how far it actually moved; when it moved much less it is stuck: it backs

@@ -21,7 +21,7 @@ import numpy as np
 import scipy.ndimage
 import skfmm
 
-from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.grid import OCCUPIED, UNKNOWN, GridLayer, GridSpec
 
 
 @dataclass

@@ -23,8 +23,8 @@ import signal
 import socket
 import sys
 import time
-from contextlib import contextmanager
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from pathlib import Path
 
 from clue_drake.eval.episodes import EpisodeSpec
@@ -140,7 +140,7 @@ def results_lock(out_dir):
             print(f"clue-drake: notice: {path}: taking over the lock of {previous} ({state})",
                   file=sys.stderr)
         holder = json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
-                             "started": datetime.datetime.now(datetime.timezone.utc)
+                             "started": datetime.datetime.now(datetime.UTC)
                              .isoformat(timespec="seconds")})
         os.ftruncate(fd, 0)
         os.pwrite(fd, holder.encode(), 0)

@@ -21,7 +21,6 @@ from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilso
 from clue_drake.eval.provenance import report_lines as provenance_lines
 from clue_drake.util.io import atomic_write_text
 
-
 # Failure categories as VLFM and ApexNav report them: name -> (end_reason, meaning).
 # "Missed target" (the target was seen but not reached) needs per-episode sightings that
 # rows do not carry yet, so it is not counted.

@@ -6,3 +6,6 @@ resolution. ``KnowledgeBase.load().target("sofa")`` is the usual entry point."""
 from clue_drake.knowledge.loader import KnowledgeBase, KnowledgeFileError, default_path
 from clue_drake.knowledge.open_vocab import OpenVocabError
 from clue_drake.knowledge.schema import KnowledgeSchemaError, TargetKnowledge
+
+__all__ = ["KnowledgeBase", "KnowledgeFileError", "KnowledgeSchemaError", "OpenVocabError",
+           "TargetKnowledge", "default_path"]

@@ -26,13 +26,12 @@ import hashlib
 import json
 import math
 import os
-import socket
 import sys
 import time
 import urllib.error
 import urllib.request
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from clue_drake.knowledge import prompts
@@ -172,7 +171,7 @@ class ChatClient:
             if e.code == 429 or e.code >= 500:
                 raise _Transient(f"HTTP {e.code} from {self.url}: {detail}") from None
             raise KnowledgeBuildError(f"{self.url} refused the request: HTTP {e.code}: {detail}") from None
-        except (urllib.error.URLError, socket.timeout, ConnectionError) as e:
+        except (TimeoutError, urllib.error.URLError, ConnectionError) as e:
             raise _Transient(f"cannot reach {self.url}: {getattr(e, 'reason', e)}") from None
         try:
             data = json.loads(payload)
@@ -238,7 +237,7 @@ class AnswerCache:
     def append(self, name: str, requested_model: str, knowledge: TargetKnowledge, reply: str) -> None:
         record = {"object": name, "model": requested_model, "prompt_sha256": prompt_sha256(knowledge.prompt),
                   "answered_by": knowledge.model, "answer": knowledge.to_answer(), "reply": reply,
-                  "time": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+                  "time": datetime.now(UTC).isoformat(timespec="seconds")}
         atomic_append_line(self.path, json.dumps(record))
 
 
@@ -260,8 +259,9 @@ def build(objects, *, config: BuildConfig, out, cache=None, log=None) -> Knowled
         record = cached.get((name, config.model, prompt_sha256(prompt)))
         if record is not None:
             try:
-                entries[name] = TargetKnowledge.from_answer(name, record["answer"], source=str(cache.path),
-                                                            prompt=prompt, model=record.get("answered_by") or config.model)
+                entries[name] = TargetKnowledge.from_answer(
+                    name, record["answer"], source=str(cache.path), prompt=prompt,
+                    model=record.get("answered_by") or config.model)
                 log(f"[{i}/{len(names)}] {name}: cached")
                 continue
             except ValueError as e:

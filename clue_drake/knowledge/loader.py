@@ -73,7 +73,7 @@ class KnowledgeBase:
     # -- files -------------------------------------------------------------------
 
     @classmethod
-    def load(cls, path=None) -> "KnowledgeBase":
+    def load(cls, path=None) -> KnowledgeBase:
         """Read and validate a knowledge file (default: the shipped one)."""
         path = Path(path) if path is not None else default_path()
         try:
@@ -89,7 +89,7 @@ class KnowledgeBase:
         return cls.from_json(data, source=str(path))
 
     @classmethod
-    def from_json(cls, data, *, source: str = "knowledge") -> "KnowledgeBase":
+    def from_json(cls, data, *, source: str = "knowledge") -> KnowledgeBase:
         if not isinstance(data, dict):
             raise KnowledgeFileError(f"{source}: expected a JSON object at the top level")
         if data.get("format") != FORMAT:
@@ -133,7 +133,8 @@ class KnowledgeBase:
         entries = data.pop("entries")
         head = ",\n".join(f" {json.dumps(k)}: {json.dumps(v)}" for k, v in data.items())
         body = ",\n".join(
-            f"  {json.dumps(name)}: {{\n" + ",\n".join(f"   {json.dumps(f)}: {json.dumps(v)}" for f, v in e.items()) + "\n  }"
+            f"  {json.dumps(name)}: {{\n"
+            + ",\n".join(f"   {json.dumps(f)}: {json.dumps(v)}" for f, v in e.items()) + "\n  }"
             for name, e in entries.items())
         atomic_write_text(path, f"{{\n{head},\n \"entries\": {{\n{body}\n }}\n}}\n")
 
@@ -203,8 +204,9 @@ def _parse_entry(name, raw, templates: dict[str, str], source: str) -> TargetKno
     if not isinstance(raw["model"], str) or not raw["model"].strip():
         raise KnowledgeSchemaError(source, name, "model", "must name the model that answered")
     answer = {f: raw[f] for f in ("p_room", "contextual_room", "contextual_objects")}
-    return TargetKnowledge.from_answer(name, answer, source=source, prompt=_prompt_text(name, raw["prompt"], templates, source),
-                                      model=raw["model"])
+    return TargetKnowledge.from_answer(
+        name, answer, source=source, prompt=_prompt_text(name, raw["prompt"], templates, source),
+        model=raw["model"])
 
 
 def _prompt_text(name: str, prompt, templates: dict[str, str], source: str) -> str:
@@ -212,10 +214,12 @@ def _prompt_text(name: str, prompt, templates: dict[str, str], source: str) -> s
         return prompt
     if isinstance(prompt, dict) and set(prompt) == {"template", "object"}:
         if prompt["template"] not in templates:
+            known = ", ".join(templates) or "none"
             raise KnowledgeSchemaError(source, name, "prompt.template",
-                                       f"unknown template {prompt['template']!r} (file has: {', '.join(templates) or 'none'})")
+                                       f"unknown template {prompt['template']!r} (file has: {known})")
         if not isinstance(prompt["object"], str) or not prompt["object"]:
-            raise KnowledgeSchemaError(source, name, "prompt.object", f"expected an object name, got {prompt['object']!r}")
+            raise KnowledgeSchemaError(source, name, "prompt.object",
+                                       f"expected an object name, got {prompt['object']!r}")
         return prompts.fill(templates[prompt["template"]], prompt["object"])
     raise KnowledgeSchemaError(source, name, "prompt",
                                "expected the prompt text or {\"template\": ID, \"object\": NAME}")

@@ -84,7 +84,7 @@ class TargetKnowledge:
         return np.array([self.p_room[r] for r in ROOM_TYPES], dtype=float)
 
     @classmethod
-    def from_answer(cls, name: str, raw, *, source: str, prompt: str = "", model: str = "") -> "TargetKnowledge":
+    def from_answer(cls, name: str, raw, *, source: str, prompt: str = "", model: str = "") -> TargetKnowledge:
         """Parse and validate the three answer fields of one entry from JSON data.
 
         ``raw`` must be a dict with exactly the keys p_room, contextual_room and
@@ -98,7 +98,8 @@ class TargetKnowledge:
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise KnowledgeSchemaError(source, name, f"{f}.{key}", f"expected a number, got {value!r}")
         if not isinstance(raw["contextual_room"], str):
-            raise KnowledgeSchemaError(source, name, "contextual_room", f"expected a string, got {raw['contextual_room']!r}")
+            raise KnowledgeSchemaError(source, name, "contextual_room",
+                                       f"expected a string, got {raw['contextual_room']!r}")
         knowledge = cls(
             name=name,
             p_room={k: float(v) for k, v in raw["p_room"].items()},

@@ -27,8 +27,8 @@ seconds (tiny random models, not real weights: their outputs are meaningless).
 from __future__ import annotations
 
 import string
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import torch
@@ -134,14 +134,14 @@ class Blip2Scorer:
         self._dtype = next(self.model.vision_model.parameters()).dtype
 
     @classmethod
-    def from_pretrained(cls, path: str | Path, *, device: str | None = None) -> "Blip2Scorer":
+    def from_pretrained(cls, path: str | Path, *, device: str | None = None) -> Blip2Scorer:
         device = device or default_device()
         kw = dict(what="BLIP-2 image-text retrieval", hub_id=cls.HUB_ID, config_field="blip2_path")
         model = _load(Blip2ForImageTextRetrieval, path, dtype=_dtype_for(device), **kw)
         return cls(model, _load(AutoProcessor, path, **kw), device=device)
 
     @classmethod
-    def tiny_random(cls, *, seed: int = 0, device: str | None = None) -> "Blip2Scorer":
+    def tiny_random(cls, *, seed: int = 0, device: str | None = None) -> Blip2Scorer:
         tokenizer = offline_tokenizer()
         vision = Blip2VisionConfig(hidden_size=32, intermediate_size=64, num_hidden_layers=1,
                                    num_attention_heads=2, image_size=32, patch_size=8)
@@ -178,14 +178,14 @@ class SamSegmenter:
         self._dtype = next(self.model.parameters()).dtype
 
     @classmethod
-    def from_pretrained(cls, path: str | Path, *, device: str | None = None) -> "SamSegmenter":
+    def from_pretrained(cls, path: str | Path, *, device: str | None = None) -> SamSegmenter:
         device = device or default_device()
         kw = dict(what="SAM segmenter", hub_id=cls.HUB_ID, config_field="sam_path")
         model = _load(SamModel, path, dtype=_dtype_for(device), **kw)
         return cls(model, _load(SamProcessor, path, **kw), device=device)
 
     @classmethod
-    def tiny_random(cls, *, seed: int = 0, device: str | None = None) -> "SamSegmenter":
+    def tiny_random(cls, *, seed: int = 0, device: str | None = None) -> SamSegmenter:
         config = SamConfig(
             vision_config=SamVisionConfig(hidden_size=32, num_hidden_layers=2, num_attention_heads=2,
                                           image_size=64, patch_size=8, output_channels=16,
@@ -239,7 +239,7 @@ class GroundingDinoDetector:
     @classmethod
     def from_pretrained(cls, path: str | Path, *, segmenter: SamSegmenter | None = None,
                         box_threshold: float = 0.35, device: str | None = None
-                        ) -> "GroundingDinoDetector":
+                        ) -> GroundingDinoDetector:
         kw = dict(what="GroundingDINO detector", hub_id=cls.HUB_ID, config_field="grounding_dino_path")
         # float32 everywhere: its deformable attention is not reliable in half precision.
         model = _load(GroundingDinoForObjectDetection, path, **kw)
@@ -249,7 +249,7 @@ class GroundingDinoDetector:
     @classmethod
     def tiny_random(cls, *, seed: int = 0, segmenter: SamSegmenter | None = None,
                     box_threshold: float = 0.35, device: str | None = None
-                    ) -> "GroundingDinoDetector":
+                    ) -> GroundingDinoDetector:
         tokenizer = offline_tokenizer()
         config = GroundingDinoConfig(
             backbone_config=SwinConfig(embed_dim=8, depths=[1, 1, 1], num_heads=[1, 1, 1],

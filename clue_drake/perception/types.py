@@ -8,8 +8,9 @@ forward along the optical axis; ``X_WC`` is its pose in the world as a 4x4 matri
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -26,7 +27,7 @@ class CameraIntrinsics:
     cy: float
 
     @staticmethod
-    def from_hfov(width: int, height: int, hfov_rad: float) -> "CameraIntrinsics":
+    def from_hfov(width: int, height: int, hfov_rad: float) -> CameraIntrinsics:
         """Square pixels, principal point at the image centre (as Drake's
         ``CameraInfo(width, height, fov_y)`` makes them)."""
         f = (width / 2) / math.tan(hfov_rad / 2)

@@ -25,10 +25,9 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem
 from clue_drake.core.exploration import ExplorationParams, FrontierChoice
 from clue_drake.core.frontier_planner import GoalPlanner, reachability
 from clue_drake.core.grid import GridLayer
-from clue_drake.core.path_following import (Command, FollowerParams, StuckMonitor, StuckParams,
-                                            follow_path, turn_towards)
+from clue_drake.core.path_following import Command, FollowerParams, StuckMonitor, StuckParams, follow_path, turn_towards
 from clue_drake.core.planning import PlannedPath, PlanningParams
-from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, NavMode, Navigator
+from clue_drake.core.verification import GoalKind, NavGoal, NavigationParams, Navigator, NavMode
 from clue_drake.systems.schedule import TickSchedule
 from clue_drake.util.timing import StageTimer, timed_stage
 

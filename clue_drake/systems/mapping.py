@@ -26,8 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import (DiagramBuilder, LeafSystem, OutputPort,
-                                       ValueProducer)
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort, ValueProducer
 from pydrake.systems.sensors import ImageDepth32F
 
 from clue_drake.core.depth_projection import FrameProjection, MappingParams, project_depth
@@ -335,7 +334,7 @@ class SemanticFusion(LeafSystem):
                 raise ValueError(f"SemanticFusion: input {name} is on grid {layer.spec}, "
                                  f"expected {self._spec}")
         w_room, w_object = self._weights
-        output.set_value(GridLayer(self._spec, fuse(*(l.data for l in layers), w_room, w_object)))
+        output.set_value(GridLayer(self._spec, fuse(*(layer.data for layer in layers), w_room, w_object)))
 
 
 @dataclass

@@ -16,7 +16,7 @@ previous image's scores; with the map reading the camera it would render again).
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -29,9 +29,8 @@ from clue_drake.perception.localize import LocalizeParams, localize_detections
 from clue_drake.perception.types import CameraIntrinsics, Frame, ImageTextScorer, ObjectDetector
 from clue_drake.systems.depth_noise import DepthNoise
 from clue_drake.systems.schedule import TickSchedule
-from clue_drake.world.labels import LabelLookup
 from clue_drake.util.timing import StageTimer, timed_stage
-
+from clue_drake.world.labels import LabelLookup
 
 
 class Perception(LeafSystem):

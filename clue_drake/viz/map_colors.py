@@ -28,7 +28,6 @@ import numpy as np
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 
-
 VALUE_RANGE = (0.0, 0.5)
 """The value maps' fixed colour scale in episode views (recordings, videos): 0 dark, 0.5
 bright, above it saturated (scores are ~0.1-0.4), the same in every frame."""

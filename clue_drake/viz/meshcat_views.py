@@ -22,14 +22,21 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
-from pydrake.systems.framework import (DiagramBuilder, EventStatus, LeafSystem, OutputPort,
-                                       PortDataType)
+from pydrake.systems.framework import DiagramBuilder, EventStatus, LeafSystem, OutputPort, PortDataType
 
 from clue_drake.core.grid import UNKNOWN, GridLayer
 from clue_drake.systems.schedule import TickSchedule
-from clue_drake.viz.map_colors import (VALUE_RANGE, ColorMesh, MapColoring, category_rgb,
-                                       geometric_map_colors, markers_mesh, ribbon_mesh,
-                                       srgb_to_linear, value_map_colors)
+from clue_drake.viz.map_colors import (
+    VALUE_RANGE,
+    ColorMesh,
+    MapColoring,
+    category_rgb,
+    geometric_map_colors,
+    markers_mesh,
+    ribbon_mesh,
+    srgb_to_linear,
+    value_map_colors,
+)
 
 MAP_LAYERS = ("v_target", "v_room", "v_object", "v_sem", "geometric_map")
 """The map input ports, in slider order (slider value i shows MAP_LAYERS[i])."""

@@ -17,7 +17,6 @@ import re
 from pathlib import Path
 
 import matplotlib
-
 from pydrake.geometry import Meshcat
 
 from clue_drake.util.io import atomic_write_text

@@ -32,9 +32,8 @@ from clue_drake.core.grid import GridSpec
 from clue_drake.world import procthor_data as pt
 from clue_drake.world.categories import PROCTHOR_TO_CATEGORY
 from clue_drake.world.floor_plan import room_rect
-from clue_drake.world.house import House, HouseObject, Room, Wall
-from clue_drake.world.occupancy import (door_center, fill_polygons, house_grid,
-                                        rasterize_walls, wall_frame)
+from clue_drake.world.house import House, HouseObject, Room
+from clue_drake.world.occupancy import door_center, fill_polygons, house_grid, rasterize_walls, wall_frame
 
 if TYPE_CHECKING:
     from clue_drake.world.generator import HouseGeneratorConfig
@@ -219,7 +218,7 @@ def _standalone(ptype: str, rng, cfg) -> _Placeable | None:
 class _RoomFurnisher:
     """Places placeables in one rectangular room, keeping its doors connected."""
 
-    def __init__(self, house_f: "_HouseFurnisher", room: Room):
+    def __init__(self, house_f: _HouseFurnisher, room: Room):
         self.hf = house_f
         self.cfg = house_f.cfg
         self.rng = house_f.rng

@@ -38,8 +38,13 @@ import skfmm
 from scipy import ndimage
 
 from clue_drake.world.house import House, HouseObject
-from clue_drake.world.occupancy import (fill_polygons, house_footprint_mask, house_grid,
-                                        rasterize_obstacles, rasterize_walls)
+from clue_drake.world.occupancy import (
+    fill_polygons,
+    house_footprint_mask,
+    house_grid,
+    rasterize_obstacles,
+    rasterize_walls,
+)
 
 
 @dataclass

@@ -172,7 +172,7 @@ class House:
         }
 
     @staticmethod
-    def from_dict(data: dict, source: str = "<dict>") -> "House":
+    def from_dict(data: dict, source: str = "<dict>") -> House:
         return _parse_house(data, source)
 
 

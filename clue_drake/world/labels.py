@@ -52,5 +52,5 @@ class LabelLookup:
         return [asdict(i) for i in self._by_label.values()]
 
     @staticmethod
-    def from_list(items: list[dict]) -> "LabelLookup":
+    def from_list(items: list[dict]) -> LabelLookup:
         return LabelLookup([LabelInfo(**d) for d in items])

@@ -19,7 +19,7 @@ import ast
 import importlib.util
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 from types import MappingProxyType
 
@@ -120,7 +120,7 @@ class AssetGroup:
         return frozenset(t for m in self.members for t, _ in m.assets)
 
 
-@lru_cache(maxsize=None)
+@cache
 def procthor_dir() -> Path:
     """The installed ``procthor`` package directory (found without importing it)."""
     spec = importlib.util.find_spec("procthor")
@@ -138,7 +138,7 @@ def _load_json(relative: str):
         raise ProcthorDataError(f"{path}: cannot read ProcTHOR data: {e}") from e
 
 
-@lru_cache(maxsize=None)
+@cache
 def placement_annotations() -> MappingProxyType:
     """object type -> :class:`PlacementAnnotation` (``placement-annotations.json``);
     missing values count as 0/False, as ProcTHOR's own loader fills them."""
@@ -155,7 +155,7 @@ def placement_annotations() -> MappingProxyType:
     return MappingProxyType(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _asset_database() -> tuple[MappingProxyType, MappingProxyType]:
     raw = _load_json("databases/asset-database.json")
     by_type, by_id = {}, {}
@@ -184,7 +184,7 @@ def asset(asset_id: str) -> AssetBox:
         raise KeyError(f"ProcTHOR asset-database.json has no asset {asset_id!r}") from None
 
 
-@lru_cache(maxsize=None)
+@cache
 def asset_groups() -> MappingProxyType:
     """group name (file stem) -> :class:`AssetGroup`, in file-name order."""
     out = {}
@@ -215,7 +215,7 @@ def asset_groups() -> MappingProxyType:
     return MappingProxyType(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def receptacle_probabilities() -> MappingProxyType:
     """receptacle type -> {object type -> p}: how often ProcTHOR's source scenes have that
     object on that receptacle (``receptacles.json``)."""
@@ -235,7 +235,7 @@ _CONSTANT_FILES = {
 }
 
 
-@lru_cache(maxsize=None)
+@cache
 def sampler_constants() -> MappingProxyType:
     """ProcTHOR's sampler constants by name (literal top-level assignments of its source
     files, evaluated with :func:`ast.literal_eval`, never imported)."""
