@@ -45,3 +45,13 @@ def test_bad_inputs_are_one_line_errors(tmp_path, capsys):
     assert main(["episode", "run", "--scenario", SCENARIO, "--house", str(broken)]) == 2
     err = capsys.readouterr().err
     assert "house.json" in err and err.count("\n") == 1
+
+
+def test_method_replaces_the_preset_and_scenario_text_applies_over_it():
+    from clue_drake.cli import build_parser
+    from clue_drake.commands.episode import _overridden_scenario
+
+    args = build_parser().parse_args(
+        ["episode", "run", "--method", "vlfm", "--scenario-text", "{fusion: {mode: rooms_only}}"])
+    scenario = _overridden_scenario(args)
+    assert (scenario.method, scenario.fusion.mode) == ("vlfm", "rooms_only")

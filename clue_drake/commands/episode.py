@@ -88,12 +88,11 @@ def _episode_scenario(args):
 
 def _overridden_scenario(args):
     """The scenario file (default :data:`DEFAULT_SCENARIO`) with the options over it."""
-    from clue_drake.sim.scenario import load_scenario, preset_scenario, revalidate
+    from clue_drake.sim.scenario import load_scenario, revalidate
 
     path = args.scenario or DEFAULT_SCENARIO
-    scenario = load_scenario(path, text=args.scenario_text)
-    if args.method:
-        scenario = preset_scenario(args.method, scenario)
+    # --method replaces the file's preset; --scenario-text then applies over both.
+    scenario = load_scenario(path, method=args.method, text=args.scenario_text)
     if args.house:
         scenario.house.file = args.house
     elif args.house_seed is not None:

@@ -115,6 +115,3 @@ class ValueMap:
 
     def layer(self, channel: int) -> GridLayer:
         return GridLayer(self.spec, self.values[..., channel])
-
-    def confidence_layer(self) -> GridLayer:
-        return GridLayer(self.spec, self.confidence)

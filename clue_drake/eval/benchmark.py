@@ -28,7 +28,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from clue_drake.eval.episodes import EpisodeSpec
-from clue_drake.eval.provenance import differences, run_provenance
+from clue_drake.eval.provenance import differences, machine_provenance, run_provenance
 from clue_drake.util.io import atomic_append_line
 
 RESULTS_FILE = "results.jsonl"
@@ -222,6 +222,7 @@ def _timed_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     t0 = time.perf_counter()
     row = _run_pair(episode, method, scenario_path)
     row["run_s"] = round(time.perf_counter() - t0, 3)  # the pair's time in its worker
+    row["machine"] = machine_provenance()  # the worker's: a Ray task may run elsewhere
     return row
 
 
@@ -274,7 +275,7 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     written, failures, run_s = [], [], []
 
     def record(row):
-        row["provenance"] = provenance[row["method"]]
+        row["provenance"] = {**provenance[row["method"]], "machine": row.pop("machine")}
         atomic_append_line(results_path, json.dumps(row, sort_keys=True))
         written.append(row)
         run_s.append(row["run_s"])
@@ -313,8 +314,14 @@ def _record_failures(failures, episodes, out_dir, scenario_path, progress) -> li
     paths = []
     for episode_id, method in tqdm(failures, desc="recording failed pairs", unit="pair",
                                    disable=not progress):
-        paths.append(recording_path(out_dir, episode_id, method))
-        record_pair(by_id[episode_id], method, scenario_path, paths[-1])
+        path = recording_path(out_dir, episode_id, method)
+        try:
+            record_pair(by_id[episode_id], method, scenario_path, path)
+        except Exception as e:  # noqa: BLE001 - the results are on file; one recording is lost
+            print(f"clue-drake: warning: no recording of {episode_id} under {method}: "
+                  f"{type(e).__name__}: {e}", file=sys.stderr)
+            continue
+        paths.append(path)
     return paths
 
 

@@ -2,7 +2,7 @@
 
 Every row of ``results.jsonl`` carries a ``provenance`` block, so a results folder
 never silently mixes runs that are not comparable: the benchmark refuses to append
-rows whose provenance differs from the rows already there (:func:`mismatch`), and the
+rows whose provenance differs from the rows already there (:func:`differences`), and the
 report shows it at the top.
 
 Compared: the scenario (its SHA-256 over every parameter a pair does not set from its
@@ -27,7 +27,8 @@ from importlib import metadata
 from pathlib import Path
 
 # Versions that change results: the simulator, the numerics, and the package itself.
-PACKAGES = ("clue_drake", "drake", "numpy", "scipy", "opencv-python-headless", "open3d-cpu")
+PACKAGES = ("clue_drake", "drake", "numpy", "scipy", "opencv-python-headless", "open3d-cpu",
+            "ortools", "scikit-fmm", "scikit-image", "shapely", "procthor")
 
 
 def _flatten(value, prefix: str = "") -> dict:

@@ -91,9 +91,11 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     if notes:
         lines += [notes, ""]
     sources = Counter(r.get("furnishing_source", "?") for r in rows)
-    houses = len({r["house_seed"] for r in rows})
+    # A seed names a house only with its size preset; a house file is its own house.
+    houses = len({(r["house_seed"], r.get("house_size", "small"), r.get("house_file", ""))
+                  for r in rows})
     episodes = len({r["episode_id"] for r in rows})
-    lines += [f"{episodes} episodes in {houses} generated houses (furnished from: "
+    lines += [f"{episodes} episodes in {houses} houses (furnished from: "
               + ", ".join(f"{k} ({v} runs)" for k, v in sources.items()) + "); "
               f"{len(rows)} (episode, method) runs.", ""]
     lines += provenance_lines(rows)

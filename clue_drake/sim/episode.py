@@ -234,6 +234,7 @@ def run_benchmark_pair(episode: EpisodeSpec, method: str, scenario_path: str | N
         row = run_episode(episode_scenario(episode, method, scenario_path))
     except Exception as e:  # noqa: BLE001 - recorded, reported, never silently dropped
         row = {"method": method, "target": episode.target, "house_seed": episode.house_seed,
+               "house_size": episode.house_size, "house_file": episode.house_file,
                "success": 0.0, "spl": 0.0, "soft_spl": 0.0,
                "distance_to_goal": episode.start_distance, "path_length": 0.0,
                "start_distance": episode.start_distance, "steps": 0,

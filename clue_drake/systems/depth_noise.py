@@ -43,8 +43,8 @@ class DepthNoise(LeafSystem):
                        if lookup is not None and params.shiny_categories else None)
         self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
         self._label = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
-        # Only the images are prerequisites, so the map's read at a tick reuses the
-        # image perception computed 1 ms before (as the camera's render is reused).
+        # Only the images are prerequisites (not time), so the image is computed once per
+        # render; the map reads perception's held copy of it, not this port.
         self.DeclareAbstractOutputPort(
             "depth_image", lambda: AbstractValue.Make(ImageDepth32F()), self._calc,
             prerequisites_of_calc={self.input_port_ticket(self._depth.get_index()),

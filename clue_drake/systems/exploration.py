@@ -123,7 +123,8 @@ class FrontierPlanner(LeafSystem):
     ``reachability`` the DistanceField from the robot over the inflated map without
     learnt obstacles (:func:`~clue_drake.core.frontier_planner.reachability`), a
     function of the current map and pose computed at most once per tick: the
-    verifier reads it, and so does the planner when it relaxes.
+    verifier reads it, and the planner plans on it whenever the follower has learnt no
+    obstacle (and when it relaxes).
     """
 
     def __init__(self, *, planning: PlanningParams | None = None,

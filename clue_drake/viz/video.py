@@ -69,7 +69,8 @@ class EpisodeVideo:
         self._trail = [np.asarray(clue.start[:2], dtype=float)]
         mapping, exploration = clue.mapping, clue.exploration
         self._ports = {
-            "rgb": clue.jackal.color_image, "depth": clue.jackal.depth_image,
+            # The depth perception and the map used (noisy, held in state): no second render.
+            "rgb": clue.jackal.color_image, "depth": clue.perception.GetOutputPort("depth_image"),
             "detections": clue.perception.GetOutputPort("detections"),
             "v_sem": mapping.semantic_fusion.GetOutputPort("v_sem"),
             "geometric_map": mapping.depth_projection.GetOutputPort("geometric_map"),

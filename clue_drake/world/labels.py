@@ -7,7 +7,7 @@ and room it shows. :class:`LabelLookup` maps a label value back to that.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -47,10 +47,3 @@ class LabelLookup:
         """Label values whose info fields equal ``match`` (e.g. ``category="tv"``)."""
         return np.array([i.label for i in self._by_label.values()
                          if all(getattr(i, k) == v for k, v in match.items())], dtype=np.int32)
-
-    def to_list(self) -> list[dict]:
-        return [asdict(i) for i in self._by_label.values()]
-
-    @staticmethod
-    def from_list(items: list[dict]) -> LabelLookup:
-        return LabelLookup([LabelInfo(**d) for d in items])
