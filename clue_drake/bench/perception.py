@@ -34,7 +34,7 @@ import numpy as np
 
 from clue_drake.perception.depth_noise import add_depth_noise, depth_edges
 from clue_drake.perception.errors import PerceptionErrorParams, iou, mask_point_W
-from clue_drake.perception.factory import PerceptionConfig
+from clue_drake.perception.factory import PerceptionConfig, make_perception
 from clue_drake.perception.localize import localize_detections
 from clue_drake.perception.simulated import (
     SimulatedDetector,
@@ -248,9 +248,7 @@ def depth_rates(frames, config: PerceptionConfig) -> dict:
 
 
 def _simulated_times(frames, lookup, config: PerceptionConfig, seed: int) -> dict:
-    kw = {"seed": seed, "errors": config.errors, "noise_scale": config.noise_scale}
-    scorer = SimulatedScorer(lookup, config.simulated, **kw)
-    detector = SimulatedDetector(lookup, config.simulated, **kw)
+    scorer, detector = make_perception(config, lookup, seed=seed)  # as the closed loop builds them
     t_score, t_detect, t_localize, t_depth = [], [], [], []
     for frame in frames:
         t_depth.append(_timed(add_depth_noise, frame.depth, config.depth_noise,
@@ -299,9 +297,6 @@ def run(args) -> dict:
     from clue_drake.world.generator import generate_house
     from clue_drake.world.scene import HouseRenderer
 
-    if args.frames < 1 or args.timing_frames < 1:
-        raise ValueError(f"bench perception: --frames and --timing-frames must be >= 1, "
-                         f"got {args.frames}, {args.timing_frames}")
     house = generate_house(args.seed)
     renderer = HouseRenderer(house)
     poses = sample_poses(house, args.frames, args.seed)

@@ -52,8 +52,6 @@ def run(args) -> dict:
     from clue_drake.world.generator import generate_house
     from clue_drake.world.scene import HouseRenderer
 
-    if args.repeats < 1:
-        raise ValueError(f"--repeats must be >= 1, got {args.repeats}")
     house = generate_house(args.seed)
     renderer = HouseRenderer(house)
     xmin, ymin, xmax, ymax = house.bounds

@@ -27,16 +27,18 @@ from pathlib import Path
 
 import numpy as np
 
+from clue_drake.util.args import int_at_least
+
 DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "diagrams" / "clue.yaml"
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO),
                         help="scenario YAML (default: the main job's, diagrams/clue.yaml)")
-    parser.add_argument("--ticks", type=int, default=40,
+    parser.add_argument("--ticks", type=int_at_least(0), default=40,
                         help="ticks per episode run (0: whole episodes, to the agent's stop)")
-    parser.add_argument("--rounds", type=int, default=2, help="runs per engine, in turns")
-    parser.add_argument("--frames", type=int, default=20, help="timed render frames per engine")
+    parser.add_argument("--rounds", type=int_at_least(1), default=2, help="runs per engine, in turns")
+    parser.add_argument("--frames", type=int_at_least(1), default=20, help="timed render frames per engine")
 
 
 def run(args) -> dict:
@@ -47,8 +49,6 @@ def run(args) -> dict:
     from clue_drake.sim.scenario import load_scenario
     from clue_drake.world.scene import gl_unavailable
 
-    if args.ticks < 0 or args.rounds < 1:
-        raise ValueError(f"--ticks must be >= 0 and --rounds >= 1, got {args.ticks}, {args.rounds}")
     scenario = load_scenario(args.scenario)
     scenario.max_steps = args.ticks or scenario.max_steps
     house = scenario_house(scenario)
