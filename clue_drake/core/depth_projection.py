@@ -64,6 +64,19 @@ class MappingParams:
     min_frontier_size: float = 0.3
     # Spacing [m] at max_depth of the depth columns projected (module docstring); 0: all.
     max_point_spacing: float = 0.03
+    frontier_rule: str = "clue"
+    """"clue" (M_geo's navigable boundary, clue_drake.core.geometric_map) or "vlfm"
+    (VLFM's obstacle map and frontier_exploration's detection, clue_drake.core.peer_maps)."""
+    inflation_square_cells: int = 7
+    """"vlfm" rule: obstacles grow by this odd square (VLFM: 2 x 0.18 m x 20 px/m -> 7)."""
+    min_unexplored_area: float = 1.5
+    """"vlfm" rule: unexplored navigable pockets smaller than this [m^2] count as explored."""
+    value_cone: str = "first_obstacle"
+    """Where each column's value-map ray ends: "first_obstacle" (the seen floor, as for
+    M_geo) or "max_depth" (VLFM: the column's farthest return, through obstacles)."""
+    column_angles: str = "pinhole"
+    """Value-map column bearings: "pinhole" (atan((u - cx)/fx)) or "linspace" (VLFM:
+    evenly spaced over the FoV)."""
 
     def __post_init__(self):
         self.validate()
@@ -87,6 +100,15 @@ class MappingParams:
                 raise ValueError(f"MappingParams.{name} must be >= 0, got {getattr(self, name)}")
         if not self.max_point_spacing >= 0:
             raise ValueError(f"MappingParams.max_point_spacing must be >= 0, got {self.max_point_spacing}")
+        for name, allowed in (("frontier_rule", ("clue", "vlfm")), ("value_cone", ("first_obstacle", "max_depth")),
+                              ("column_angles", ("pinhole", "linspace"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"MappingParams.{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.inflation_square_cells < 1 or self.inflation_square_cells % 2 == 0:
+            raise ValueError(f"MappingParams.inflation_square_cells must be odd and >= 1, "
+                             f"got {self.inflation_square_cells}")
+        if not self.min_unexplored_area >= 0:
+            raise ValueError(f"MappingParams.min_unexplored_area must be >= 0, got {self.min_unexplored_area}")
 
     def grid_spec(self, center_xy=(0.0, 0.0)) -> GridSpec:
         """The map's grid, centred on ``center_xy`` (a build-time value: the episode's
@@ -102,7 +124,10 @@ class FrameProjection:
 
     ``visible``: cells seen this frame; ``theta``: each cell's angle [rad] between its
     ray from the camera and the optical axis, in the ground plane; ``obstacles``: cells
-    holding a depth point in the height band; ``hfov``: the camera's horizontal FoV.
+    holding a depth point in the height band; ``hfov``: the camera's horizontal FoV;
+    ``value_visible``: the cells the value maps take this frame's scores into where
+    they differ from ``visible`` (``MappingParams.value_cone``/``column_angles``), else
+    None.
     """
 
     spec: GridSpec
@@ -114,6 +139,7 @@ class FrameProjection:
     camera_xy: np.ndarray
     yaw: float
     hfov: float
+    value_visible: np.ndarray | None = None
 
     @property
     def window(self) -> tuple[slice, slice]:
@@ -183,6 +209,9 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
     bearing = np.arctan2(ray_W[1], ray_W[0])
     ends = cam[:2] + reach[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
     polygon = np.vstack([cam[:2], ends])  # world xy, camera first
+    value_polygon = None
+    if params.value_cone != "first_obstacle" or params.column_angles != "pinhole":
+        value_polygon = _value_cone(depth, u, R, cam, intrinsics, params, reach, bearing)
 
     inv_res = np.float32(1 / spec.resolution)
     ob_c = np.floor((X[band] - np.float32(spec.origin[0])) * inv_res).astype(np.int32)
@@ -191,19 +220,15 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
     ob_r, ob_c = ob_r[inside], ob_c[inside]
 
     # Window: bounding box of the polygon and obstacle cells, clipped to the grid.
-    pr, pc = spec.world_to_cell(polygon)
+    pr, pc = spec.world_to_cell(polygon if value_polygon is None else np.vstack([polygon, value_polygon]))
     all_r = np.concatenate([pr, ob_r])
     all_c = np.concatenate([pc, ob_c])
     r0, r1 = max(int(all_r.min()), 0), min(int(all_r.max()) + 1, spec.rows)
     c0, c1 = max(int(all_c.min()), 0), min(int(all_c.max()) + 1, spec.cols)
     h, w = max(r1 - r0, 0), max(c1 - c0, 0)
 
-    visible = np.zeros((h, w), dtype=np.uint8)
-    if h and w and np.any(reach > 0):
-        # Cell (r, c) has its centre at pixel (c, r) of the window image.
-        px = (polygon - spec.origin) / spec.resolution - 0.5 - (c0, r0)
-        pts = np.round(px * (1 << _SHIFT)).astype(np.int32)
-        cv2.fillPoly(visible, [pts], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    visible = _fill(polygon, spec, r0, c0, h, w) if np.any(reach > 0) else np.zeros((h, w), bool)
+    value_visible = None if value_polygon is None else _fill(value_polygon, spec, r0, c0, h, w)
     obstacles = np.zeros(h * w, dtype=bool)
     obstacles[(ob_r - r0) * w + (ob_c - c0)] = True  # flat scatter: ~2x faster than 2D
     obstacles = obstacles.reshape(h, w)
@@ -213,10 +238,40 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
     ang = np.arctan2(ys[:, None], xs[None, :]) - yaw
     theta = np.abs((ang + np.pi) % (2 * np.pi) - np.pi).astype(np.float32)
 
-    return FrameProjection(spec=spec, row0=r0, col0=c0, visible=visible.astype(bool),
+    return FrameProjection(spec=spec, row0=r0, col0=c0, visible=visible,
                            theta=theta, obstacles=obstacles,
                            camera_xy=np.array(cam[:2], dtype=float), yaw=yaw,
-                           hfov=intrinsics.hfov)
+                           hfov=intrinsics.hfov, value_visible=value_visible)
+
+
+def _fill(polygon: np.ndarray, spec: GridSpec, r0: int, c0: int, h: int, w: int) -> np.ndarray:
+    """(h, w) bool: the cells of the window at (r0, c0) inside the world polygon."""
+    out = np.zeros((h, w), dtype=np.uint8)
+    if h and w:
+        # Cell (r, c) has its centre at pixel (c, r) of the window image.
+        px = (polygon - spec.origin) / spec.resolution - 0.5 - (c0, r0)
+        pts = np.round(px * (1 << _SHIFT)).astype(np.int32)
+        cv2.fillPoly(out, [pts], 1, lineType=cv2.LINE_8, shift=_SHIFT)
+    return out.astype(bool)
+
+
+def _value_cone(depth, u, R, cam, intrinsics: CameraIntrinsics, params: MappingParams, reach, bearing):
+    """The value maps' polygon (world xy, camera first) by VLFM's rule where the
+    parameters ask for it: each column's ray ends at its farthest return (a return
+    beyond ``max_depth`` counts as ``max_depth``, as Habitat clips depth), measured
+    along the optical axis with the column offset z tan(angle) sideways, and/or the
+    column angles spread evenly over the FoV."""
+    if params.column_angles == "linspace":
+        angle = -intrinsics.hfov / 2 + intrinsics.hfov * u / (intrinsics.width - 1)
+        yaw = np.arctan2(R[1, 2], R[0, 2])
+        bearing = yaw - angle  # image x (u) points right, i.e. clockwise from above
+    if params.value_cone == "max_depth":
+        far = np.isposinf(depth) | (depth > params.max_depth)
+        z = np.where(far, params.max_depth, np.where(valid_depth(depth, params.min_depth, params.max_depth),
+                                                     depth, 0)).max(axis=0)
+        reach = z / np.cos(bearing - np.arctan2(R[1, 2], R[0, 2]))
+    ends = cam[:2] + reach[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+    return np.vstack([cam[:2], ends])
 
 
 def pixel_stride(intrinsics: CameraIntrinsics, params: MappingParams) -> int:

@@ -35,7 +35,7 @@ from clue_drake.core.tsp import brute_force_open_tsp, open_tour_cost, solve_open
 
 STRATEGIES = ("clue", "apexnav")
 EXACT_TOUR_NODES = 6  # the agent and up to 5 frontiers: tours enumerated exactly
-REDUCTIONS = ("max", "median")
+REDUCTIONS = ("max", "median", "median_nonzero")
 SEMANTIC = "semantic"
 GEOMETRIC = "geometric"
 
@@ -49,7 +49,9 @@ class ExplorationParams:
     score_radius: float = 0.5
     """r_f (m): a frontier's score is read from v_sem within this radius (VLFM: 0.5)."""
     score_reduction: str = "max"
-    """"max" or "median" of v_sem over that disc."""
+    """"max" or "median" of v_sem over that disc, or "median_nonzero": the median of
+    its positive cells only (VLFM's ``pixel_value_within_radius``: unseen cells, 0,
+    carry no evidence; a disc with no positive cell scores -1, as there)."""
     semantic_threshold: float = 0.3
     """tau_s: CLUE turns semantic once any frontier score exceeds this. The paper gives
     no number; it depends on the scorer's scale, so tune it per perception backend.
@@ -125,7 +127,8 @@ class FrontierChoice:
 
 def frontier_scores(v_sem: GridLayer, frontiers, *, radius: float,
                     reduction: str = "max") -> np.ndarray:
-    """Score of each frontier (N, 2): max or median of v_sem within ``radius``."""
+    """Score of each frontier (N, 2): max, median or median of the non-zero cells of
+    v_sem within ``radius``."""
     if reduction not in REDUCTIONS:
         raise ValueError(f"frontier_scores: reduction must be one of {REDUCTIONS}, got {reduction!r}")
     frontiers = np.asarray(frontiers, dtype=float).reshape(-1, 2)
@@ -134,6 +137,10 @@ def frontier_scores(v_sem: GridLayer, frontiers, *, radius: float,
     for i, f in enumerate(frontiers):
         values = np.asarray(v_sem.data[cells_within(v_sem.spec, f, radius)], dtype=float)
         values = values[np.isfinite(values)]
+        if reduction == "median_nonzero":
+            values = values[values > 0]
+            scores[i] = np.median(values) if values.size else -1.0
+            continue
         if values.size:
             scores[i] = reduce(values)
     return scores

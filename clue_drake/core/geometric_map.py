@@ -45,9 +45,11 @@ class GeometricMap:
         params.validate()
         self.params = params
         self.codes = np.full(spec.shape, UNKNOWN, dtype=np.uint8)
+        self.camera_xy: np.ndarray | None = None  # the last frame's, for VLFM's frontier rule
 
     def reset(self) -> None:
         self.codes[:] = UNKNOWN
+        self.camera_xy = None
 
     def update(self, projection: FrameProjection) -> None:
         """Fold in one frame: its visible cells become FREE unless already OCCUPIED,
@@ -58,6 +60,7 @@ class GeometricMap:
         win = self.codes[projection.window]
         win[projection.visible & (win == UNKNOWN)] = FREE
         win[projection.obstacles] = OCCUPIED
+        self.camera_xy = np.asarray(projection.camera_xy, dtype=float)
 
     def explored(self) -> np.ndarray:
         """Cells any frame saw (FREE or OCCUPIED)."""
@@ -70,6 +73,9 @@ class GeometricMap:
         return navigable_mask(self.codes, self.spec.resolution, self.params.agent_radius)
 
     def frontiers(self) -> Frontiers:
+        if self.params.frontier_rule == "vlfm" and self.camera_xy is not None:
+            from clue_drake.core.peer_maps import vlfm_frontiers  # peer_maps builds on this module
+            return vlfm_frontiers(self.codes, self.spec, self.camera_xy, self.params)
         return extract_frontiers(self.codes, self.spec, agent_radius=self.params.agent_radius,
                                  min_size=self.params.min_frontier_size)
 
@@ -116,11 +122,18 @@ def extract_frontiers(codes: np.ndarray, spec: GridSpec, *, agent_radius: float,
     nav = navigable_mask(codes, spec.resolution, agent_radius).astype(np.uint8)
     touches_unknown = cv2.dilate((codes == UNKNOWN).astype(np.uint8), np.ones((3, 3), np.uint8))
     contours, _ = cv2.findContours(nav, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    return contour_frontiers(contours, touches_unknown.astype(bool), spec, offset, min_size)
+
+
+def contour_frontiers(contours, on_frontier: np.ndarray, spec: GridSpec, offset, min_size: float) -> Frontiers:
+    """The runs of contour cells (``cv2.findContours`` output with CHAIN_APPROX_NONE, on
+    a window whose cell (0, 0) is ``offset`` of ``spec``) where ``on_frontier`` is set,
+    as frontiers: each run's arc-length midpoint and length, runs of two cells or more
+    and at least ``min_size`` long."""
     points, sizes = [], []
     for contour in contours:
         cells = contour[:, 0, ::-1]  # (row, col) in boundary order, in the window
-        on_frontier = touches_unknown[cells[:, 0], cells[:, 1]].astype(bool)
-        for run in _circular_runs(on_frontier):
+        for run in _circular_runs(on_frontier[cells[:, 0], cells[:, 1]]):
             path = cells[run].astype(float)
             steps = np.hypot(*np.diff(path, axis=0).T)
             arc = np.concatenate([[0.0], np.cumsum(steps)])

@@ -9,6 +9,8 @@ confidence; a cell seen before is fused by eqs. (2)-(3):
 ``v <- (c_cur v_cur + c_prev v_prev)/(c_cur + c_prev)``,
 ``c <- (c_cur^2 + c_prev^2)/(c_cur + c_prev)``.
 Cells not visible this frame (outside the FoV, occluded, beyond range) keep their values.
+"Visible" is the projection's ``value_visible`` where it has one (VLFM's cone, to each
+column's farthest return: ``MappingParams.value_cone``).
 
 The confidence depends only on the view geometry, so all channels share one confidence
 map. :meth:`ValueMapParams.vlfm` gives VLFM's variant instead: confidence floored at
@@ -88,7 +90,8 @@ class ValueMap:
         if projection.spec != self.spec:
             raise ValueError(f"ValueMap.update: projection grid {projection.spec} is not "
                              f"the map grid {self.spec}")
-        rr, cc = np.nonzero(projection.visible)
+        in_view = projection.visible if projection.value_visible is None else projection.value_visible
+        rr, cc = np.nonzero(in_view)
         if rr.size == 0:
             return
         c_cur = confidence(projection.theta[rr, cc], projection.hfov,

@@ -80,6 +80,7 @@ from scipy.spatial import cKDTree
 
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer
 from clue_drake.core.kinematics import wrap_angle
+from clue_drake.core.peer_stopping import ApexnavTargetRule, PeerStoppingParams, VlfmTargetRule, make_target_rule
 from clue_drake.core.planning import DistanceField
 from clue_drake.perception.types import Detection
 
@@ -251,6 +252,9 @@ class NavigationParams:
     no_frontier_patience: int = 3
     """Stop with "no_frontier" after this many exploring ticks without a frontier."""
     verification: VerificationParams = field(default_factory=VerificationParams)
+    stopping: PeerStoppingParams = field(default_factory=PeerStoppingParams)
+    """``rule`` "vlfm" or "apexnav" hands the target decision to that peer's rule
+    (:mod:`clue_drake.core.peer_stopping`) in place of verification."""
 
     def __post_init__(self):
         self.validate()
@@ -262,6 +266,7 @@ class NavigationParams:
                 f"NavigationParams: need spin_steps >= 0, no_frontier_patience >= 1; "
                 f"got {self.spin_steps}, {self.no_frontier_patience}")
         self.verification.validate()
+        self.stopping.validate()
 
 
 def _xy(detection: Detection) -> np.ndarray | None:
@@ -458,6 +463,12 @@ class Navigator:
     events: list = field(default_factory=list)
     views_taken: int = 0
     """Views of candidates taken, all candidates together (a cost counter)."""
+    target_rule: VlfmTargetRule | ApexnavTargetRule | None = None
+    """The peer's target rule made from ``params.stopping`` (None: CLUE's own)."""
+
+    def __post_init__(self):
+        if self.target_rule is None:
+            self.target_rule = make_target_rule(self.target, self.params.stopping)
 
     def step(self, *, pose, detections: Sequence[Detection],
              reachability: Callable[[], DistanceField], geo: GridLayer,
@@ -499,7 +510,7 @@ class Navigator:
             return NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER, label="frontier")
         if self.mode == NavMode.VERIFY:
             return self._verify(pose, detections, reachability, geo, path_available)
-        return self._approach(pose, reachability)
+        return self._approach(pose, reachability, detections)
 
     # -- states ------------------------------------------------------------------------
 
@@ -528,6 +539,12 @@ class Navigator:
 
     def _candidate_or(self, goal, pose, detections, reachability, geo) -> NavGoal | None:
         """Start on a new candidate if this tick's detections give one, else ``goal``."""
+        if self.target_rule is not None:
+            position = self.target_rule.observe(detections, pose)
+            if position is None:
+                return goal
+            self.events.append((self.tick, "candidate", position.tolist()))
+            return self._accept(position, pose, reachability)
         picked = self._pick_candidate(detections, pose)
         if picked is None:
             return goal
@@ -702,8 +719,18 @@ class Navigator:
         self.approach_ticks = 0
         return self._approach(pose, reachability)
 
-    def _approach(self, pose, reachability) -> NavGoal:
+    def _approach(self, pose, reachability, detections=None) -> NavGoal:
+        """``detections`` (None on the tick of acceptance, already observed) go to the
+        peer's target rule, which moves the target or, once it has none, sends the
+        agent back to exploring."""
         p = self.params
+        if self.target_rule is not None and detections is not None:
+            position = self.target_rule.observe(detections, pose)
+            if position is None:
+                self.events.append((self.tick, "lost", self.accepted.tolist()))
+                self.accepted = None
+                return self._explore()
+            self.accepted = position
         self.approach_ticks += 1
         # Re-chosen every tick: the map grows on the way and may open a nearer cell.
         self.approach_point = nearest_reachable(reachability(), self.accepted)

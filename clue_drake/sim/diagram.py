@@ -130,7 +130,9 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
                             collision_free=GridLayer(gt.spec, gt.clearance > 0 if box else gt.navigable),
                             initial_pose=tuple(start), pose_input=jackal.pose_input,
                             name="diff_drive_base")
-    classes = [category] + [c for c in knowledge.contextual_objects if c != category]
+    # ApexNav's fusion also needs detections of the target's look-alikes.
+    look_alikes = scenario.exploration.navigation.stopping.similar_objects.get(category, [])
+    classes = list(dict.fromkeys([category, *knowledge.contextual_objects, *look_alikes]))
     perception = AddPerception(
         builder=builder, camera=jackal.sensor, config=scenario.perception,
         prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],

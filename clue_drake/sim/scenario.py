@@ -7,26 +7,36 @@ loader is strict: an unknown key anywhere is an error naming it.
 
 Presets (the paper's Tables I–III, runnable):
 
-=====================  ==============  ===============================  ============
-preset                 fusion          exploration                      verification
-=====================  ==============  ===============================  ============
-clue                   adaptive (1-H,  CLUE §IV-B: TSP until a frontier  multi-view
-                       H)              scores > tau_s, then greedy best
-clue_apexnav_switch    adaptive        ApexNav's mode switch            multi-view
-target_only            target only     CLUE §IV-B                       multi-view
-rooms_only             (1, 0)          CLUE §IV-B                       multi-view
-objects_only           (0, 1)          CLUE §IV-B                       multi-view
-fixed_05_05            (0.5, 0.5)      CLUE §IV-B                       multi-view
-vlfm                   target only     greedy best frontier (VLFM)      single view
-apexnav                target only     ApexNav's mode switch            single view
-=====================  ==============  ===============================  ============
+=======================  ============  ================================  ===============
+preset                   fusion        exploration                       verification
+=======================  ============  ================================  ===============
+clue                     adaptive      CLUE §IV-B: TSP until a frontier  multi-view
+                         (1-H, H)      scores > tau_s, then greedy best
+clue_apexnav_switch      adaptive      ApexNav's mode switch             multi-view
+target_only              target only   CLUE §IV-B                        multi-view
+rooms_only               (1, 0)        CLUE §IV-B                        multi-view
+objects_only             (0, 1)        CLUE §IV-B                        multi-view
+fixed_05_05              (0.5, 0.5)    CLUE §IV-B                        multi-view
+vlfm                     target only   VLFM: greedy best frontier by     VLFM's target
+                                       median of non-zero value cells,   cloud, stop
+                                       on VLFM's frontier map            within 0.9 m
+apexnav                  target only   ApexNav's mode switch             ApexNav's
+                                                                         target fusion
+vlfm_first_detection     target only   greedy best frontier (max)        first detection
+apexnav_first_detection  target only   ApexNav's mode switch             first detection
+=======================  ============  ================================  ===============
 
 Table III's fixed (1.0, 0.0) and (0.0, 1.0) are exactly ``rooms_only`` and
-``objects_only``; ``vlfm`` also uses VLFM's value-map update (confidence floor 0.25,
-weak views never overwrite).
+``objects_only``; ``vlfm`` and ``vlfm_first_detection`` also use VLFM's value-map update
+(confidence floor 0.25, weak views never overwrite). ``vlfm`` and ``apexnav`` follow the
+peers' released code field by field (docs/peers.md: each behaviour, the peer's file, our
+field and value, and what we could not reproduce); the ``*_first_detection`` presets are
+what they were before, CLUE's maps with the first detection at tau_c accepted, kept as
+ablations.
 """
 
 import copy
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -34,10 +44,13 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 from clue_drake.core.depth_projection import MappingParams
+from clue_drake.core.exploration import ExplorationParams
 from clue_drake.core.fusion import FusionParams
 from clue_drake.core.object_cues import ObjectCueParams
+from clue_drake.core.peer_stopping import PeerStoppingParams
 from clue_drake.core.planning import PlanningParams
 from clue_drake.core.value_map import ValueMapParams
+from clue_drake.core.verification import NavigationParams
 from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.systems.diff_drive import DiffDriveBaseParams
 from clue_drake.systems.exploration import ExplorationSystemsConfig
@@ -115,6 +128,7 @@ def _preset(fusion: FusionParams, strategy: str = "clue", verify: bool = True,
             semantic_threshold: float | None = None,
             value_map: ValueMapParams | None = None):
     def apply(s: Scenario) -> None:
+        _reset_peer_settings(s)
         s.fusion = fusion
         s.exploration.exploration.strategy = strategy
         if semantic_threshold is not None:
@@ -124,6 +138,61 @@ def _preset(fusion: FusionParams, strategy: str = "clue", verify: bool = True,
     return apply
 
 
+def _reset_peer_settings(s: Scenario) -> None:
+    """The fields the peer presets set, back to their defaults, so that a scenario
+    re-run under another method (``load_scenario(method=...)``) drops them."""
+    mapping, navigation = MappingParams(), NavigationParams()
+    for name in ("frontier_rule", "inflation_square_cells", "min_unexplored_area", "value_cone", "column_angles"):
+        setattr(s.mapping, name, getattr(mapping, name))
+    exploration = ExplorationParams()
+    for name in ("score_reduction", "score_radius", "semantic_threshold", "sigma_threshold",
+                 "max_to_mean_threshold", "max_to_mean_percentage"):
+        setattr(s.exploration.exploration, name, getattr(exploration, name))
+    s.exploration.navigation.stopping = navigation.stopping
+    s.exploration.navigation.stop_distance = navigation.stop_distance
+
+
+# ApexNav's LLM answers for HM3D (llm/answers/llm_answer_hm3d.txt): look-alikes and the
+# fused confidence that accepts each target, in our category names (docs/peers.md).
+APEXNAV_SIMILAR_OBJECTS = {
+    "couch": ["chair", "bed", "dining table"],
+    "tv": ["laptop", "picture"],
+    "chair": ["couch", "toilet", "potted plant"],
+    "toilet": ["chair", "potted plant", "sink"],
+    "bed": ["couch", "dining table"],
+    "potted plant": ["floor lamp", "toilet"],
+}
+APEXNAV_CLASS_THRESHOLDS = {"couch": 0.6, "tv": 0.45, "chair": 0.5, "toilet": 0.45, "bed": 0.65,
+                            "potted plant": 0.4}
+
+
+def _vlfm(s: Scenario) -> None:
+    """VLFM as its code runs in Habitat (docs/peers.md has each field's source)."""
+    _preset(FusionParams("target_only"), verify=False, semantic_threshold=-1e9, value_map=ValueMapParams.vlfm())(s)
+    s.exploration.exploration.score_reduction = "median_nonzero"
+    s.exploration.exploration.score_radius = 0.5
+    s.mapping.frontier_rule = "vlfm"
+    s.mapping.inflation_square_cells = 7
+    s.mapping.min_unexplored_area = 1.5
+    s.mapping.value_cone = "max_depth"
+    s.mapping.column_angles = "linspace"
+    s.exploration.navigation.stop_distance = 0.9  # pointnav_stop_radius
+    s.exploration.navigation.stopping = PeerStoppingParams(
+        rule="vlfm", detection_confidence=0.4, max_depth=s.mapping.max_depth,
+        camera_hfov=math.radians(s.camera.hfov_deg))
+
+
+def _apexnav(s: Scenario) -> None:
+    """ApexNav as its code runs in Habitat (docs/peers.md has each field's source)."""
+    _preset(FusionParams("target_only"), strategy="apexnav", verify=False)(s)
+    s.exploration.exploration.sigma_threshold = 0.015
+    s.exploration.exploration.max_to_mean_threshold = 1.10
+    s.exploration.exploration.max_to_mean_percentage = 0.90
+    s.exploration.navigation.stopping = PeerStoppingParams(
+        rule="apexnav", detection_confidence=0.4, min_observations=2,
+        similar_objects=copy.deepcopy(APEXNAV_SIMILAR_OBJECTS), class_thresholds=dict(APEXNAV_CLASS_THRESHOLDS))
+
+
 PRESETS = {
     "clue": _preset(FusionParams("adaptive")),
     "clue_apexnav_switch": _preset(FusionParams("adaptive"), strategy="apexnav"),
@@ -131,10 +200,14 @@ PRESETS = {
     "rooms_only": _preset(FusionParams("rooms_only")),
     "objects_only": _preset(FusionParams("objects_only")),
     "fixed_05_05": _preset(FusionParams("fixed", 0.5, 0.5)),
-    # VLFM: always the best-valued frontier (a threshold every score exceeds).
-    "vlfm": _preset(FusionParams("target_only"), verify=False, semantic_threshold=-1e9,
-                    value_map=ValueMapParams.vlfm()),
-    "apexnav": _preset(FusionParams("target_only"), strategy="apexnav", verify=False),
+    "vlfm": _vlfm,
+    "apexnav": _apexnav,
+    # The presets before the faithful ones, as ablations: CLUE's map and frontiers, the
+    # first detection at tau_c accepted. VLFM's: always the best-valued frontier (a
+    # threshold every score exceeds), max over the disc.
+    "vlfm_first_detection": _preset(FusionParams("target_only"), verify=False, semantic_threshold=-1e9,
+                                    value_map=ValueMapParams.vlfm()),
+    "apexnav_first_detection": _preset(FusionParams("target_only"), strategy="apexnav", verify=False),
 }
 
 
