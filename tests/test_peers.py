@@ -38,7 +38,7 @@ VLFM_FIELDS = [
     ("mapping.column_angles", "linspace"),
 ]
 APEXNAV_FIELDS = [
-    ("fusion.mode", "target_only"),
+    ("fusion.mode", "rooms_only"),
     ("exploration.exploration.strategy", "apexnav"),
     ("exploration.exploration.sigma_threshold", 0.015),
     ("exploration.exploration.max_to_mean_threshold", 1.10),

@@ -51,8 +51,10 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   a view of it, and the side that can see it deserves its own verdict (its views
   avoid the bearings already judged).
 
-  With ``enabled = False`` a single detection is accepted at once (VLFM/ApexNav-style),
-  so presets can switch verification off.
+  With ``enabled = False`` a single detection is accepted at once, so presets can
+  switch verification off. With ``stopping.rule`` "vlfm" or "apexnav" the peer's own
+  rule (:mod:`clue_drake.core.peer_stopping`) names the target instead, every tick,
+  also while approaching it (it may move it or drop it: back to EXPLORE).
 - APPROACH: drive to the reachable cell nearest the accepted position (for an object
   that is an obstacle on the map, that is its edge plus the agent radius), re-chosen
   every tick as the map grows, and stop there or once within ``stop_distance`` of the

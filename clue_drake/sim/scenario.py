@@ -20,7 +20,7 @@ fixed_05_05              (0.5, 0.5)    CLUE §IV-B                        multi-
 vlfm                     target only   VLFM: greedy best frontier by     VLFM's target
                                        median of non-zero value cells,   cloud, stop
                                        on VLFM's frontier map            within 0.9 m
-apexnav                  target only   ApexNav's mode switch             ApexNav's
+apexnav                  (1, 0)        ApexNav's mode switch             ApexNav's
                                                                          target fusion
 vlfm_first_detection     target only   greedy best frontier (max)        first detection
 apexnav_first_detection  target only   ApexNav's mode switch             first detection
@@ -184,7 +184,8 @@ def _vlfm(s: Scenario) -> None:
 
 def _apexnav(s: Scenario) -> None:
     """ApexNav as its code runs in Habitat (docs/peers.md has each field's source)."""
-    _preset(FusionParams("target_only"), strategy="apexnav", verify=False)(s)
+    # One prompt names the LLM's room and the target: the two channels, summed.
+    _preset(FusionParams("rooms_only"), strategy="apexnav", verify=False)(s)
     s.exploration.exploration.sigma_threshold = 0.015
     s.exploration.exploration.max_to_mean_threshold = 1.10
     s.exploration.exploration.max_to_mean_percentage = 0.90
