@@ -261,15 +261,15 @@ def _value_cone(depth, u, R, cam, intrinsics: CameraIntrinsics, params: MappingP
     beyond ``max_depth`` counts as ``max_depth``, as Habitat clips depth), measured
     along the optical axis with the column offset z tan(angle) sideways, and/or the
     column angles spread evenly over the FoV."""
+    yaw = np.arctan2(R[1, 2], R[0, 2])
     if params.column_angles == "linspace":
         angle = -intrinsics.hfov / 2 + intrinsics.hfov * u / (intrinsics.width - 1)
-        yaw = np.arctan2(R[1, 2], R[0, 2])
         bearing = yaw - angle  # image x (u) points right, i.e. clockwise from above
     if params.value_cone == "max_depth":
         far = np.isposinf(depth) | (depth > params.max_depth)
         z = np.where(far, params.max_depth, np.where(valid_depth(depth, params.min_depth, params.max_depth),
                                                      depth, 0)).max(axis=0)
-        reach = z / np.cos(bearing - np.arctan2(R[1, 2], R[0, 2]))
+        reach = z / np.cos(bearing - yaw)  # forward depth z -> range along the column's ray
     ends = cam[:2] + reach[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
     return np.vstack([cam[:2], ends])
 
