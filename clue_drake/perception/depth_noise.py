@@ -62,13 +62,17 @@ class DepthNoiseParams:
                                           + np.float32(self.axial_b) * np.square(z - np.float32(self.axial_z0)))
 
 
-def depth_edges(depth: np.ndarray, jump: float) -> np.ndarray:
+def depth_edges(depth: np.ndarray, jump: float, valid: np.ndarray | None = None) -> np.ndarray:
     """Pixels with a valid return whose 3x3 neighbourhood spans more than ``jump`` x z
-    (a missing or out-of-range neighbour counts as an edge)."""
-    z = np.where(np.isfinite(depth) & (depth > 0), depth, 0).astype(np.float32)
-    far = np.where(z > 0, z, np.float32(1e6))
+    (a missing or out-of-range neighbour counts as an edge). ``valid``: the pixels with
+    a finite, positive depth, where the caller has them."""
+    depth = np.asarray(depth, np.float32)
+    if valid is None:
+        valid = np.isfinite(depth) & (depth > 0)
+    far = np.where(valid, depth, np.float32(1e6))
     spread = cv2.morphologyEx(far, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))  # max - min
-    return (z > 0) & (spread > jump * z)
+    # Off the valid pixels the comparison's value does not matter: they are masked out.
+    return valid & (spread > jump * depth)
 
 
 @lru_cache(maxsize=1)
@@ -94,13 +98,22 @@ def add_depth_noise(depth: np.ndarray, params: DepthNoiseParams, noise_scale: fl
     if depth.size > bank.size:
         raise ValueError(f"add_depth_noise: images up to {bank.size} pixels, got {depth.size}")
     start = int(rng.integers(0, bank.size - depth.size + 1))
-    noise = bank[start:start + depth.size].reshape(depth.shape) * params.axial_sigma(
-        np.where(valid, depth, np.float32(params.axial_z0)), noise_scale)
-    noisy = np.where(valid, depth + noise, depth)
+    # In place, in the order (and float32 rounding) of params.axial_sigma and
+    # depth + noise, so the image is the same bits with fewer passes over it.
+    noisy = np.where(valid, depth, np.float32(params.axial_z0))
+    noisy -= np.float32(params.axial_z0)
+    np.square(noisy, out=noisy)
+    noisy *= np.float32(params.axial_b)
+    noisy += np.float32(params.axial_a)
+    noisy *= np.float32(noise_scale)
+    noisy *= bank[start:start + depth.size].reshape(depth.shape)
+    noisy += depth
+    np.copyto(noisy, depth, where=~valid)
     u = rng.random(depth.shape, dtype=np.float32)
     dropped = u < min(1.0, noise_scale * params.random_dropout)
-    dropped |= depth_edges(depth, params.edge_jump) & (u < min(1.0, noise_scale * params.edge_dropout))
+    dropped |= depth_edges(depth, params.edge_jump, valid) & (u < min(1.0, noise_scale * params.edge_dropout))
     if shiny is not None:
         dropped |= shiny & (u < min(1.0, noise_scale * params.shiny_dropout))
-    np.putmask(noisy, valid & dropped, np.float32(0.0))
+    dropped &= valid
+    np.putmask(noisy, dropped, np.float32(0.0))
     return noisy

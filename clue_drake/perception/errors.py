@@ -266,10 +266,17 @@ def mask_point_W(mask: np.ndarray, depth: np.ndarray, K, X_WC: np.ndarray, box=N
                  ) -> np.ndarray | None:
     """World point at the mask's pixel centroid and median valid depth (None: no valid
     depth). ``box`` (x0, y0, x1, y1), where known, bounds the pixels looked at."""
-    x0, y0 = (0, 0) if box is None else (int(box[0]), int(box[1]))
-    if box is not None:
-        win = (slice(y0, int(math.ceil(box[3]))), slice(x0, int(math.ceil(box[2]))))
-        mask, depth = mask[win], depth[win]
+    if box is None:
+        return window_point_W(mask, depth, 0, 0, K, X_WC)
+    x0, y0 = int(box[0]), int(box[1])
+    win = (slice(y0, int(math.ceil(box[3]))), slice(x0, int(math.ceil(box[2]))))
+    return window_point_W(mask[win], depth[win], y0, x0, K, X_WC)
+
+
+def window_point_W(mask: np.ndarray, depth: np.ndarray, y0: int, x0: int, K, X_WC: np.ndarray
+                   ) -> np.ndarray | None:
+    """:func:`mask_point_W` of a mask and depth cut from the image at row ``y0``,
+    column ``x0``."""
     z = depth[mask]
     z = z[np.isfinite(z) & (z > 0)]
     if z.size == 0:

@@ -51,6 +51,7 @@ that of the model above.
 """
 
 
+import functools
 import math
 import re
 import zlib
@@ -60,6 +61,7 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
+from scipy import ndimage
 
 from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.perception.errors import (
@@ -71,7 +73,6 @@ from clue_drake.perception.errors import (
     dilate,
     jitter_box,
     mask_box,
-    mask_point_W,
     merge_confusions,
     name_hash,
     object_view_bin,
@@ -79,6 +80,7 @@ from clue_drake.perception.errors import (
     pick,
     room_row,
     split,
+    window_point_W,
 )
 from clue_drake.perception.types import Detection, Frame
 from clue_drake.world.categories import CATEGORIES
@@ -185,8 +187,9 @@ class SimulatedPerceptionParams:
                                  f">= 0 and sum to <= 1, got {row!r}")
 
 
-def _frame_hash(label: np.ndarray) -> int:
-    return zlib.crc32(np.ascontiguousarray(label).tobytes())
+def _frame_hash(frame: Frame) -> int:
+    """crc32 of the label image's bytes, once per frame (scorer and detector share it)."""
+    return frame.cached("label_crc32", lambda: zlib.crc32(np.ascontiguousarray(frame.label)))
 
 
 def _rng(seed: int, stream: int, frame_hash: int, name: str) -> np.random.Generator:
@@ -203,7 +206,8 @@ def _require_label(frame: Frame, who: str) -> np.ndarray:
 def _label_sums(label: np.ndarray, weights: np.ndarray | None = None) -> dict[int, float]:
     """Pixel count (or sum of ``weights``) per label value present, in one O(pixels)
     pass (labels are Drake's non-negative RenderLabel values)."""
-    flat = np.asarray(label).ravel()
+    # One conversion to the index type bincount works in, not one per call.
+    flat = np.asarray(label).ravel().astype(np.intp, copy=False)
     if flat.size and flat.min() < 0:
         raise ValueError(f"label image has negative values (min {flat.min()}); expected "
                          "RenderLabel values >= 0")
@@ -211,6 +215,11 @@ def _label_sums(label: np.ndarray, weights: np.ndarray | None = None) -> dict[in
     present = np.flatnonzero(counts)
     sums = counts if weights is None else np.bincount(flat, weights=weights.ravel())
     return dict(zip(present.tolist(), sums[present].tolist()))
+
+
+def _flat_labels(frame: Frame) -> np.ndarray:
+    """The frame's label image as one row of bincount's index type, once per frame."""
+    return frame.cached("flat_labels", lambda: frame.label.ravel().astype(np.intp))
 
 
 @lru_cache(maxsize=8)
@@ -293,8 +302,10 @@ class SimulatedScorer:
 
     def _weighted_sums(self, frame: Frame) -> tuple[dict[int, float], float]:
         label = _require_label(frame, "SimulatedScorer")
-        w = center_weights(*label.shape[:2], self.params.center_sigma)
-        return _label_sums(label, w), float(w.sum())
+        sigma = self.params.center_sigma
+        return frame.cached(("center_weighted_sums", sigma), lambda: (
+            _label_sums(_flat_labels(frame), center_weights(*label.shape[:2], sigma)),
+            float(center_weights(*label.shape[:2], sigma).sum())))
 
     def view_shares(self, frame: Frame, prompts: Sequence[str], sums=None) -> np.ndarray:
         """f of the module docstring per prompt: centre-weighted share of the view (room
@@ -318,7 +329,7 @@ class SimulatedScorer:
         correlated by the camera's viewpoint bin."""
         per_label, total = sums or self._weighted_sums(frame)
         e = self.errors
-        frame_hash = _frame_hash(frame.label)
+        frame_hash = _frame_hash(frame)
         view = camera_view_bin(frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
         shares: dict[str, list] = {}
         cues: dict[str, float] = {}
@@ -360,7 +371,7 @@ class SimulatedScorer:
         p, e = self.params, self.errors
         per_label, total = sums = self._weighted_sums(frame)
         shares = self.view_shares(frame, prompts, sums)
-        frame_hash = _frame_hash(frame.label)
+        frame_hash = _frame_hash(frame)
         sigma = p.score_noise if self.noise_scale == 0 else math.hypot(p.score_noise, e.itc_view_noise)
         out = np.empty(len(prompts))
         for k, (prompt, f) in enumerate(zip(prompts, shares)):
@@ -374,40 +385,82 @@ class SimulatedScorer:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class VisibleInstance:
-    """One object instance as the frame shows it."""
+    """One object instance as the frame shows it: its pixels within its box
+    (``window_mask`` on the image rows and columns ``window``), the full-image ``mask``
+    made from them on first use (most instances in view are never detected, and a
+    full-image mask per instance would cost more than the rest of the detector)."""
 
     instance_id: str
     category: str
-    mask: np.ndarray
-    box: tuple[float, float, float, float]  # (x0, y0, x1, y1), x1/y1 exclusive pixel edges
+    window: tuple[slice, slice]  # the box's rows and columns
+    window_mask: np.ndarray
+    image_shape: tuple[int, int]
     area_px: int
     truncation: float  # share of the box perimeter on the image border
 
+    @property
+    def box(self) -> tuple[float, float, float, float]:
+        """(x0, y0, x1, y1), x1/y1 exclusive pixel edges."""
+        rows, cols = self.window
+        return float(cols.start), float(rows.start), float(cols.stop), float(rows.stop)
 
-def visible_instances(label: np.ndarray, lookup: LabelLookup, min_pixels: int = 1
+    @functools.cached_property
+    def mask(self) -> np.ndarray:
+        mask = np.zeros(self.image_shape, bool)
+        mask[self.window] = self.window_mask
+        mask.setflags(write=False)
+        return mask
+
+    def point_W(self, depth: np.ndarray, K, X_WC: np.ndarray) -> np.ndarray | None:
+        """:func:`~clue_drake.perception.errors.mask_point_W` of this instance."""
+        rows, cols = self.window
+        return window_point_W(self.window_mask, depth[self.window], rows.start, cols.start, K, X_WC)
+
+
+def visible_instances(label: np.ndarray, lookup: LabelLookup, min_pixels: int = 1, counts=None
                       ) -> list[VisibleInstance]:
-    """Object instances in ``label`` with at least ``min_pixels`` pixels, sorted by id."""
+    """Object instances in ``label`` with at least ``min_pixels`` pixels, sorted by id.
+    ``counts``: ``_label_sums(label)`` where the caller has it already. One pass over the
+    image maps labels to instances and finds every instance's box (scipy's
+    ``find_objects``); each mask is then made within its box."""
     by_instance: dict[str, list[int]] = {}
     area: dict[str, int] = {}
     category: dict[str, str] = {}
-    for v, n in _label_sums(label).items():
+    counts = counts if counts is not None else _label_sums(label)
+    for v, n in counts.items():
         info = lookup.get(v)
         if info is not None and info.kind == "object":
             by_instance.setdefault(info.instance_id, []).append(v)
             area[info.instance_id] = area.get(info.instance_id, 0) + n
             category[info.instance_id] = info.category
+    ids = [iid for iid in sorted(by_instance) if area[iid] >= min_pixels]
+    if not ids:
+        return []
+    # Label value -> 1 + the instance's index in `ids` (0: not a kept instance).
+    index = np.zeros(max(counts) + 1, np.int32)
+    for k, iid in enumerate(ids):
+        index[by_instance[iid]] = k + 1
+    label = np.asarray(label)
+    instance_image = index[label]
+    h, w = label.shape[:2]
     out = []
-    for iid in sorted(by_instance):
-        if area[iid] < min_pixels:
-            continue
-        mask = np.isin(label, by_instance[iid])
-        x0, y0, x1, y1 = box = mask_box(mask)
-        on_border = (mask[0].sum() + mask[-1].sum() + mask[:, 0].sum() + mask[:, -1].sum())
+    for k, (iid, window) in enumerate(zip(ids, ndimage.find_objects(instance_image, len(ids)))):
+        rows, cols = window
+        sub = instance_image[window] == k + 1
+        x0, y0, x1, y1 = cols.start, rows.start, cols.stop, rows.stop
+        # The mask's pixels on the image border: rows 0 and h - 1, columns 0 and w - 1.
+        on_border = ((sub[0].sum() if y0 == 0 else 0) + (sub[-1].sum() if y1 == h else 0)
+                     + (sub[:, 0].sum() if x0 == 0 else 0) + (sub[:, -1].sum() if x1 == w else 0))
         truncation = min(1.0, on_border / (2.0 * ((x1 - x0) + (y1 - y0))))
-        out.append(VisibleInstance(iid, category[iid], mask, box, area[iid], float(truncation)))
+        out.append(VisibleInstance(iid, category[iid], window, sub, (h, w), area[iid], float(truncation)))
     return out
+
+
+def _overlap(a: tuple[slice, slice], b: tuple[slice, slice]) -> bool:
+    """Whether two (rows, columns) windows share a pixel."""
+    return all(p.start < q.stop and q.start < p.stop for p, q in zip(a, b))
 
 
 class SimulatedDetector:
@@ -447,11 +500,11 @@ class SimulatedDetector:
         p, e = self.params, self.errors
         noisy = self.noise_scale > 0
         wanted = set(classes)
-        frame_hash = _frame_hash(label)
-        instances = visible_instances(label, self.lookup, p.min_pixels)
-        points = {inst.instance_id: mask_point_W(inst.mask, frame.depth, frame.intrinsics,
-                                                 frame.X_WC, inst.box) if noisy else None
-                  for inst in instances}
+        frame_hash = _frame_hash(frame)
+        instances = visible_instances(label, self.lookup, p.min_pixels,
+                                      frame.cached("label_counts", lambda: _label_sums(_flat_labels(frame))))
+        points = {inst.instance_id: inst.point_W(frame.depth, frame.intrinsics, frame.X_WC)
+                  if noisy else None for inst in instances}
         views = {iid: object_view_bin(point, frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
                  for iid, point in points.items()}
         detections = []
@@ -494,7 +547,7 @@ class SimulatedDetector:
         Partial cover, bleed and boundary work on a window around the box (their cost
         is the object's, not the image's)."""
         e = self.errors
-        h, w = inst.mask.shape
+        h, w = inst.image_shape
         u = rng.random(6)
         radius = int(round(rng.normal(0.0, e.mask_boundary_px))) if e.mask_boundary_px > 0 else 0
         shifts = rng.normal(0.0, e.box_jitter, size=4) if e.box_jitter > 0 else np.zeros(4)
@@ -513,12 +566,13 @@ class SimulatedDetector:
         sub = boundary_error(sub, radius)
         if radius:
             errs.append("boundary")
-        mask = np.zeros_like(inst.mask)
+        mask = np.zeros((h, w), bool)
         mask[win] = sub
         if u[4] < e.merge_rate:
             near = dilate(inst.mask[win], 3)
             touching = [o for o in instances
-                        if o.instance_id != inst.instance_id and (o.mask[win] & near).any()]
+                        if o.instance_id != inst.instance_id and _overlap(o.window, win)
+                        and (o.mask[win] & near).any()]
             if touching:
                 other = max(touching, key=lambda o: o.area_px)
                 mask |= other.mask
@@ -549,7 +603,7 @@ class SimulatedDetector:
             x0, y0, x1, y1 = inst.box
             bw, bh = (x1 - x0) * (0.3 + 0.5 * u[1]), (y1 - y0) * (0.3 + 0.5 * u[2])
             bx0, by0 = x0 + u[3] * (x1 - x0 - bw), y0 + u[4] * (y1 - y0 - bh)
-            mask = np.zeros_like(inst.mask)
+            mask = np.zeros(inst.image_shape, bool)
             mask[int(by0):int(math.ceil(by0 + bh)), int(bx0):int(math.ceil(bx0 + bw))] = True
             mask &= inst.mask
             if not mask.any():

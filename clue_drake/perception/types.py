@@ -8,9 +8,9 @@ forward along the optical axis; ``X_WC`` is its pose in the world as a 4x4 matri
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -50,7 +50,11 @@ class Frame:
     """One RGB-D observation. ``rgb`` is None where no colour image was rendered (the
     simulated backend reads only ``label``); ``depth`` in metres (float32; 0, NaN and inf mean no
     return); ``label`` is the rendered label image (int32) where the simulator gives
-    one, else None; ``X_WC`` the 4x4 camera pose in the world."""
+    one, else None; ``X_WC`` the 4x4 camera pose in the world.
+
+    A frame is one observation: its images are not modified once it is made, so what
+    backends derive from them (a label image's hash, its per-label pixel sums) is
+    computed once per frame and kept in :meth:`cached`, shared by scorer and detector."""
 
     rgb: np.ndarray | None
     depth: np.ndarray
@@ -58,6 +62,13 @@ class Frame:
     intrinsics: CameraIntrinsics
     label: np.ndarray | None = None
     time: float = 0.0
+    _derived: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+
+    def cached(self, key, compute: Callable[[], Any]) -> Any:
+        """``compute()``, computed once per frame and ``key``."""
+        if key not in self._derived:
+            self._derived[key] = compute()
+        return self._derived[key]
 
 
 @dataclass

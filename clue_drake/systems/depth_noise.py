@@ -38,9 +38,15 @@ class DepthNoise(LeafSystem):
         self._timer = timer
         params.validate()
         self._params, self._scale, self._seed = params, float(noise_scale), int(seed)
-        self._shiny = (np.concatenate([lookup.labels_where(kind="object", category=c)
-                                       for c in params.shiny_categories])
-                       if lookup is not None and params.shiny_categories else None)
+        shiny = (np.concatenate([lookup.labels_where(kind="object", category=c)
+                                 for c in params.shiny_categories])
+                 if lookup is not None and params.shiny_categories else None)
+        # Label value -> shiny?, over every value a 16-bit label image holds: one lookup
+        # per pixel instead of np.isin's sort.
+        self._shiny = None
+        if shiny is not None:
+            self._shiny = np.zeros(1 << 16, bool)
+            self._shiny[shiny.astype(np.uint16)] = True
         self._depth = self.DeclareAbstractInputPort("depth_image", AbstractValue.Make(ImageDepth32F()))
         self._label = self.DeclareAbstractInputPort("label_image", AbstractValue.Make(ImageLabel16I()))
         # Only the images are prerequisites (not time), so the image is computed once per
@@ -62,7 +68,7 @@ class DepthNoise(LeafSystem):
     def _noisy(self, image: ImageDepth32F, label: ImageLabel16I | None) -> ImageDepth32F:
         if self._scale == 0:  # exactly the rendered image
             return image
-        shiny = None if label is None else np.isin(label.data[:, :, 0], self._shiny)
+        shiny = None if label is None else self._shiny[label.data[:, :, 0].view(np.uint16)]
         noisy = add_depth_noise(image.data[:, :, 0], self._params, self._scale, self._seed, shiny)
         out = ImageDepth32F(image.width(), image.height())
         out.mutable_data[:, :, 0] = noisy
