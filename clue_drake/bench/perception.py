@@ -60,6 +60,14 @@ def add_arguments(parser) -> None:
                              "1 the documented default, 2 harsh)")
 
 
+def _views(frames, desc: str):
+    """``frames`` with a progress bar on stderr (``desc``, one step per view), as the
+    other long commands show."""
+    from tqdm import tqdm
+
+    return tqdm(frames, desc=desc, unit="view", leave=False)
+
+
 def _median_ms(times: list[float]) -> float:
     return round(1e3 * statistics.median(times), 3)
 
@@ -82,7 +90,7 @@ def detector_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: i
     pairs = {pair: [0, 0] for pair in confusions}  # [confused, n]
     ious, mask_errors, detected = [], {k: 0 for k in MASK_ERRORS}, 0
     partial_eligible = partial_n = 0
-    for frame in frames:
+    for frame in _views(frames, "detector error rates"):
         dets = detector.detect(frame, CLASSES)
         true = [d for d in dets if d.extras["instance_id"]]
         reported = {d.extras["instance_id"]: d for d in true}
@@ -183,7 +191,7 @@ def scorer_rates(frames, lookup, params: SimulatedPerceptionParams, *, seed: int
     e = scorer.errors
     seen, dominant, residuals, expected_correct = {}, [0, 0], [], 0.0
     expected = {}  # (true, predicted) -> sum over sightings of that view's rate
-    for frame in frames:
+    for frame in _views(frames, "room classifier and scores"):
         rooms = scorer.classify_rooms(frame)
         for r in rooms.values():
             seen[r.true_type, r.predicted] = seen.get((r.true_type, r.predicted), 0) + 1
@@ -226,7 +234,7 @@ def depth_rates(frames, config: PerceptionConfig) -> dict:
     p, scale = config.depth_noise, config.noise_scale
     err = {z: [] for z in (1.0, 2.0, 3.0, 4.0)}
     edges = edge_drop = valid = dropped = 0
-    for k, frame in enumerate(frames):
+    for k, frame in enumerate(_views(frames, "depth noise")):
         d = frame.depth
         noisy = add_depth_noise(d, p, scale, seed=k)
         ok = np.isfinite(d) & (d > 0)
@@ -250,7 +258,7 @@ def depth_rates(frames, config: PerceptionConfig) -> dict:
 def _simulated_times(frames, lookup, config: PerceptionConfig, seed: int) -> dict:
     scorer, detector = make_perception(config, lookup, seed=seed)  # as the closed loop builds them
     t_score, t_detect, t_localize, t_depth = [], [], [], []
-    for frame in frames:
+    for frame in _views(frames, "timing the simulated backend"):
         t_depth.append(_timed(add_depth_noise, frame.depth, config.depth_noise,
                               config.noise_scale, seed)[1])
         t_score.append(_timed(scorer.score, frame, PROMPTS)[1])
@@ -300,7 +308,7 @@ def run(args) -> dict:
     house = generate_house(args.seed)
     renderer = HouseRenderer(house)
     poses = sample_poses(house, args.frames, args.seed)
-    frames = [renderer.render(*pose) for pose in poses]
+    frames = [renderer.render(*pose) for pose in _views(poses, "rendering views")]
     config = PerceptionConfig(noise_scale=args.noise_scale)
     config.validate()
     K = renderer.intrinsics
