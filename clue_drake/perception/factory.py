@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from clue_drake.perception.depth_noise import DepthNoiseParams
 from clue_drake.perception.errors import PerceptionErrorParams
 from clue_drake.perception.localize import LocalizeParams
+from clue_drake.perception.odometry import OdometryDriftParams
 from clue_drake.perception.simulated import (
     SimulatedDetector,
     SimulatedPerceptionParams,
@@ -56,6 +57,9 @@ class PerceptionConfig:
     """torch device for the real backend; "" picks CUDA when present, else CPU."""
     localize: LocalizeParams = field(default_factory=LocalizeParams)
     """Mask -> 3D centre clustering and rejection thresholds."""
+    odometry: OdometryDriftParams = field(default_factory=OdometryDriftParams)
+    """Wheel-odometry drift of the pose the agent reads; off (all 0) by default, as
+    Habitat's GPS + compass is exact. Not scaled by ``noise_scale``."""
 
     def __post_init__(self):
         self.validate()
@@ -71,6 +75,7 @@ class PerceptionConfig:
         self.errors.validate()
         self.depth_noise.validate()
         self.localize.validate()
+        self.odometry.validate()
 
 
 def make_perception(config: PerceptionConfig, lookup: LabelLookup | None = None, *,

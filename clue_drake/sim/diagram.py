@@ -30,6 +30,7 @@ from clue_drake.sim.scenario import Scenario
 from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
 from clue_drake.systems.exploration import AddExplorationSystems, ExplorationHandles
 from clue_drake.systems.mapping import AddMappingSystems, MappingSystems
+from clue_drake.systems.odometry import OdometryDrift
 from clue_drake.systems.perception import AddPerception, Perception
 from clue_drake.util.timing import StageTimer
 from clue_drake.world.generator import generate_house, house_config
@@ -130,18 +131,26 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
                             collision_free=GridLayer(gt.spec, gt.clearance > 0 if box else gt.navigable),
                             initial_pose=tuple(start), pose_input=jackal.pose_input,
                             name="diff_drive_base")
+    robot_state, camera_pose = base.GetOutputPort("robot_state"), jackal.X_WC
+    if scenario.perception.odometry.enabled:  # the agent reads the drifting pose, evaluation the true one
+        odometry = builder.AddNamedSystem("odometry", OdometryDrift(
+            scenario.perception.odometry, seed=scenario.seed, schedule=schedule))
+        builder.Connect(robot_state, odometry.GetInputPort("robot_state"))
+        builder.Connect(camera_pose, odometry.GetInputPort("camera_pose"))
+        robot_state, camera_pose = odometry.GetOutputPort("robot_state"), odometry.GetOutputPort("camera_pose")
     classes = [category] + [c for c in knowledge.contextual_objects if c != category]
     perception = AddPerception(
         builder=builder, camera=jackal.sensor, config=scenario.perception,
         prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
-        classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed)
+        classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed,
+        camera_pose=camera_pose)
     mapping = AddMappingSystems(
         builder=builder, intrinsics=jackal.intrinsics, mapping_params=scenario.mapping,
         center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
         # Perception's frame, not the camera: one render per tick (docs/architecture.md).
-        depth_image=perception.GetOutputPort("depth_image"), camera_pose=jackal.X_WC,
+        depth_image=perception.GetOutputPort("depth_image"), camera_pose=camera_pose,
         scores=perception.GetOutputPort("scores"),
         detections=perception.GetOutputPort("detections"), knowledge=knowledge)
     exploration = AddExplorationSystems(
@@ -151,7 +160,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),
         detections=perception.GetOutputPort("detections"),
-        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"))
+        robot_state=robot_state, command=base.GetInputPort("command"))
     pose_logger = LogVectorOutput(base.GetOutputPort("robot_state"), builder,
                                   publish_triggers={TriggerType.kPeriodic},
                                   publish_period=schedule.period)

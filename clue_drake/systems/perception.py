@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U, RgbdSensor
 
 from clue_drake.perception.factory import PerceptionConfig, make_perception
@@ -164,10 +164,13 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
                   prompts: Sequence[str], classes: Sequence[str],
                   lookup: LabelLookup | None = None, schedule: TickSchedule | None = None,
                   timer: StageTimer | None = None, seed: int = 0,
+                  camera_pose: OutputPort | None = None,
                   name: str = "perception") -> Perception:
     """Adds a :class:`Perception` named ``name`` with the backends of ``config`` and
     connects ``camera``'s colour, depth, pose and (simulated backend only) label ports.
     ``lookup`` is the scene's label lookup, needed by the simulated backend.
+    ``camera_pose``: where the pose comes from instead of the camera's true pose (the
+    odometry's, :class:`~clue_drake.systems.odometry.OdometryDrift`).
 
     The depth goes through a :class:`~clue_drake.systems.depth_noise.DepthNoise` named
     ``name + "_depth_noise"`` (``config.depth_noise`` at ``config.noise_scale``); other
@@ -185,7 +188,8 @@ def AddPerception(*, builder: DiagramBuilder, camera: RgbdSensor, config: Percep
         X_BC=camera.default_depth_render_camera().core().sensor_pose_in_camera_body(),
         localize=config.localize, schedule=schedule, timer=timer))
     builder.Connect(depth_noise.GetOutputPort("depth_image"), perception.GetInputPort("depth_image"))
-    builder.Connect(camera.body_pose_in_world_output_port(), perception.GetInputPort("camera_pose"))
+    builder.Connect(camera_pose or camera.body_pose_in_world_output_port(),
+                    perception.GetInputPort("camera_pose"))
     # Each backend gets only the image it reads, so the other is never rendered.
     if simulated:
         builder.Connect(camera.label_image_output_port(), perception.GetInputPort("label_image"))
