@@ -281,3 +281,36 @@ depth_noise: {edge_dropout: 0.4}
     assert PerceptionConfig().noise_scale == 1.0  # the documented default is the default
     with pytest.raises(ValueError, match="noise_scale"):
         PerceptionConfig(noise_scale=-1.0)
+
+
+def test_spurious_detections_show_only_what_the_rendered_frame_shows():
+    """Issue 12's through-wall report, checked on rendered views of a generated house:
+    every textured-surface false positive's pixels show its surface in that frame (the
+    label image there is the surface's), and where it localises, the point lies on the
+    surface's footprint: nothing is read from behind a wall."""
+    import shapely.geometry as sg
+
+    from clue_drake.bench.render import sample_poses
+    from clue_drake.perception.localize import localize_detections
+    from clue_drake.world.categories import HM3D_TARGETS
+    from clue_drake.world.generator import generate_house
+    from clue_drake.world.scene import HouseRenderer
+
+    house = generate_house(3)
+    renderer = HouseRenderer(house)
+    footprints = {o.id: sg.Polygon(o.footprint()) for o in house.objects}
+    detector = SimulatedDetector(renderer.lookup, seed=3, noise_scale=2.0)  # harsh: more of them
+    spurious = located = 0
+    for pose in sample_poses(house, 40, 3):
+        frame = renderer.render(*pose, channels=("depth", "label"))
+        for det in localize_detections(detector.detect(frame, HM3D_TARGETS), frame):
+            surface = det.extras.get("surface_instance")
+            if not surface:
+                continue
+            spurious += 1
+            shown = {renderer.lookup.get(int(v)).instance_id for v in np.unique(frame.label[det.mask])}
+            assert shown == {surface}
+            if det.position_W is not None:
+                located += 1
+                assert footprints[surface].distance(sg.Point(*det.position_W[:2])) < 0.05
+    assert spurious >= 6 and located >= 5  # 8 and 7 with these seeds: the checks above ran
