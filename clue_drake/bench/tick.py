@@ -35,6 +35,9 @@ DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "diagrams" / "clue.yaml
 def add_arguments(parser) -> None:
     parser.add_argument("--scenario", default=str(DEFAULT_SCENARIO),
                         help="scenario YAML (default: the main job's, diagrams/clue.yaml)")
+    parser.add_argument("--scenario-text", default="", metavar="YAML",
+                        help="YAML over the scenario, e.g. \"{house: {seed: 0, size: hm3d}}\" for the main job "
+                             "in an HM3D-size house")
     parser.add_argument("--ticks", type=int_at_least(0), default=40,
                         help="ticks per episode run (0: whole episodes, to the agent's stop)")
     parser.add_argument("--rounds", type=int_at_least(1), default=2, help="runs per engine, in turns")
@@ -49,7 +52,7 @@ def run(args) -> dict:
     from clue_drake.sim.scenario import load_scenario
     from clue_drake.world.scene import gl_unavailable
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, text=args.scenario_text)
     scenario.max_steps = args.ticks or scenario.max_steps
     house = scenario_house(scenario)
     why = gl_unavailable()
@@ -71,7 +74,7 @@ def run(args) -> dict:
     render = render_times(house, frames=args.frames, seed=scenario.house.seed,
                           params=scenario.camera, engines=engines)["engines"]
     figures = {
-        "scenario": scenario.name, "house_seed": scenario.house.seed,
+        "scenario": scenario.name, "house_seed": scenario.house.seed, "house_size": scenario.house.size,
         "target": scenario.target, "ticks_run": ticks, "rounds": args.rounds,
         "same_trajectory": all(p.shape == paths["vtk"].shape
                                and np.allclose(p, paths["vtk"], atol=1e-6) for p in paths.values()),
