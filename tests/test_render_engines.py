@@ -107,7 +107,9 @@ def test_bench_tick_reports_both_engines_beside_the_vtk_render():
     from clue_drake.bench import tick
     from clue_drake.world.scene import gl_unavailable
 
-    fig = tick.run(Namespace(scenario=str(tick.DEFAULT_SCENARIO), ticks=2, rounds=1, frames=1))
+    fig = tick.run(Namespace(scenario=str(tick.DEFAULT_SCENARIO), scenario_text="{house: {seed: 1}}",
+                             ticks=2, rounds=1, frames=1))
+    assert (fig["house_seed"], fig["house_size"]) == (1, "small")  # the text over the file
     engines = ["vtk"] if gl_unavailable() else ["gl", "vtk"]  # GL under scripts/test.sh
     assert fig["ticks_run"] == {e: 2 for e in engines} and fig["same_trajectory"] is True
     assert list(fig["render_depth_label_median_ms"]) == engines

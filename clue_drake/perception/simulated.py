@@ -206,7 +206,7 @@ def _require_label(frame: Frame, who: str) -> np.ndarray:
 def _label_sums(label: np.ndarray, weights: np.ndarray | None = None) -> dict[int, float]:
     """Pixel count (or sum of ``weights``) per label value present, in one O(pixels)
     pass (labels are Drake's non-negative RenderLabel values)."""
-    # One conversion to the index type bincount works in, not one per call.
+    # bincount works in intp; a frame's cached flat labels (_flat_labels) already are.
     flat = np.asarray(label).ravel().astype(np.intp, copy=False)
     if flat.size and flat.min() < 0:
         raise ValueError(f"label image has negative values (min {flat.min()}); expected "
