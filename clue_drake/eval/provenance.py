@@ -57,6 +57,9 @@ def scenario_provenance(method: str, scenario_path: str | None) -> dict:
     # The name is a label: the same parameters under another name are the same run.
     fields = _scenario_fields(episode_scenario(neutral, method, scenario_path))
     fields.pop("name")
+    # The world side is the simulator in every benchmark row: its (robot) fields are
+    # left out, so the hash of a scenario is what it was before they existed.
+    fields = {k: v for k, v in fields.items() if not k.startswith("world.")}
     default = _scenario_fields(episode_scenario(neutral, method, None))
     canonical = json.dumps(fields, sort_keys=True)
     return {"scenario_sha256": hashlib.sha256(canonical.encode()).hexdigest(),

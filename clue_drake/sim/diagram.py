@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role, SceneGraph
-from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from clue_drake.core.grid import GridLayer
@@ -103,6 +103,10 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     """Builds the whole closed loop for ``scenario`` (house, target and start included).
     ``house``/``ground_truth``/``knowledge_base`` may be passed in to reuse them."""
     scenario.validate()
+    if scenario.world.kind != "simulation":
+        raise ValueError(f"Scenario.world.kind: {scenario.world.kind!r} runs on a robot or a bag: "
+                         "`clue-drake robot run` or `clue-drake replay BAG` (docs/hardware.md), "
+                         "not in the simulator")
     house = house or scenario_house(scenario)
     kb = knowledge_base or KnowledgeBase.load(scenario.knowledge_file or None)
     knowledge = kb.target(scenario.target)
@@ -110,48 +114,19 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     if not house.objects_of(category):
         raise ValueError(f"Scenario.target: the house has no {category!r} "
                          f"(categories present: {sorted({o.category for o in house.objects})})")
-    # The box footprint: ground truth and planner keep the chassis' circumscribed disc
-    # clear, so it can turn anywhere on a path; the base collides as the box (docs/houses.md).
-    box = scenario.base.collision == "box"
-    r_box = scenario.base.circumscribed_radius
-    gt_config = GroundTruthConfig(agent_radius=r_box) if box else GroundTruthConfig()
-    gt = ground_truth or GroundTruth(house, gt_config)
+    gt = ground_truth or scenario_ground_truth(scenario, house)
     start = episode_start(scenario, gt, category)
-    planning = scenario.exploration.planning
-    exploration_config = scenario.exploration if not box else replace(
-        scenario.exploration, planning=replace(planning, agent_radius=max(planning.agent_radius, r_box)))
 
     schedule, timer = scenario.schedule, StageTimer()
     builder = DiagramBuilder()
-    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    lookup = add_house(scene_graph, house)
-    jackal = AddJackalWithCamera(builder=builder, scene_graph=scene_graph, params=scenario.camera)
-    base = AddDiffDriveBase(builder=builder, params=scenario.base, schedule=schedule,
-                            collision_free=GridLayer(gt.spec, gt.clearance > 0 if box else gt.navigable),
-                            initial_pose=tuple(start), pose_input=jackal.pose_input,
-                            name="diff_drive_base")
-    classes = [category] + [c for c in knowledge.contextual_objects if c != category]
-    perception = AddPerception(
-        builder=builder, camera=jackal.sensor, config=scenario.perception,
-        prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
-        classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed)
-    mapping = AddMappingSystems(
-        builder=builder, intrinsics=jackal.intrinsics, mapping_params=scenario.mapping,
+    scene_graph, lookup, jackal, base = AddSimulatedWorld(builder=builder, scenario=scenario, house=house,
+                                                          ground_truth=gt, start=start)
+    stack = AddNavigationStack(
+        builder=builder, scenario=scenario, knowledge=knowledge, camera=jackal.sensor,
+        intrinsics=jackal.intrinsics, camera_pose=jackal.X_WC, lookup=lookup,
         center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
-        value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
-        fusion_params=scenario.fusion, schedule=schedule, timer=timer,
-        # Perception's frame, not the camera: one render per tick (docs/architecture.md).
-        depth_image=perception.GetOutputPort("depth_image"), camera_pose=jackal.X_WC,
-        scores=perception.GetOutputPort("scores"),
-        detections=perception.GetOutputPort("detections"), knowledge=knowledge)
-    exploration = AddExplorationSystems(
-        builder=builder, target=category, max_ticks=scenario.max_steps,  # the episode's budget
-        config=exploration_config, schedule=schedule, timer=timer,
-        geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
-        frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
-        v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),
-        detections=perception.GetOutputPort("detections"),
-        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"))
+        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"), timer=timer)
+    perception, mapping, exploration = stack.perception, stack.mapping, stack.exploration
     pose_logger = LogVectorOutput(base.GetOutputPort("robot_state"), builder,
                                   publish_triggers={TriggerType.kPeriodic},
                                   publish_period=schedule.period)
@@ -175,6 +150,88 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
     diagram.set_name(f"clue_{scenario.method}")
     return ClueDiagram(diagram, scenario, house, gt, knowledge, lookup, start, jackal, base,
                        perception, mapping, exploration, pose_logger, timer, meshcat, visualizer)
+
+
+def scenario_ground_truth(scenario: Scenario, house: House) -> GroundTruth:
+    """The house's ground truth for the scenario's footprint: with the box, ground truth
+    and planner keep the chassis' circumscribed disc clear, so it can turn anywhere on
+    a path; the base collides as the box (docs/houses.md)."""
+    box = scenario.base.collision == "box"
+    return GroundTruth(house, GroundTruthConfig(agent_radius=scenario.base.circumscribed_radius) if box
+                       else GroundTruthConfig())
+
+
+def AddSimulatedWorld(*, builder: DiagramBuilder, scenario: Scenario, house: House, ground_truth: GroundTruth,
+                      start) -> tuple[SceneGraph, LabelLookup, JackalHandles, DiffDriveBase]:
+    """The simulated world side: the house in a scene graph, the Jackal with its RGB-D
+    camera, and the base at ``start`` kept in the free cells of ``ground_truth``."""
+    gt, box = ground_truth, scenario.base.collision == "box"
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    lookup = add_house(scene_graph, house)
+    jackal = AddJackalWithCamera(builder=builder, scene_graph=scene_graph, params=scenario.camera)
+    base = AddDiffDriveBase(builder=builder, params=scenario.base, schedule=scenario.schedule,
+                            collision_free=GridLayer(gt.spec, gt.clearance > 0 if box else gt.navigable),
+                            initial_pose=tuple(start), pose_input=jackal.pose_input,
+                            name="diff_drive_base")
+    return scene_graph, lookup, jackal, base
+
+
+@dataclass
+class NavigationStack:
+    """What :func:`AddNavigationStack` added: every system that is the same in
+    simulation and on a robot."""
+
+    perception: Perception
+    mapping: MappingSystems
+    exploration: ExplorationHandles
+
+
+def exploration_config(scenario: Scenario):
+    """The scenario's exploration settings; with the box footprint the planner keeps
+    the chassis' circumscribed disc clear, so the base can turn anywhere on a path."""
+    planning = scenario.exploration.planning
+    if scenario.base.collision != "box":
+        return scenario.exploration
+    radius = max(planning.agent_radius, scenario.base.circumscribed_radius)
+    return replace(scenario.exploration, planning=replace(planning, agent_radius=radius))
+
+
+def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge: TargetKnowledge,
+                       camera, intrinsics, camera_pose: OutputPort, robot_state: OutputPort,
+                       command: InputPort, center_xy, lookup: LabelLookup | None,
+                       timer: StageTimer) -> NavigationStack:
+    """Adds perception, the mapping systems and the exploration systems of ``scenario``
+    and wires them between the world side's ports: ``camera`` (an ``RgbdSensor``, or
+    anything with its port accessors and default render cameras, as the hardware
+    interface in clue_drake/hardware/systems.py), its ``camera_pose`` (X_W of the optical
+    frame) and ``intrinsics``, the base's ``robot_state`` [x, y, θ] and its ``command``
+    input [v, ω]. ``lookup`` is the label lookup the simulated perception backend reads;
+    the maps are centred on ``center_xy``. The simulator and the robot call this one
+    function, so they run the same systems (docs/hardware.md)."""
+    schedule = scenario.schedule
+    category = knowledge.category
+    classes = [category] + [c for c in knowledge.contextual_objects if c != category]
+    perception = AddPerception(
+        builder=builder, camera=camera, config=scenario.perception,
+        prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
+        classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed)
+    mapping = AddMappingSystems(
+        builder=builder, intrinsics=intrinsics, mapping_params=scenario.mapping,
+        center_xy=center_xy, value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
+        fusion_params=scenario.fusion, schedule=schedule, timer=timer,
+        # Perception's frame, not the camera: one render per tick (docs/architecture.md).
+        depth_image=perception.GetOutputPort("depth_image"), camera_pose=camera_pose,
+        scores=perception.GetOutputPort("scores"),
+        detections=perception.GetOutputPort("detections"), knowledge=knowledge)
+    exploration = AddExplorationSystems(
+        builder=builder, target=category, max_ticks=scenario.max_steps,  # the episode's budget
+        config=exploration_config(scenario), schedule=schedule, timer=timer,
+        geometric_map=mapping.depth_projection.GetOutputPort("geometric_map"),
+        frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
+        v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),
+        detections=perception.GetOutputPort("detections"),
+        robot_state=robot_state, command=command)
+    return NavigationStack(perception, mapping, exploration)
 
 
 def navigation_ports(mapping: MappingSystems, exploration: ExplorationHandles,

@@ -38,6 +38,7 @@ from clue_drake.core.fusion import FusionParams
 from clue_drake.core.object_cues import ObjectCueParams
 from clue_drake.core.planning import PlanningParams
 from clue_drake.core.value_map import ValueMapParams
+from clue_drake.hardware.config import WorldConfig
 from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.systems.diff_drive import DiffDriveBaseParams
 from clue_drake.systems.exploration import ExplorationSystemsConfig
@@ -90,6 +91,8 @@ class Scenario:
     grazed objects it had seen, whose mapped edge lies up to a cell short of the real
     one; 0.10 cut contacts per episode 2.4 -> 0.4 (clue), 1.3 -> 0.2 (vlfm), 1.3 -> 0
     (apexnav) on the tuning set (docs/verification.md, "Contacts")."""
+    world: WorldConfig = field(default_factory=WorldConfig)
+    """The world side: the simulator (default) or a robot over ROS (docs/hardware.md)."""
 
     def validate(self) -> None:
         """Raises ValueError naming the bad field (YAML loading skips __post_init__)."""
@@ -107,7 +110,7 @@ class Scenario:
             raise ValueError("Scenario: success_distance must be > 0 and max_steps >= 1, "
                              f"got {self.success_distance}, {self.max_steps}")
         for part in (self.schedule, self.camera, self.base, self.perception, self.mapping, self.value_map,
-                     self.object_cues, self.fusion, self.exploration):
+                     self.object_cues, self.fusion, self.exploration, self.world):
             part.validate()
 
 
