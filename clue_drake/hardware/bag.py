@@ -19,13 +19,13 @@ from clue_drake.hardware.config import RosWorldParams
 from clue_drake.hardware.frames import BagFrames, FrameAssembler
 
 
-def _rosbags():
+def _rosbags(store: str = "ROS2_HUMBLE"):
     try:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
     except ImportError as e:
         raise ImportError("reading bags needs rosbags: pip install 'clue_drake[robot]'") from e
-    return AnyReader, get_typestore(Stores.ROS2_HUMBLE)
+    return AnyReader, get_typestore(getattr(Stores, store))
 
 
 def read_bag(path, params: RosWorldParams, *, required=("depth",), period: float = 0.4) -> BagFrames:
@@ -77,7 +77,8 @@ def _rosbags_value(typestore, msgtype: str, value):
     _, fields = typestore.fielddefs[msgtype]
     kwargs = {}
     for name, (node, desc) in fields:
-        v = value.get(name) if isinstance(value, dict) else None
+        # ROS 1 spells some fields in capitals (CameraInfo's K, D, R, P).
+        v = value.get(name, value.get(name.lower())) if isinstance(value, dict) else None
         if node == Nodetype.NAME:
             kwargs[name] = _rosbags_value(typestore, desc, v or {})
         elif node == Nodetype.BASE:
@@ -97,22 +98,31 @@ def _rosbags_value(typestore, msgtype: str, value):
     return typestore.types[msgtype](**kwargs)
 
 
-def write_bag(path, records) -> Path:
-    """Writes a ROS 2 bag (sqlite3, version 8) of ``records``: (topic, msgtype, message
-    dict as :mod:`messages` makes them), in order; the receive time is the header's
-    stamp (or the previous record's)."""
-    from rosbags.rosbag2 import Writer
+def write_bag(path, records, *, ros: int = 2) -> Path:
+    """Writes ``records``, (topic, msgtype, message dict as :mod:`messages` makes them),
+    in order, as a ROS 2 bag folder (sqlite3, version 8) or, with ``ros=1``, a ROS 1
+    ``.bag`` file; a record's receive time is its header's stamp (else the previous
+    record's)."""
+    if ros not in (1, 2):
+        raise ValueError(f"write_bag: ros must be 1 or 2, got {ros!r}")
+    if ros == 1:
+        from rosbags.rosbag1 import Writer
 
-    _, typestore = _rosbags()
-    path = Path(path)
+        _, typestore = _rosbags("ROS1_NOETIC")
+        writer, serialize = Writer(Path(path)), typestore.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer
+
+        _, typestore = _rosbags()
+        writer, serialize = Writer(Path(path), version=8), typestore.serialize_cdr
     connections = {}
     last = 0
-    with Writer(path, version=8) as writer:
+    with writer:
         for topic, msgtype, msg in records:
             msgtype = msgtype if "/msg/" in msgtype else msgtype.replace("/", "/msg/", 1)
             if topic not in connections:
                 connections[topic] = writer.add_connection(topic, msgtype, typestore=typestore)
             obj = _rosbags_value(typestore, msgtype, msg)
             last = int(round(messages.stamp_of(msg) * 1e9)) if "header" in msg else last
-            writer.write(connections[topic], last, typestore.serialize_cdr(obj, msgtype))
-    return path
+            writer.write(connections[topic], last, serialize(obj, msgtype))
+    return Path(path)

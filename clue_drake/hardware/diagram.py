@@ -176,7 +176,10 @@ def run_hardware(hw: HardwareDiagram, *, on_tick=None) -> dict:
         else:
             reason = verifier.GetOutputPort("stop_reason").Eval(verifier.GetMyContextFromRoot(context)) or "budget"
     except KeyboardInterrupt:
-        reason = "interrupted"
+        reason = "interrupted (Ctrl-C)"
+        raise
+    except Exception as e:
+        reason = f"error: {e}"
         raise
     finally:
         if hw.transport is not None:

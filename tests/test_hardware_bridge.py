@@ -1,0 +1,97 @@
+"""The hardware diagram on a robot over rosbridge, with the simulator's stand-in for
+the robot (a process of its own speaking the rosbridge protocol on 127.0.0.1): the
+agent finds the target through the bridge along the simulation's own trajectory, the
+watchdog stops the base when the robot goes silent, and nothing is commanded without
+motion enabled (docs/hardware.md, "What was tested")."""
+
+import numpy as np
+import pytest
+from hardware_support import StandIn, write_scenario
+
+from clue_drake.hardware.bridge import RosBridgeTransport
+from clue_drake.hardware.diagram import build_hardware_diagram, required_images, run_hardware
+from clue_drake.hardware.frames import SensorTimeout
+from clue_drake.sim.diagram import build_clue_diagram
+from clue_drake.sim.episode import simulate
+from clue_drake.sim.scenario import load_scenario
+
+pytestmark = pytest.mark.slow
+
+
+def _connect(scenario, port: int, *, enable_motion: bool) -> RosBridgeTransport:
+    scenario.world.ros.port = port
+    return RosBridgeTransport(scenario.world.ros, required=required_images(scenario),
+                              enable_motion=enable_motion).connect()
+
+
+def test_the_agent_finds_the_toilet_through_the_bridge_along_the_simulated_trajectory(tmp_path):
+    # Lockstep, no re-sends, no watchdog in the way (this machine may be slow).
+    path = write_scenario(tmp_path / "s.yaml", safety="command_rate: 0, sensor_timeout: 120, loop_timeout: 120")
+    stand_in = StandIn(path, tmp_path / "commands.jsonl")
+    try:
+        scenario = load_scenario(path)
+        transport = _connect(scenario, stand_in.port, enable_motion=True)
+        try:
+            hw = build_hardware_diagram(scenario, transport.frames, transport=transport)
+            bridge = run_hardware(hw)
+        finally:
+            transport.close()
+    finally:
+        stand_in.close()
+    sim = simulate(build_clue_diagram(load_scenario(path, text="{world: {kind: simulation}}")))
+    assert bridge["stop_reason"] == sim["stop_reason"] == "success"
+    assert bridge["steps"] == sim["steps"] and 10 < bridge["steps"] < 200
+    # The simulation logs the pose before the base moves at k T (the view's pose),
+    # the bridge the odometry the planner starts from at tick k: sample k + 1 there.
+    # Poses cross the bridge as JSON (exact) and yaw as a quaternion (~1e-16 rad).
+    n = len(sim["trajectory"]) - 1
+    assert len(bridge["trajectory"]) == n + 1
+    np.testing.assert_allclose(bridge["trajectory"][:n], sim["trajectory"][1:], atol=1e-6)
+    assert np.hypot(*(bridge["trajectory"][-1][:2] - bridge["trajectory"][0][:2])) > 1.0
+    # Every tick's command reached the robot once, and the last one was a stop.
+    received = stand_in.commands()
+    assert len(received) >= bridge["steps"]
+    assert [(c["v"], c["omega"]) for c in received[:len(bridge["commands"])]] == \
+        [(v, w) for _, v, w in bridge["commands"]]
+    assert (received[-1]["v"], received[-1]["omega"]) == (0.0, 0.0)
+
+
+def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(tmp_path):
+    # The stand-in streams its view at 10 Hz and goes silent after 30 commands (the loop
+    # re-sends its latest at 20 Hz: some ticks in).
+    path = write_scenario(tmp_path / "s.yaml", safety="command_rate: 20, sensor_timeout: 0.5, loop_timeout: 30")
+    stand_in = StandIn(path, tmp_path / "commands.jsonl", "--rate", "10", "--stop-after", "30")
+    try:
+        # Motion off: the loop runs and decides, but cmd_vel is never even advertised.
+        scenario = load_scenario(path, text="{max_steps: 3}")
+        transport = _connect(scenario, stand_in.port, enable_motion=False)
+        try:
+            hw = build_hardware_diagram(scenario, transport.frames, transport=None)
+            dry = run_hardware(hw)
+            with pytest.raises(RuntimeError, match="motion is not enabled"):
+                transport.send(0.1, 0.0)
+        finally:
+            transport.close()
+        assert dry["stop_reason"] == "budget" and dry["steps"] == 3
+        assert any(w != 0.0 for _, _, w in dry["commands"])  # it would have turned
+        assert stand_in.commands() == [] and transport.published == []
+
+        # Motion on: after 30 commands the robot goes silent; the watchdog stops the base
+        # and the loop ends on the late frame.
+        scenario = load_scenario(path)
+        transport = _connect(scenario, stand_in.port, enable_motion=True)
+        try:
+            hw = build_hardware_diagram(scenario, transport.frames, transport=transport)
+            with pytest.raises(SensorTimeout, match="no new camera frame"):
+                run_hardware(hw)
+        finally:
+            transport.close()
+    finally:
+        stand_in.close()
+    assert any(reason.startswith("no new camera frame") for reason in transport.stops), transport.stops
+    received = stand_in.commands()
+    silent = [(c["v"], c["omega"]) for c in received if c["silent"]]
+    assert any((c["v"], c["omega"]) != (0.0, 0.0) for c in received if not c["silent"])  # it moved
+    # Once the first stop reached the silent robot, only stops followed.
+    first_stop = silent.index((0.0, 0.0))
+    assert set(silent[first_stop:]) == {(0.0, 0.0)}
