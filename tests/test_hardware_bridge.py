@@ -88,7 +88,9 @@ def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(
             transport.close()
     finally:
         stand_in.close()
-    assert any(reason.startswith("no new camera frame") for reason in transport.stops), transport.stops
+    # Whichever saw the late frame first, the watchdog thread or the loop's own wait
+    # (both hold sensor_timeout), stopped the base for it.
+    assert any("no new camera frame" in reason for reason in transport.stops), transport.stops
     received = stand_in.commands()
     silent = [(c["v"], c["omega"]) for c in received if c["silent"]]
     assert any((c["v"], c["omega"]) != (0.0, 0.0) for c in received if not c["silent"])  # it moved

@@ -30,6 +30,8 @@ def test_every_shipped_scenario_loads_and_builds_with_named_systems():
     assert files, "no scenarios in diagrams/"
     for f in files:
         scenario = load_scenario(f)
+        if scenario.world.kind != "simulation":
+            continue  # a robot's (docs/hardware.md): built on its data, tests/test_hardware_*.py
         clue = build_clue_diagram(scenario)
         names = {s.get_name() for s in clue.diagram.GetSystems()}
         for required in ("scene_graph", "jackal_camera", "diff_drive_base", "perception",

@@ -90,7 +90,7 @@ class RosBridgeTransport:
         """Stops the base (when motion is enabled), then the watchdog and the connection."""
         if self._closed.is_set():
             return
-        if self.enable_motion and self._ros is not None:
+        if self._cmd is not None:
             self.stop("shutdown")
         self._closed.set()
         if self._watchdog.is_alive():

@@ -75,7 +75,7 @@ def depth_metres(msg, expected_encoding: str, depth_range, topic: str = "depth")
                          f"world.ros.depth_encoding says {expected_encoding!r}")
     depth = image_array(msg, topic).astype(np.float32)
     if encoding != "32FC1":
-        depth *= np.float32(1e-3)  # millimetres
+        depth /= np.float32(1000.0)  # millimetres (a division: 1500 mm is exactly 1.5 m)
     depth[~np.isfinite(depth) & ~np.isposinf(depth)] = 0.0  # NaN: no return
     depth[depth < depth_range[0]] = 0.0
     depth[depth > depth_range[1]] = np.inf
