@@ -4,10 +4,13 @@ agent finds the target through the bridge along the simulation's own trajectory,
 watchdog stops the base when the robot goes silent, and nothing is commanded without
 motion enabled (docs/hardware.md, "What was tested")."""
 
+import json
+
 import numpy as np
 import pytest
 from hardware_support import StandIn, write_scenario
 
+from clue_drake.cli import main
 from clue_drake.hardware.bridge import RosBridgeTransport
 from clue_drake.hardware.diagram import build_hardware_diagram, required_images, run_hardware
 from clue_drake.hardware.frames import SensorTimeout
@@ -56,25 +59,19 @@ def test_the_agent_finds_the_toilet_through_the_bridge_along_the_simulated_traje
     assert (received[-1]["v"], received[-1]["omega"]) == (0.0, 0.0)
 
 
-def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(tmp_path):
+def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(tmp_path, capsys):
     # The stand-in streams its view at 10 Hz and goes silent after 30 commands (the loop
     # re-sends its latest at 20 Hz: some ticks in).
     path = write_scenario(tmp_path / "s.yaml", safety="command_rate: 20, sensor_timeout: 0.5, loop_timeout: 30")
     stand_in = StandIn(path, tmp_path / "commands.jsonl", "--rate", "10", "--stop-after", "30")
     try:
-        # Motion off: the loop runs and decides, but cmd_vel is never even advertised.
-        scenario = load_scenario(path, text="{max_steps: 3}")
-        transport = _connect(scenario, stand_in.port, enable_motion=False)
-        try:
-            hw = build_hardware_diagram(scenario, transport.frames, transport=None)
-            dry = run_hardware(hw)
-            with pytest.raises(RuntimeError, match="motion is not enabled"):
-                transport.send(0.1, 0.0)
-        finally:
-            transport.close()
-        assert dry["stop_reason"] == "budget" and dry["steps"] == 3
-        assert any(w != 0.0 for _, _, w in dry["commands"])  # it would have turned
-        assert stand_in.commands() == [] and transport.published == []
+        # Motion off (the command line without --enable-motion): the loop runs and
+        # decides, but cmd_vel is never even advertised.
+        assert main(["robot", "run", "--scenario", str(path), "--max-steps", "3", "--json",
+                     "--scenario-text", f"{{world: {{ros: {{port: {stand_in.port}}}}}}}"]) == 0
+        dry = json.loads(capsys.readouterr().out)
+        assert (dry["stop_reason"], dry["steps"], dry["sent"]) == ("budget", 3, False)
+        assert dry["commands"] == 4 and stand_in.commands() == []  # ticks 0-3, none sent
 
         # Motion on: after 30 commands the robot goes silent; the watchdog stops the base
         # and the loop ends on the late frame.

@@ -92,3 +92,34 @@ def test_replay_command_writes_a_self_contained_recording(tmp_path, scenario_pat
     assert main(["replay", str(bag), "--scenario", str(scenario_path),
                  "--scenario-text", "{world: {kind: simulation}}"]) == 2
     assert "world.kind" in capsys.readouterr().err
+
+
+class _Transport:
+    stopped = False
+
+    def __init__(self):
+        self.sent, self.stops = [], []
+
+    def send(self, v, omega):
+        self.sent.append((v, omega))
+
+    def stop(self, reason):
+        self.stops.append(reason)
+
+
+@pytest.mark.parametrize("error", [KeyboardInterrupt, ValueError])
+def test_ctrl_c_and_any_error_stop_the_base(tmp_path, scenario_path, error):
+    scenario = load_scenario(scenario_path)
+    frames = read_bag(write_bag(tmp_path / "run", _records(scenario)), scenario.world.ros,
+                      required=required_images(scenario))
+    transport = _Transport()
+    hw = build_hardware_diagram(scenario, frames, transport=transport)
+
+    def fail(k, context):
+        raise error("stop here")
+
+    with pytest.raises(error):
+        run_hardware(hw, on_tick=fail)
+    assert len(transport.sent) == 1  # tick 0's command went out, then the tick failed
+    reason = "interrupted (Ctrl-C)" if error is KeyboardInterrupt else "error: stop here"
+    assert transport.stops == [f"loop ended: {reason}"]

@@ -152,6 +152,14 @@ def test_the_watchdog_thread_stops_the_base_when_the_loop_hangs_and_when_frames_
     assert transport.stops[-1] == "shutdown" and topic.sent[-1] == (0.0, 0.0)
 
 
+def test_without_enable_motion_nothing_is_advertised_or_sent():
+    transport = RosBridgeTransport(RosWorldParams(), enable_motion=False)
+    with pytest.raises(RuntimeError, match="motion is not enabled"):
+        transport.send(0.1, 0.0)
+    transport.stop("any")  # nothing to stop: no publisher exists
+    assert transport._cmd is None and transport.published == [] and transport.stops == []
+
+
 def test_the_default_mount_is_the_simulated_camera_and_bad_world_fields_are_named(tmp_path):
     assert camera_mount_transform(RosWorldParams().camera).IsNearlyEqualTo(
         camera_mount_pose(RgbdCameraParams()), 1e-12)
