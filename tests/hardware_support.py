@@ -42,15 +42,16 @@ class StandIn:
     commands it received, one JSON line each."""
 
     def __init__(self, scenario: Path, log: Path, *options: str):
-        self.log = log
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "clue_drake.hardware.standin", "--scenario", str(scenario),
-             "--port", "0", "--log", str(log), *options],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.log, self.stderr = log, log.with_suffix(".stderr")
+        with open(self.stderr, "w") as stderr:  # a file: a full pipe would block the stand-in
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "clue_drake.hardware.standin", "--scenario", str(scenario),
+                 "--port", "0", "--log", str(log), *options],
+                stdout=subprocess.PIPE, stderr=stderr, text=True)
         line = self.process.stdout.readline()
         if not line.startswith("listening on"):
             self.process.kill()
-            raise RuntimeError(f"stand-in did not start: {line!r} {self.process.stderr.read()}")
+            raise RuntimeError(f"stand-in did not start: {line!r} {self.stderr.read_text()}")
         self.port = int(line.rsplit(":", 1)[1])
 
     def commands(self) -> list[dict]:

@@ -4,6 +4,7 @@ fields (docs/hardware.md)."""
 
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from clue_drake.hardware import messages
 from clue_drake.hardware.bridge import RosBridgeTransport
 from clue_drake.hardware.config import RosSafety, RosWorldParams
+from clue_drake.hardware.diagram import required_images
 from clue_drake.hardware.frames import FrameAssembler, LiveFrames, SensorTimeout, interpolate_pose
 from clue_drake.hardware.safety import CommandLimiter, watchdog_verdict
 from clue_drake.hardware.systems import camera_mount_transform
@@ -79,6 +81,17 @@ def test_a_frame_needs_matching_images_and_odometry_after_them():
     assert a.newest_frame().stamp == 10.2 and a.newest_frame(after=10.2) is None
     with pytest.raises(ValueError, match="must include 'depth'"):
         FrameAssembler(("color",))
+
+
+def test_a_bag_keeps_one_pairable_frame_per_tick_at_most():
+    from clue_drake.hardware.bag import _frame_stamps
+
+    depth = [round(0.1 * i, 3) for i in range(11)]  # 10 Hz
+    color = [t + 0.005 for t in depth if t != 0.4]  # the colour image of 0.4 s is lost
+    keep = _frame_stamps({"depth": depth, "color": color}, period=0.4, tolerance=0.02)
+    # 0.0; 0.4 has no colour, so 0.5; then the first at least 0.38 s later: 0.9.
+    assert sorted(keep["depth"]) == [0.0, 0.5, 0.9]
+    assert sorted(keep["color"]) == pytest.approx([0.005, 0.505, 0.905])
 
 
 def test_live_frames_never_reuse_a_frame_and_time_out_with_the_limit_named():
@@ -176,3 +189,8 @@ def test_the_default_mount_is_the_simulated_camera_and_bad_world_fields_are_name
     f.write_text("method: clue\nworld: {kind: ros}\n")
     with pytest.raises(ValueError, match="world.kind: 'ros' runs on a robot or a bag"):
         build_clue_diagram(load_scenario(f))
+    with pytest.raises(ValueError, match="only the simulator stand-in publishes"):
+        required_images(load_scenario(f))  # the simulated backend without a label topic
+    shipped = load_scenario(Path(__file__).resolve().parents[1] / "diagrams" / "jackal_ros.yaml")
+    assert (shipped.world.kind, shipped.perception.backend, shipped.perception.noise_scale) == ("ros", "real", 0.0)
+    assert required_images(shipped) == ("depth", "color")

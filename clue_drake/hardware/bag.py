@@ -50,6 +50,13 @@ def read_bag(path, params: RosWorldParams, *, required=("depth",), period: float
                 raise ValueError(f"{path}: the bag has no topic {missing} (world.ros.topics); it has "
                                  f"{sorted(present)}")
             connections = [c for c in reader.connections if c.topic in wanted]
+            images = [c for c in connections if wanted[c.topic] in ("depth", "color", "label")]
+            # Pass 1, stamps only: which images make the frames kept (one per tick at
+            # most), so a long bag's images are not all held in memory.
+            stamps = {kind: [] for kind in required}
+            for connection, _, raw in reader.messages(connections=images):
+                stamps[wanted[connection.topic]].append(messages.stamp_of(reader.deserialize(raw, connection.msgtype)))
+            keep = _frame_stamps(stamps, period, params.stamp_tolerance)
             for connection, _, raw in reader.messages(connections=connections):
                 msg = reader.deserialize(raw, connection.msgtype)
                 kind = wanted[connection.topic]
@@ -57,6 +64,8 @@ def read_bag(path, params: RosWorldParams, *, required=("depth",), period: float
                     intrinsics = intrinsics or messages.camera_intrinsics(msg)
                 elif kind == "odometry":
                     assembler.add_odometry(messages.stamp_of(msg), messages.odometry_pose(msg))
+                elif messages.stamp_of(msg) not in keep[kind]:
+                    continue
                 elif kind == "depth":
                     assembler.add_image("depth", messages.stamp_of(msg), messages.depth_metres(
                         msg, params.depth_encoding, params.depth_range, connection.topic))
@@ -67,6 +76,32 @@ def read_bag(path, params: RosWorldParams, *, required=("depth",), period: float
     except Exception as e:  # rosbags' own errors: a damaged or foreign file
         raise ValueError(f"{path}: cannot read the bag: {type(e).__name__}: {e}") from e
     return BagFrames(assembler, intrinsics, period)
+
+
+def _frame_stamps(stamps: dict[str, list[float]], period: float, tolerance: float) -> dict[str, set[float]]:
+    """The image stamps to keep, by kind: a depth image at most every ``period`` s
+    (less the tolerance) that has an image of every other kind within ``tolerance``,
+    and those images."""
+    others = {kind: np.sort(np.asarray(v, dtype=float)) for kind, v in stamps.items() if kind != "depth"}
+    keep = {kind: set() for kind in stamps}
+    last = -np.inf
+    for t in sorted(stamps["depth"]):
+        if t < last + period - tolerance:
+            continue
+        matches = {}
+        for kind, sorted_stamps in others.items():
+            i = int(np.searchsorted(sorted_stamps, t))
+            near = [sorted_stamps[j] for j in (i - 1, i) if 0 <= j < len(sorted_stamps)
+                    and abs(sorted_stamps[j] - t) <= tolerance]
+            if not near:
+                break
+            matches[kind] = min(near, key=lambda s: abs(s - t))
+        else:
+            last = t
+            keep["depth"].add(t)
+            for kind, s in matches.items():
+                keep[kind].add(s)
+    return keep
 
 
 def _rosbags_value(typestore, msgtype: str, value):

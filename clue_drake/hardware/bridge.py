@@ -64,7 +64,9 @@ class RosBridgeTransport:
         try:
             self._ros.run(timeout=p.connect_timeout)
         except Exception as e:
-            self._ros.close()
+            stop_trying = getattr(self._ros.factory, "stopTrying", None)  # Twisted's reconnecting factory
+            if stop_trying is not None:
+                stop_trying()
             raise ConnectionError(f"rosbridge at ws://{p.host}:{p.port}: cannot connect within "
                                   f"{p.connect_timeout:g} s ({e}); is rosbridge_server running? "
                                   f"(world.ros.host, world.ros.port)") from e

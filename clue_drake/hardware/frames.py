@@ -203,11 +203,15 @@ class BagFrames:
     def __init__(self, assembler: FrameAssembler, intrinsics: CameraIntrinsics | None, period: float):
         self._assembler, self.intrinsics, self._period = assembler, intrinsics, float(period)
         stamps = assembler.image_stamps()
-        complete = [t for t in stamps if assembler.newest_frame(after=t - 1e-9, until=t, robot_time=t)]
-        if not complete:
+
+        def complete(t):
+            return assembler.newest_frame(after=t - 1e-9, until=t, robot_time=t) is not None
+
+        first = next((t for t in stamps if complete(t)), None)
+        if first is None:
             raise ValueError("bag: no complete frame (the images of one stamp, odometry around "
                              "it); check world.ros.topics against the bag's topics")
-        self._t0, self._last = complete[0], complete[-1]
+        self._t0, self._last = first, next(t for t in reversed(stamps) if complete(t))
 
     def frame_for_tick(self, tick: int, previous: FrameSnapshot | None, timeout: float = 0.0) -> FrameSnapshot | None:
         """Tick ``tick``'s frame, or None once the bag has no frame left."""

@@ -91,7 +91,8 @@ class BridgeStandIn:
     def __init__(self, scenario, *, port: int = 0, rate: float = 0.0, stop_after: int = 0, log=None):
         from websockets.sync.server import serve
 
-        self.ros = scenario.world.ros
+        self.scenario, self.ros = scenario, scenario.world.ros
+        self._greeted = False
         self.robot = SimulatedRobot(scenario)
         self._rate, self._stop_after, self._log = float(rate), int(stop_after), log
         self._lock = threading.Lock()
@@ -115,32 +116,48 @@ class BridgeStandIn:
 
     def _handle(self, socket) -> None:
         with self._lock:  # a new client: it gets camera info and the current frame anew
-            self._socket, self._subscribed = socket, set()
-        for raw in socket:
-            op = json.loads(raw)
-            kind, topic = op.get("op"), op.get("topic", "")
-            if kind == "subscribe":
-                with self._lock:
-                    self._subscribed.add(topic)
-                self._maybe_start()
-            elif kind == "unsubscribe":
-                with self._lock:
-                    self._subscribed.discard(topic)
-            elif kind == "publish" and topic == self.ros.topics.cmd_vel:
-                self._on_command(*messages.twist_command(op["msg"]))
+            self._socket, self._subscribed, self._greeted = socket, set(), False
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            for raw in socket:
+                op = json.loads(raw)
+                kind, topic = op.get("op"), op.get("topic", "")
+                if kind == "subscribe":
+                    with self._lock:
+                        self._subscribed.add(topic)
+                    self._maybe_start()
+                elif kind == "unsubscribe":
+                    with self._lock:
+                        self._subscribed.discard(topic)
+                elif kind == "publish" and topic == self.ros.topics.cmd_vel:
+                    self._on_command(*messages.twist_command(op["msg"]))
+        except ConnectionClosed:
+            pass  # the client left without a close frame (as roslibpy's close does)
 
     def _send(self, topic: str, msg: dict) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         if topic and topic in self._subscribed and self._socket is not None:
-            self._socket.send(json.dumps({"op": "publish", "topic": topic, "msg": msg}))
+            try:
+                self._socket.send(json.dumps({"op": "publish", "topic": topic, "msg": msg}))
+            except ConnectionClosed:  # the client left; the next one gets a frame on arrival
+                self._socket, self._subscribed = None, set()
 
     def _maybe_start(self) -> None:
-        """On each subscription (once depth and odometry are among them): camera info and
-        the current frame, so the subscriber that completes a client's set gets a whole
-        frame, as a latched topic would give it."""
+        """Once the client has subscribed to every stream the scenario's diagram reads:
+        camera info and the current frame, once per client (as latched topics would
+        give them). Only then: a frame sent earlier, short of a stream, could pair with
+        the next one's images and put the client a frame out of step."""
+        from clue_drake.hardware.diagram import required_images
+
         t = self.ros.topics
+        topics = {"depth": t.depth_image, "color": t.color_image, "label": t.label_image}
+        needed = {t.odometry, t.camera_info} - {""} | {topics[k] for k in required_images(self.scenario)}
         with self._lock:
-            if not {t.depth_image, t.odometry} <= self._subscribed:
+            if self._greeted or not needed <= self._subscribed:
                 return
+            self._greeted = True
             self._send(t.camera_info, messages.camera_info_message(self.robot.intrinsics, time.time(),
                                                                     "camera_optical_frame"))
             if not self._frame:
