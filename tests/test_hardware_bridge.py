@@ -60,10 +60,10 @@ def test_the_agent_finds_the_toilet_through_the_bridge_along_the_simulated_traje
 
 
 def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(tmp_path, capsys):
-    # The stand-in streams its view at 10 Hz and goes silent after 30 commands (the loop
-    # re-sends its latest at 20 Hz: some ticks in).
+    # The stand-in streams its view at 10 Hz and goes silent after 10 commands (the loop
+    # re-sends its latest at 20 Hz: a few ticks in, well before the agent could stop).
     path = write_scenario(tmp_path / "s.yaml", safety="command_rate: 20, sensor_timeout: 0.5, loop_timeout: 30")
-    stand_in = StandIn(path, tmp_path / "commands.jsonl", "--rate", "10", "--stop-after", "30")
+    stand_in = StandIn(path, tmp_path / "commands.jsonl", "--rate", "10", "--stop-after", "10")
     try:
         # Motion off (the command line without --enable-motion): the loop runs and
         # decides, but cmd_vel is never even advertised.
@@ -73,14 +73,15 @@ def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(
         assert (dry["stop_reason"], dry["steps"], dry["sent"]) == ("budget", 3, False)
         assert dry["commands"] == 4 and stand_in.commands() == []  # ticks 0-3, none sent
 
-        # Motion on: after 30 commands the robot goes silent; the watchdog stops the base
+        # Motion on: after 10 commands the robot goes silent; the watchdog stops the base
         # and the loop ends on the late frame.
         scenario = load_scenario(path)
         transport = _connect(scenario, stand_in.port, enable_motion=True)
         try:
             hw = build_hardware_diagram(scenario, transport.frames, transport=transport)
             with pytest.raises(SensorTimeout, match="no new camera frame"):
-                run_hardware(hw)
+                out = run_hardware(hw)
+                pytest.fail(f"the run ended by itself: {out['stop_reason']} after {out['steps']} ticks")
         finally:
             transport.close()
     finally:
