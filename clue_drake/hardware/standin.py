@@ -14,8 +14,10 @@ planner starts from), so the agent's trajectory through the bridge is the simula
 for the simulated perception backend.
 
 ``--rate HZ`` re-sends the newest frame with fresh stamps between commands, as a live
-camera streams; ``--stop-after N`` goes silent after N commands (the watchdog's test);
-``--log FILE`` appends every command received as a JSON line.
+camera streams (a command equal to the one before is then taken for the client's
+re-send and does not move the base: the stand-in has no clock of its own);
+``--stop-after N`` goes silent after N commands (the watchdog's test); ``--log FILE``
+appends every command received as a JSON line.
 
     python -m clue_drake.hardware.standin --scenario diagrams/jackal_ros.yaml --port 9090
 """
