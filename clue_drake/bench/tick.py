@@ -23,13 +23,11 @@ its depth noise is ``depth_noise``), both totals over that run's ticks.
 from __future__ import annotations
 
 import statistics
-from pathlib import Path
 
 import numpy as np
 
+from clue_drake.commands.episode import DEFAULT_SCENARIO
 from clue_drake.util.args import int_at_least
-
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "diagrams" / "clue.yaml"
 
 
 def add_arguments(parser) -> None:
