@@ -223,3 +223,27 @@ def test_construction_of_a_14_m_house_is_fast():
     assert all(gt.room_reachability().values())
     with pytest.raises(ValueError, match="GroundTruthConfig"):
         GroundTruth(h, GroundTruthConfig(resolution=0.0))
+
+
+def test_in_camera_view_by_field_of_view_walls_pixels_and_the_lowest_ray():
+    """Habitat's camera (79 deg x 63.4 deg, f = 320 / tan(39.5 deg) = 388.3 px, 0.5-5 m)."""
+    hfov = math.radians(79.0)
+    focal = 320 / math.tan(hfov / 2)
+    camera = dict(hfov=hfov, vfov=2 * math.atan(240 / focal), depth_range=(0.5, 5.0), focal=focal,
+                  min_pixels=20)
+    chair = box("c", "chair", "a", 3.65, 1.5, (0.5, 0.5, 0.9))  # x in [3.4, 3.9], y in [1.25, 1.75]
+    vase = box("v", "vase", "a", 2.5, 0.5, (0.1, 0.1, 0.1))  # x in [2.45, 2.55]
+    gt = GroundTruth(make_house(TWO, [("a", "b", 2.5, 0.9)], [chair, vase]))
+    poses = [(1.0, 1.5, 0.0),  # 2.4-2.9 m straight ahead
+             (1.0, 1.5, math.pi),  # facing away
+             (1.0, 1.5, 0.6),  # the centre 34.4 deg off the axis: inside the 39.5 deg half-angle
+             (1.0, 1.5, 0.9),  # its nearest corner 5.95 - 51.6 = -45.6 deg off: outside
+             (5.5, 1.5, math.pi)]  # behind the wall x = 4 (the door is at y in [2.05, 2.95])
+    assert gt.in_camera_view(poses, "chair", **camera).tolist() == [True, False, True, False, False]
+    # The vase spans 388.3 * 0.1 / d pixels: 20 or more up to d = 1.94 m; its top (0.1 m)
+    # is above the lowest ray (0.88 - 0.618 d) from d = 1.26 m on.
+    poses = [(1.0, 0.5, 0.0),  # d 1.45-1.55 m: 25-27 px, top above the lowest ray
+             (1.7, 0.5, 0.0),  # d 0.75-0.85 m: big enough, but under the lowest ray
+             (0.2, 0.5, 0.0)]  # d 2.25-2.35 m: 17 px
+    assert gt.in_camera_view(poses, "vase", **camera).tolist() == [True, False, False]
+    assert gt.in_camera_view(poses, "bed", **camera).tolist() == [False, False, False]

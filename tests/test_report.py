@@ -190,8 +190,29 @@ def test_failure_taxonomy_contacts_and_unequal_n(tmp_path):
                            row(2, "clue", "timeout", 0), row(3, "clue", "stuck", 1),
                            row(0, "vlfm", "no_frontier", 0), row(1, "vlfm", "success", 0)])
     text = write_report(tmp_path).read_text()
-    assert ("| method | n | success | false positive | out of steps | no frontier | stuck | error "
-            "| other | contacts / episode | episodes with a contact |") in text
-    assert "| clue | 4 | 25.0 | 25.0 | 25.0 | 0.0 | 25.0 | 0.0 | 0 | 0.75 | 50.0 |" in text
-    assert "| vlfm | 2 | 50.0 | 0.0 | 0.0 | 50.0 | 0.0 | 0.0 | 0 | 0.00 | 0.0 |" in text
+    assert ("| method | n | success | false positive | missed target | out of steps | no frontier | stuck "
+            "| error | other | contacts / episode | episodes with a contact |") in text
+    # Rows without sightings keep their end reason, and the report says how many there are.
+    assert "| clue | 4 | 25.0 | 25.0 | 0.0 | 25.0 | 0.0 | 25.0 | 0.0 | 0 | 0.75 | 50.0 |" in text
+    assert "| vlfm | 2 | 50.0 | 0.0 | 0.0 | 0.0 | 50.0 | 0.0 | 0.0 | 0 | 0.00 | 0.0 |" in text
     assert "different numbers of episodes (clue 4, vlfm 2)" in text
+    assert "6 runs predate sightings" in text
+
+
+def test_missed_target_takes_the_failures_whose_target_was_in_view(tmp_path):
+    def row(i, end_reason, missed):
+        return {"episode_id": f"e{i}", "method": "clue", "target": "bed", "house_seed": 0,
+                "success": int(end_reason == "success"), "spl": 0.0, "soft_spl": 0.0,
+                "distance_to_goal": 1.0, "path_length": 3.0, "steps": 40, "end_reason": end_reason,
+                "contacts": 0, "missed_target": missed}
+
+    # A seen target: timeout, no frontier and stuck become missed targets; a false positive
+    # stays one (its own category); unseen failures keep their reason.
+    _write_rows(tmp_path, [row(0, "success", False), row(1, "timeout", True), row(2, "stuck", True),
+                           row(3, "no_frontier", True), row(4, "timeout", False),
+                           row(5, "false_positive", False), row(6, "stuck", False),
+                           row(7, "success", False)])
+    text = write_report(tmp_path).read_text()
+    assert "| clue | 8 | 25.0 | 12.5 | 37.5 | 12.5 | 0.0 | 12.5 | 0.0 | 0 | 0.00 | 0.0 |" in text
+    assert "predate sightings" not in text
+

@@ -155,6 +155,16 @@ def test_whole_episode_finds_the_toilet_in_the_small_house_and_counts_its_verifi
     chords = sum(np.hypot(*(xy[k + 2] - xy[k + 1])) for k, m in modes.items()
                  if m == NavMode.VERIFY and k + 2 < len(xy))
     assert chords - 1e-9 <= r["verify_metres"] <= r["path_length"] and r["verify_metres"] > 0.5
+    # The ground truth had the toilet in view before the detector made it a candidate.
+    assert r["target_first_seen_step"] <= events["candidate"] and r["target_seen_steps"] > 0
+    assert r["missed_target"] is False
+    # The same run cut two ticks after the candidate: out of steps with the toilet seen,
+    # a missed target; cut before the first sighting, a plain timeout.
+    cut = run_episode(small_scenario(max_steps=events["candidate"] + 2))
+    assert (cut["end_reason"], cut["missed_target"]) == ("timeout", True)
+    assert cut["target_first_seen_step"] == r["target_first_seen_step"]
+    early = run_episode(small_scenario(max_steps=r["target_first_seen_step"] - 1))
+    assert (early["end_reason"], early["missed_target"], early["target_seen_steps"]) == ("timeout", False, 0)
 
 
 def test_same_seed_same_metrics():

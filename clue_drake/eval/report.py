@@ -22,15 +22,22 @@ from clue_drake.eval.provenance import report_lines as provenance_lines
 from clue_drake.util.io import atomic_write_text
 
 # Failure categories as VLFM and ApexNav report them: name -> (end_reason, meaning).
-# "Missed target" (the target was seen but not reached) needs per-episode sightings that
-# rows do not carry yet, so it is not counted.
+# "missed target" is not an end reason: it takes the rows of the later three whose
+# target was in view at some tick (``missed_target``, sim/episode.py); rows written
+# before sightings were recorded keep their end reason.
 FAILURES = {
     "false positive": ("false_positive", "stopped away from every target instance"),
-    "out of steps": ("timeout", "the step budget ran out"),
-    "no frontier": ("no_frontier", "nothing left to explore"),
-    "stuck": ("stuck", "the path follower gave up"),
+    "missed target": ("missed_target", "a target was in view (ground truth) but the agent never stopped at it"),
+    "out of steps": ("timeout", "the step budget ran out, no target ever in view"),
+    "no frontier": ("no_frontier", "nothing left to explore, no target ever in view"),
+    "stuck": ("stuck", "the path follower gave up, no target ever in view"),
     "error": ("error", "the run crashed"),
 }
+
+
+def failure_reason(row: dict) -> str:
+    """The row's category key in :data:`FAILURES` (or "success", or an unknown end reason)."""
+    return "missed_target" if row.get("missed_target") else row["end_reason"]
 
 
 def _pct(x: float) -> str:
@@ -136,15 +143,19 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
               "|---|---|---|" + "---|" * (len(FAILURES) + 3)]
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
-        c = Counter(r["end_reason"] for r in rs)
+        c = Counter(failure_reason(r) for r in rs)
         known = {"success"} | {reason for reason, _ in FAILURES.values()}
-        share = [bounded_mean([r["end_reason"] == reason for r in rs]) for reason, _ in FAILURES.values()]
+        share = [bounded_mean([failure_reason(r) == reason for r in rs]) for reason, _ in FAILURES.values()]
         contacts = [r["contacts"] for r in rs if isinstance(r.get("contacts"), (int, float))]
         lines.append(f"| {m} | {len(rs)} | {_pct(bounded_mean([r['success'] for r in rs]))} | "
                      + " | ".join(_pct(x) for x in share)
                      + f" | {sum(v for k, v in c.items() if k not in known)} "
                      f"| {_num(bounded_mean(contacts), 2)} "
                      f"| {_pct(bounded_mean([x > 0 for x in contacts]))} |")
+    unsighted = sum("missed_target" not in r for r in rows if r["end_reason"] != "error")
+    if unsighted:
+        lines += ["", f"{unsighted} runs predate sightings (no `missed_target` field): "
+                  "their missed targets count under their end reason."]
     if len({summary[m]["n"] for m in methods}) > 1:
         lines += ["", "**Warning: the methods ran on different numbers of episodes ("
                   + ", ".join(f"{m} {summary[m]['n']}" for m in methods)

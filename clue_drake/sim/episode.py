@@ -9,10 +9,16 @@ from the evaluator's point of view:
 - ``no_frontier``: nothing left to explore; ``stuck``: recovery gave up;
 - ``timeout``: the step budget ran out.
 
+``target_seen_steps`` counts the ticks at which an instance of the target was in the
+camera's view by the house's ground truth (:func:`target_sightings`); a failure that is
+not a false positive although the target was in view is a missed target
+(``missed_target``), VLFM's and ApexNav's category.
+
 Habitat counts every agent-initiated stop as STOP, so success is judged by distance
 whatever the agent's reason; only the budget ending is not a STOP.
 """
 
+import math
 import time
 
 import numpy as np
@@ -27,6 +33,22 @@ from clue_drake.eval.metrics import episode_metrics
 from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
 from clue_drake.sim.scenario import Scenario, load_scenario, preset_scenario
 from clue_drake.world.house import house_file_sha256
+
+# An instance counts as in view when it would span this many pixels both ways: the
+# simulated detector's floor is 20 pixels of area, so 20 x 20 is an object it can find.
+SIGHTING_MIN_PIXELS = 20
+
+
+def target_sightings(clue: ClueDiagram, trajectory: np.ndarray) -> np.ndarray:
+    """bool per logged pose (one per tick): an instance of the target in the camera's
+    view there (:meth:`GroundTruth.in_camera_view` with the scenario's camera)."""
+    cam = clue.scenario.camera
+    hfov = math.radians(cam.hfov_deg)
+    focal = cam.width / 2 / math.tan(hfov / 2)
+    vfov = 2 * math.atan(cam.height / 2 / focal)
+    return clue.ground_truth.in_camera_view(
+        trajectory[:, :3], clue.target_category, hfov=hfov, vfov=vfov,
+        depth_range=tuple(cam.depth_range), focal=focal, min_pixels=SIGHTING_MIN_PIXELS)
 
 
 def _median_ms(samples) -> float:
@@ -164,6 +186,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         end_reason = "timeout"
     else:
         end_reason = out["stop_reason"]
+    seen = target_sightings(clue, out["trajectory"])
     k = clue.knowledge
     return {
         "method": scenario.method,
@@ -186,6 +209,9 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "agent_stop_reason": out["stop_reason"],
         "end_reason": end_reason,
         "contacts": out["contacts"],
+        "target_seen_steps": int(seen.sum()),
+        "target_first_seen_step": int(np.argmax(seen)) if seen.any() else None,
+        "missed_target": bool(seen.any()) and end_reason not in ("success", "false_positive"),
         **verification_cost(out, clue.house, category),
         "stage_ms": {n: round(v, 3) for n, v in out["stage_ms"].items()},
         "wall_time_s": round(out["wall_time_s"], 3),

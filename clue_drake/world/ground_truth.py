@@ -197,10 +197,12 @@ class GroundTruth:
         fill_polygons(mask, self.spec, polys)
         return mask.astype(bool)
 
-    def _clear(self, cells: np.ndarray, targets: np.ndarray, blockers: np.ndarray) -> np.ndarray:
+    def _clear(self, cells: np.ndarray, targets: np.ndarray, blockers: np.ndarray,
+               max_length: float | None = None) -> np.ndarray:
         """(M, K) whether the segments from ``cells`` (M, 2) to ``targets`` (M, K, 2)
-        are within view distance and cross no blocking cell."""
-        res, vd = self.config.resolution, self.config.view_distance
+        are within ``max_length`` (default: the view distance) and cross no blocking cell."""
+        res = self.config.resolution
+        vd = self.config.view_distance if max_length is None else max_length
         seg = targets - cells[:, None]
         length = np.linalg.norm(seg, axis=-1)
         # Sample every half cell, stopping a quarter cell short of the target point so
@@ -249,6 +251,41 @@ class GroundTruth:
             seen[hidden] = self._clear(cells[hidden], targets, blockers).any(axis=1)
         mask[rr[seen], cc[seen]] = True
         return mask
+
+    def in_camera_view(self, poses: np.ndarray, category: str, *, hfov: float, vfov: float,
+                       depth_range: tuple[float, float], focal: float, min_pixels: float) -> np.ndarray:
+        """bool (N,): whether an instance of ``category`` is in the camera's view at
+        each of the ``poses`` (N, 3) [x, y, yaw], for "missed target" (docs/houses.md,
+        "Sightings"). Judged from the house, not from a render: an instance is in view
+        when some of its nine footprint sample points (centre, corners, edge midpoints)
+        lies within the horizontal field of view ``hfov`` (rad) at a distance within
+        ``depth_range`` with a clear line of sight at camera height (the goal view
+        points' rule), its top is above the lowest ray of ``vfov`` there, and it would
+        span at least ``min_pixels`` pixels both ways at that distance (``focal`` in
+        pixels: its smaller footprint side and its height over the distance)."""
+        poses = np.asarray(poses, float).reshape(-1, 3)
+        seen = np.zeros(len(poses), bool)
+        near, far = depth_range
+        h = self.config.camera_height
+        for obj in self.house.objects_of(category):
+            w, d = obj.size[0] / 2, obj.size[1] / 2
+            local = np.array([[0, 0], [-w, -d], [w, -d], [w, d], [-w, d], [0, -d], [w, 0], [0, d], [-w, 0]])
+            points = _to_world(obj, local)  # (9, 2)
+            rel = points[None] - poses[:, None, :2]  # (N, 9, 2)
+            dist = np.linalg.norm(rel, axis=-1)
+            bearing = np.arctan2(rel[..., 1], rel[..., 0]) - poses[:, 2:3]
+            bearing = (bearing + np.pi) % (2 * np.pi) - np.pi
+            top = obj.position[2] + obj.size[2]
+            big = (focal * min(obj.size[0], obj.size[1], obj.size[2]) / np.maximum(dist, 1e-9)) >= min_pixels
+            candidate = ((np.abs(bearing) <= hfov / 2) & (dist >= near) & (dist <= far) & big
+                         & (top >= h - dist * math.tan(vfov / 2)))
+            rows = np.nonzero(candidate.any(axis=1) & ~seen)[0]
+            if not len(rows):
+                continue
+            clear = self._clear(poses[rows, :2], np.broadcast_to(points, (len(rows), 9, 2)),
+                                self._sight_blockers(obj), max_length=far)
+            seen[rows] |= (clear & candidate[rows]).any(axis=1)
+        return seen
 
     def goal_view_mask(self, category: str) -> np.ndarray:
         """bool grid of the goal view points of ``category`` (all False if the house has
