@@ -88,3 +88,27 @@ def test_differences_name_each_changed_field():
     b["scenario_sha256"] = "0" * 64
     assert differences(a, b) == [f"scenario_sha256: {a['scenario_sha256'][:12]} -> 000000000000 "
                                  "(the method's default parameters)"]
+
+
+def test_the_committed_folders_provenance_files_load_and_hold_only_known_fields():
+    from pathlib import Path
+
+    from clue_drake.eval.provenance import _scenario_fields, load_folder_provenance
+    from clue_drake.sim.scenario import preset_scenario
+
+    root = Path(__file__).resolve().parents[1] / "benchmarks"
+    for folder in ("full_120", "ablations_24"):
+        data = load_folder_provenance(root / folder)
+        block = data["provenance"]
+        assert block["code"] == {"commit": "0f69c2c6512f72c939572a0888e3a50324045589", "dirty": None}
+        assert block["scenario_sha256"] is None and block["machine"] is None and block["settings"] == {}
+        # Only the exact pins of that commit's pyproject are known.
+        assert {k for k, v in block["packages"].items() if v} == {"clue_drake", "drake", "procthor"}
+        assert data["equivalent_settings"] == {"camera.render_engine": "vtk", "perception.noise_scale": 0,
+                                               "exploration.planning.safety_margin": 0.05}
+        # Each equivalent setting names a scenario key of today's (as "settings" does).
+        preset = _scenario_fields(preset_scenario("clue"))
+        assert set(data["equivalent_settings"]) <= set(preset)
+        # Against a run of today's code the folder's rows would differ in the commit at least.
+        assert any(d.startswith("code.commit:") for d in differences(block, run_provenance("clue", None)))
+    assert load_folder_provenance(root) is None  # no file: nothing

@@ -216,3 +216,17 @@ def test_missed_target_takes_the_failures_whose_target_was_in_view(tmp_path):
     assert "| clue | 8 | 25.0 | 12.5 | 37.5 | 12.5 | 0.0 | 12.5 | 0.0 | 0 | 0.00 | 0.0 |" in text
     assert "predate sightings" not in text
 
+
+def test_a_folder_provenance_file_speaks_for_rows_without_their_own(tmp_path):
+    committed = Path(__file__).resolve().parents[1] / "benchmarks" / "full_120" / "provenance.json"
+    (tmp_path / "provenance.json").write_text(committed.read_text())
+    _write_rows(tmp_path, [_row("e0", "clue"), _row("e0", "vlfm")])
+    text = write_report(tmp_path).read_text()
+    assert "unknown (rows without provenance)" not in text
+    assert "| clue | 1 | preset (unknown) | none | 0f69c2c6512f | unknown | unknown |" in text
+    assert "drake 1.51.1" in text and "numpy unknown" in text
+    assert ("camera.render_engine=vtk, perception.noise_scale=0, "
+            "exploration.planning.safety_margin=0.05") in text
+    (tmp_path / "provenance.json").write_text('{"provenance": {}, "notes": []}')
+    with pytest.raises(ValueError, match=r"provenance.json: expected exactly the fields"):
+        write_report(tmp_path)

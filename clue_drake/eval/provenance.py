@@ -10,6 +10,13 @@ episode, and the parameters that differ from the method's preset, by name), the 
 (git commit and a hash of uncommitted changes to the package) and the package versions.
 Not compared: the machine (a resumed run or a Ray worker may be another one) and the
 scenario file's path (the same parameters from another file are the same run).
+
+Rows written before rows carried provenance may get it afterwards from a folder file,
+``OUT/provenance.json`` (:func:`load_folder_provenance`): a ``provenance`` block of the
+same shape, holding only what is known (unknown fields null, never guessed), the
+``equivalent_settings`` that would give the same run with today's code (scenario keys,
+flattened, as ``settings`` names them) and ``notes``. The report reads it for rows
+without their own block; the rows themselves are never rewritten.
 """
 
 from __future__ import annotations
@@ -110,6 +117,37 @@ def run_provenance(method: str, scenario_path: str | None) -> dict:
             "packages": package_provenance(), "machine": machine_provenance()}
 
 
+FOLDER_FILE = "provenance.json"
+_BLOCK_FIELDS = ("scenario_sha256", "scenario_file", "settings", "code", "packages", "machine")
+
+
+def load_folder_provenance(out_dir) -> dict | None:
+    """``OUT/provenance.json`` checked (see the module docstring), or None without one."""
+    path = Path(out_dir) / FOLDER_FILE
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: cannot read folder provenance: {e}") from e
+    expected = {"provenance": dict, "equivalent_settings": dict, "notes": list}
+    if not isinstance(data, dict) or set(data) != set(expected):
+        raise ValueError(f"{path}: expected exactly the fields {sorted(expected)}")
+    for name, kind in expected.items():
+        if not isinstance(data[name], kind):
+            raise ValueError(f"{path}: {name}: expected a JSON {'object' if kind is dict else 'list'}")
+    block = data["provenance"]
+    if set(block) != set(_BLOCK_FIELDS):
+        raise ValueError(f"{path}: provenance: expected exactly the fields {sorted(_BLOCK_FIELDS)} "
+                         "(null where unknown)")
+    for name in ("settings", "code", "packages"):
+        if block[name] is not None and not isinstance(block[name], dict):
+            raise ValueError(f"{path}: provenance.{name}: expected an object or null")
+    if not all(isinstance(n, str) for n in data["notes"]):
+        raise ValueError(f"{path}: notes: expected a list of strings")
+    return data
+
+
 def differences(old: dict | None, new: dict) -> list[str]:
     """What differs between two provenance blocks, by name (``settings.max_steps: 15 ->
     10``); empty when they are comparable. ``old`` None: a row without provenance."""
@@ -127,13 +165,13 @@ def differences(old: dict | None, new: dict) -> list[str]:
     return out
 
 
-def report_lines(rows: list[dict]) -> list[str]:
+def report_lines(rows: list[dict], folder: dict | None = None) -> list[str]:
     """The report's provenance section: one table line per distinct run the rows came
     from (by everything :func:`differences` compares), with a warning when there are
-    several."""
+    several. Rows without a block take the ``folder`` provenance (marked so), if any."""
     runs: dict[str, dict] = {}
     for r in rows:
-        p = r.get("provenance") or {}
+        p = r.get("provenance") or (folder or {}).get("provenance") or {}
         key = json.dumps({k: p.get(k) for k in ("settings", "code", "packages")}
                          | {"sha": p.get("scenario_sha256"), "method": r["method"]},
                          sort_keys=True)
@@ -152,17 +190,24 @@ def report_lines(rows: list[dict]) -> list[str]:
         code = p.get("code") or {}
         settings = ", ".join(f"{k}={v}" for k, v in (p.get("settings") or {}).items()) or "none"
         dirty = {False: "none", None: "unknown"}.get(code.get("dirty"), code.get("dirty"))
+        sha = str(p.get("scenario_sha256"))[:12] if p.get("scenario_sha256") else "unknown"
+        hosts = ", ".join(sorted(run["hosts"])) if p.get("machine") else "unknown"
         lines.append(f"| {run['method']} | {run['n']} | {p.get('scenario_file') or 'preset'} "
-                     f"({str(p.get('scenario_sha256'))[:12]}) | {settings} "
-                     f"| {str(code.get('commit'))[:12]} | {dirty} "
-                     f"| {', '.join(sorted(run['hosts']))} |")
-    packages = {json.dumps((r.get("provenance") or {}).get("packages"), sort_keys=True)
-                for r in rows}
+                     f"({sha}) | {settings} | {str(code.get('commit'))[:12]} | {dirty} | {hosts} |")
+    packages = {json.dumps((r.get("provenance") or (folder or {}).get("provenance") or {}).get("packages"),
+                           sort_keys=True) for r in rows}
     lines.append("")
     for text in sorted(packages):
         versions = json.loads(text)
         if versions:
-            lines.append("Packages: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ".")
+            lines.append("Packages: " + ", ".join(f"{k} {'unknown' if v is None else v}"
+                                                  for k, v in versions.items()) + ".")
+    if folder and any(not r.get("provenance") for r in rows):
+        lines += ["", f"Rows without their own provenance take the folder's ({FOLDER_FILE}), "
+                  "recorded after the run; with today's code the same run needs: "
+                  + (", ".join(f"{k}={v}" for k, v in folder["equivalent_settings"].items()) or "nothing")
+                  + "."]
+        lines += [f"- {note}" for note in folder["notes"]]
     methods = [run["method"] for run in runs.values()]
     if len(methods) > len(set(methods)):
         lines += ["", "**Warning: rows of one method come from different runs (table above); "

@@ -18,6 +18,7 @@ import numpy as np
 
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
+from clue_drake.eval.provenance import load_folder_provenance
 from clue_drake.eval.provenance import report_lines as provenance_lines
 from clue_drake.util.io import atomic_write_text
 
@@ -105,7 +106,7 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     lines += [f"{episodes} episodes in {houses} houses (furnished from: "
               + ", ".join(f"{k} ({v} runs)" for k, v in sources.items()) + "); "
               f"{len(rows)} (episode, method) runs.", ""]
-    lines += provenance_lines(rows)
+    lines += provenance_lines(rows, load_folder_provenance(out_dir))
 
     lines += ["## Success rate and SPL (95% intervals)", "",
               "| method | n | SR % | SR 95% CI | SPL % | SPL 95% CI | SoftSPL % | DTG m | steps |",
