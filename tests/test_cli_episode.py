@@ -1,8 +1,13 @@
 """`clue-drake episode run` as a user calls it: JSON metrics, a recorded HTML replay,
 clear errors for bad input."""
 
+import base64
 import json
+import re
 from pathlib import Path
+
+import cv2
+import numpy as np
 
 from clue_drake.cli import main
 from clue_drake.viz.recording import external_resources
@@ -34,6 +39,16 @@ def test_episode_run_prints_json_and_records_a_self_contained_replay(tmp_path, c
     assert "vlfm \u2192 sofa (couch) \u00b7 house file two_rooms.json \u00b7 seed 2" in caption
     assert "timeout \u00b7 success 0 \u00b7 SPL 0.000 \u00b7 12 steps" in caption
     assert "verification viewpoints" in caption and "<span>0.0</span><span>0.5</span>" in caption
+    # The egocentric panel: one small RGB | depth JPEG per tick, and the tick times
+    # that follow Meshcat's clock.
+    panel = text[text.index('<div id="clue-camera"'):]
+    frames = json.loads(re.search(r"const frames=(\[.*?\]);", panel).group(1))
+    times = json.loads(re.search(r"const times=(\[.*?\]);", panel).group(1))
+    assert len(frames) == len(times) == 12 and times == sorted(times)
+    jpeg = base64.b64decode(frames[-1].removeprefix("data:image/jpeg;base64,"))
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    assert image.shape == (144, 384, 3)
+    assert sum(len(f) for f in frames) < 12 * 16_000  # small: ~6 kB of base64 a tick
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path, capsys):

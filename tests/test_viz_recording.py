@@ -22,7 +22,7 @@ from clue_drake.viz.meshcat_views import (
     NavigationVisualizer,
     NavigationVisualizerParams,
 )
-from clue_drake.viz.recording import external_resources, save_recording_html
+from clue_drake.viz.recording import CameraFrames, camera_panel_html, external_resources, save_recording_html
 
 SPEC = GridSpec((-1.0, -1.0), 0.05, (40, 40))  # 2 m x 2 m
 
@@ -293,3 +293,32 @@ def test_maps_are_drawn_only_inside_the_area(fresh):
     for mesh in meshes:
         assert mesh.vertices[0].min() == pytest.approx(-1.0)
         assert mesh.vertices[0].max() == pytest.approx(-0.4)  # the area's edge, not 0.6 or 1
+
+
+def test_camera_frames_draw_the_boxes_and_depth_side_by_side():
+    import cv2
+
+    frames = CameraFrames.__new__(CameraFrames)  # no diagram: frames given by hand
+    frames.times, frames.jpegs = [], []
+    rgb = np.full((480, 640, 3), 200, np.uint8)
+    depth = np.full((480, 640), 2.5, np.float32)
+    depth[:, :320] = np.inf  # no return on the left half
+    chair = Detection("chair", 0.8, (320, 240, 480, 400), position_W=np.zeros(3))
+    frames.add(0.4, rgb, depth, [chair])
+    assert frames.times == [0.4] and len(frames.jpegs) == 1
+    image = cv2.imdecode(np.frombuffer(frames.jpegs[0], np.uint8), cv2.IMREAD_COLOR)  # BGR
+    assert image.shape == (144, 384, 3)
+    # The box, scaled by 192/640 = 0.3: its left edge at column 96, rows 72..120, in red.
+    b, g, r = (int(v) for v in image[100, 96])
+    assert r > 150 and r - g > 50 and r - b > 50  # a 1 px line, softened by JPEG
+    assert abs(int(image[100, 60, 2]) - 200) < 20  # grey away from it
+    # Depth (right image): black where there is no return, magma's 2.5 / 5 m colour elsewhere.
+    assert image[72, 192 + 40].max() < 30
+    expected = cv2.applyColorMap(np.array([[127]], np.uint8), cv2.COLORMAP_MAGMA)[0, 0]
+    assert np.abs(image[72, 192 + 150].astype(int) - expected).max() < 25
+    html = camera_panel_html(frames)
+    assert html.count("data:image/jpeg;base64,") == 1 and "const times=[0.4]" in html
+    assert external_resources(html) == []
+    empty = CameraFrames.__new__(CameraFrames)
+    empty.times, empty.jpegs = [], []
+    assert camera_panel_html(empty) == ""

@@ -137,19 +137,28 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
     clue = build_clue_diagram(scenario, house=house, ground_truth=ground_truth,
                               knowledge_base=knowledge_base, meshcat=meshcat)
     build_s = time.perf_counter() - t0
+    camera = None
     if record_path is not None:
         if meshcat is None:
             raise ValueError("run_episode: record_path needs a meshcat to record into")
+        from clue_drake.viz.recording import CameraFrames
+
         # Through the visualizer: it also keyframes the maps into Meshcat's one recording.
         clue.visualizer.StartRecording()
+        camera = CameraFrames(clue)
     video = None
     if video_path is not None:
         from clue_drake.viz.video import EpisodeVideo
 
         video = EpisodeVideo(video_path, clue)
+    per_tick = [f.on_tick for f in (video, camera) if f is not None]
+
+    def on_tick(k, context):
+        for f in per_tick:
+            f(k, context)
     try:
         out = simulate(clue, progress=progress, realtime_rate=realtime_rate,
-                       on_tick=video.on_tick if video else None)
+                       on_tick=on_tick if per_tick else None)
     except BaseException:
         if video:
             video.abort()
@@ -157,11 +166,11 @@ def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress:
     result = score_episode(clue, out)
     result["build_s"] = round(build_s, 3)
     if record_path is not None:
-        from clue_drake.viz.recording import episode_title, metrics_line, save_recording_html
+        from clue_drake.viz.recording import camera_panel_html, episode_title, metrics_line, save_recording_html
 
         clue.visualizer.StopRecording()
         save_recording_html(meshcat, record_path, caption=clue.visualizer.caption(
-            episode_title(result), [metrics_line(result)]))
+            episode_title(result), [metrics_line(result)]) + camera_panel_html(camera))
     if video:
         video.finish(result)
     return result
