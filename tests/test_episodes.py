@@ -82,3 +82,30 @@ def test_house_files_record_their_size(tmp_path, capsys):
     out.write_text(json.dumps(d))
     with pytest.raises(ValueError, match=r"h.json: size: expected one of small, hm3d, custom, got 'huge'"):
         load_house(out)
+
+
+def test_box_episode_sets_draw_starts_the_jackal_box_can_run(tmp_path):
+    """House 1: a disc start for its tv lies where the box's ground truth (the chassis'
+    circumscribed 0.261 m disc, as the episode build uses) cannot reach the tv; house 3
+    has no tv the box can reach at all, so a box set leaves it out."""
+    from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
+
+    def startable(gt, e):
+        return gt.is_navigable(e.start[:2]) and math.isfinite(gt.distance_to_goal(e.start[:2], e.target))
+
+    out = tmp_path / "box.json"
+    assert main(["episodes", "generate", "--houses", "1,3", "--per-house", "6", "--seed", "2026",
+                 "--collision", "box", "--out", str(out)]) == 0
+    box = load_episodes(out)
+    disc = generate_episodes(house_seeds=[1, 3], episodes_per_house=6, seed=2026)
+    gts = {s: GroundTruth(generate_house(s), GroundTruthConfig(agent_radius=math.hypot(0.42, 0.31) / 2))
+           for s in (1, 3)}
+    assert [e.target for e in disc if not startable(gts[e.house_seed], e)] == ["tv", "tv"]
+    assert all(startable(gts[e.house_seed], e) for e in box)
+    assert {e.collision for e in box} == {"box"} and {e.collision for e in disc} == {"disc"}
+    assert {e.target for e in box if e.house_seed == 3} == {"chair", "bed", "potted plant", "toilet", "couch"}
+    assert "tv" in {e.target for e in disc if e.house_seed == 3}
+    # The field is written only when not the default: disc files read and write as before.
+    assert '"collision": "box"' in out.read_text()
+    save_episodes(disc, tmp_path / "disc.json")
+    assert '"collision"' not in (tmp_path / "disc.json").read_text()

@@ -37,6 +37,8 @@ def register(sub):
                    help="house files (house generate, or your own) to draw episodes in too")
     g.add_argument("--per-house", type=int_at_least(1), default=6, help="episodes per house (default 6)")
     g.add_argument("--seed", type=int_at_least(0), default=0)
+    g.add_argument("--collision", choices=("disc", "box"), default="disc",
+                   help="draw starts for this base.collision (box: where the Jackal's chassis can turn)")
     g.add_argument("--out", required=True, help="episodes JSON file")
     g.set_defaults(func=_generate)
 
@@ -79,7 +81,8 @@ def _generate(args) -> int:
     houses = args.houses if args.houses is not None or args.house_files else "0-19"
     episodes = generate_episodes(house_seeds=_int_ranges(houses) if houses else [],
                                  episodes_per_house=args.per_house, seed=args.seed,
-                                 size=args.size, house_files=args.house_files)
+                                 size=args.size, house_files=args.house_files,
+                                 collision=args.collision)
     save_episodes(episodes, args.out)
     print(f"{len(episodes)} episodes -> {args.out}")
     return 0

@@ -5,6 +5,10 @@ navigable grid, perception seed). The house is a generator seed and size preset
 (regenerated, so an episode file is small and self-contained) or a house file
 (``house_file``, e.g. a user's own or an edited house; its seed is then null).
 Files written before ``house_size``/``house_file`` existed read as small seeded houses.
+Starts are drawn on the navigable grid of the collision model the set is for
+(``collision``: Habitat's 0.18 m disc, or the Jackal's box, which the episode build
+checks against its circumscribed disc), so a ``base.collision: box`` benchmark never
+starts in a cell only the disc fits; files without the field are disc sets.
 """
 
 from __future__ import annotations
@@ -33,22 +37,34 @@ class EpisodeSpec:
     start_distance: float  # geodesic d0 to the nearest goal view point, metres
     house_size: str = "small"  # the generator preset of house_seed
     house_file: str = ""  # a house file instead of house_seed (then house_seed is None)
+    collision: str = "disc"  # the base.collision whose navigable grid the start was drawn on
 
 
-_OPTIONAL = {"house_size": "small", "house_file": ""}
+_OPTIONAL = {"house_size": "small", "house_file": "", "collision": "disc"}
+COLLISIONS = ("disc", "box")
 
 
 def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_TARGETS,
                       seed: int = 0, min_start_distance: float = 1.5, size: str = "small",
-                      house_files=()) -> list[EpisodeSpec]:
+                      house_files=(), collision: str = "disc") -> list[EpisodeSpec]:
     """``episodes_per_house`` episodes in each house (the seeds' houses at ``size``, then
     the house files), cycling through the ``targets`` each house holds so every target
     gets its share; starts are sampled at least ``min_start_distance`` (geodesic) from
-    the target's view points. A house holding none of ``targets`` is a ValueError."""
+    the target's view points, on the ground truth the episode build uses for the
+    ``collision`` model; a target whose view points that robot cannot reach is left
+    out of its house. A house holding none of ``targets`` (reachable) is a ValueError."""
     from clue_drake.world.generator import generate_house, house_config
-    from clue_drake.world.ground_truth import GroundTruth
+    from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
     from clue_drake.world.house import load_house
 
+    if collision not in COLLISIONS:
+        raise ValueError(f"collision: expected one of {', '.join(COLLISIONS)}, got {collision!r}")
+    if collision == "box":
+        from clue_drake.systems.diff_drive import DiffDriveBaseParams
+
+        gt_config = GroundTruthConfig(agent_radius=DiffDriveBaseParams(collision="box").circumscribed_radius)
+    else:
+        gt_config = GroundTruthConfig()
     rng = np.random.default_rng(seed)
     cfg = house_config(size)
     houses = [(int(s), f"h{int(s):04d}", "", lambda s=s: generate_house(int(s), cfg))
@@ -58,11 +74,12 @@ def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_T
     k = 0
     for house_seed, tag, house_file, make in houses:
         house = make()
-        gt = GroundTruth(house)
-        present = [t for t in targets if house.objects_of(t)]
+        gt = GroundTruth(house, gt_config)
+        # Targets the collision model can reach (a disc-valid house may hide one from the box).
+        present = [t for t in targets if (gt.goal_view_mask(t) & gt.main_component).any()]
         if not present:
             raise ValueError(f"house {house_file or f'seed {house_seed}'}: holds none of the "
-                             f"targets {list(targets)}")
+                             f"targets {list(targets)} where a {collision} robot reaches it")
         for _ in range(episodes_per_house):
             target = present[k % len(present)]
             k += 1
@@ -74,7 +91,8 @@ def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_T
                 house_seed=house_seed, target=target,
                 start=[round(float(x), 4), round(float(y), 4), round(yaw, 4)],
                 seed=int(rng.integers(0, 2**31 - 1)), start_distance=round(float(d0), 4),
-                house_size=house.size if house_file else size, house_file=house_file))
+                house_size=house.size if house_file else size, house_file=house_file,
+                collision=collision))
     return episodes
 
 
@@ -106,6 +124,7 @@ def _field_error(e: dict) -> str | None:
         ("start", isinstance(e["start"], list) and len(e["start"]) == 3
          and all(_is_number(v) for v in e["start"]), "[x, y, yaw], finite numbers"),
         ("seed", _is_int(e["seed"]) and e["seed"] >= 0, "an integer >= 0"),
+        ("collision", e["collision"] in COLLISIONS, f"one of {', '.join(COLLISIONS)}"),
         ("start_distance", _is_number(e["start_distance"]) and e["start_distance"] >= 0,
          "a finite number >= 0"),
     )
