@@ -66,6 +66,16 @@ def stream_text(nb) -> str:
                    if o.output_type == "stream" and o.name == "stdout")
 
 
+def all_output_text(nb) -> str:
+    """Every stream (stdout and stderr) and text output of the notebook's cells."""
+    return "".join(o.get("text", "") + o.get("data", {}).get("text/plain", "")
+                   for c in code_cells(nb) for o in c.outputs)
+
+
+# Banners and log lines of libraries, which a learner's outputs should not carry.
+BANNERS = ("Jupyter environment detected", "[Open3D INFO]", "INFO:drake:")
+
+
 def png_count(nb) -> int:
     return sum("image/png" in o.get("data", {}) for c in code_cells(nb) for o in c.outputs)
 
@@ -90,9 +100,11 @@ def test_quick_start_runs_a_short_episode_and_plots_the_maps(kernel_dir):
     text = stream_text(nb)
     print(f"01_quick_start: {seconds:.1f} s")
     assert "http://localhost:" in text
-    # The short switch cut the budget to 40 steps; the run took at most that many.
-    steps = re.search(r"after (\d+) of 40 steps", text)
-    assert steps and 1 <= int(steps.group(1)) <= 40, text
+    # The short switch cut the budget to 60 steps; this start's toilet is found within them.
+    steps = re.search(r"after (\d+) of 60 steps", text)
+    assert steps and 1 <= int(steps.group(1)) < 60, text
+    assert re.search(r"^\s*end_reason: success$", text, re.M) and "not found within" not in text
+    assert not [b for b in BANNERS if b in all_output_text(nb)]
     for metric in ("success", "spl", "soft_spl", "distance_to_goal", "path_length"):
         assert re.search(rf"^\s*{metric}: \d", text, re.M), metric
     # A toilet is almost always in a bathroom: H is small, the room cue dominates (eq. 9).
@@ -117,6 +129,7 @@ def test_systems_by_hand_gives_the_hand_computed_numbers(kernel_dir):
     assert re.search(r"ahead only \(2, 0\): v_target 0\.80\d  v_room 0\.20\d", text)
     # Eq. 5: A = A0 * cor = 0.3 * 0.9 at the dining table itself.
     assert "v_object at the table: 0.270" in text
+    assert not [b for b in BANNERS if b in all_output_text(nb)]
     assert "frontier [" in text and "mode '" in text
     assert png_count(nb) == 1
 
@@ -128,6 +141,7 @@ def test_small_ablation_runs_two_short_episodes_per_method(kernel_dir):
     for method in ("clue", "target_only", "vlfm"):
         assert re.search(rf"^{method}\s+n=2 ", text, re.M), method
     assert "6 pairs run in " in text
+    assert not [b for b in BANNERS if b in all_output_text(nb)]
     runs = re.findall(r" (\S+)\s+steps\s+([1-9]|10)  SPL ", text)  # every run <= 10 steps
     assert len(runs) == 6
     # The short run says what its chart shows, from the rows themselves.
