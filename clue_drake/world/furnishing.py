@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from clue_drake.core.grid import GridSpec
 from clue_drake.world import procthor_data as pt
@@ -94,8 +93,10 @@ class _Item:
 
 def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether two convex polygons overlap by more than a sliver (OpenCV)."""
-    if (a[:, 0].max() <= b[:, 0].min() or b[:, 0].max() <= a[:, 0].min()
-            or a[:, 1].max() <= b[:, 1].min() or b[:, 1].max() <= a[:, 1].min()):
+    # Bounds in plain Python: numpy's reductions cost more than the test on four points,
+    # and this runs tens of thousands of times per house (the same float32 values).
+    (ax, ay), (bx, by) = a.T.tolist(), b.T.tolist()
+    if max(ax) <= min(bx) or max(bx) <= min(ax) or max(ay) <= min(by) or max(by) <= min(ay):
         return False
     area, _ = cv2.intersectConvexConvex(a, b)
     return area > 1e-6
@@ -226,6 +227,9 @@ class _RoomFurnisher:
         x0, y0, x1, y1 = room_rect(room)
         t = self.cfg.wall_thickness / 2
         self.interior = (x0 + t, y0 + t, x1 - t, y1 - t)
+        # The interior less/plus 1e-6, rounded to float32 as numpy compares a float32
+        # footprint with a Python float (so plain-float tests give the same answers).
+        self.inside_limits = tuple(float(np.float32(v + e)) for v, e in zip(self.interior, (-1e-6, -1e-6, 1e-6, 1e-6)))
         self.items: list[_Item] = []
         self.keepout: list[np.ndarray] = []
         self.door_zones = house_f.door_zones_of(room.id)
@@ -250,9 +254,9 @@ class _RoomFurnisher:
     # -- checks
 
     def _inside(self, poly) -> bool:
-        x0, y0, x1, y1 = self.interior
-        return bool(poly[:, 0].min() >= x0 - 1e-6 and poly[:, 0].max() <= x1 + 1e-6
-                    and poly[:, 1].min() >= y0 - 1e-6 and poly[:, 1].max() <= y1 + 1e-6)
+        x0, y0, x1, y1 = self.inside_limits
+        xs, ys = poly.T.tolist()
+        return min(xs) >= x0 and max(xs) <= x1 and min(ys) >= y0 and max(ys) <= y1
 
     def _free(self, poly, z0, z1, *, floor: bool) -> bool:
         for zone, _ in self.door_zones:
@@ -271,9 +275,12 @@ class _RoomFurnisher:
         cand = fill_polygons(self.obstacles.copy(), self.sub, polys)
         blocked = cand.astype(bool) | ~self.region
         res = self.sub.resolution
-        clear = ndimage.distance_transform_edt(~blocked) * res - res / 2
-        nav = ~blocked & (clear >= self.cfg.agent_radius - 1e-6)
-        labels, _ = ndimage.label(nav)
+        # OpenCV's exact Euclidean transform (float32) and 4-connected labels: the same
+        # cells as scipy's (distances are square roots of integers, none within float32
+        # error of the threshold), several times faster on every placement tried.
+        edt = cv2.distanceTransform((~blocked).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        nav = ~blocked & (edt * res - res / 2 >= self.cfg.agent_radius - 1e-6)
+        _, labels = cv2.connectedComponents(nav.astype(np.uint8), connectivity=4)
         ids = {int(labels[r, c]) if 0 <= r < labels.shape[0] and 0 <= c < labels.shape[1] else 0
                for r, c in self.approach}
         return 0 not in ids and len(ids) <= 1
@@ -406,8 +413,8 @@ class _RoomFurnisher:
 
 
 def _rot_bounds(b, yaw):
-    c = _rotate(np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]]), yaw)
-    return c[:, 0].min(), c[:, 1].min(), c[:, 0].max(), c[:, 1].max()
+    xs, ys = _rotate(np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]]), yaw).T.tolist()
+    return min(xs), min(ys), max(xs), max(ys)
 
 
 class _HouseFurnisher:

@@ -19,7 +19,7 @@ import ast
 import importlib.util
 import json
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 from types import MappingProxyType
 
@@ -115,7 +115,7 @@ class AssetGroup:
     def weight(self, procthor_room: str) -> int:
         return int(self.room_weights.get(procthor_room, 0))
 
-    @property
+    @cached_property  # asked on every room furnished; a frozen group's types never change
     def object_types(self) -> frozenset[str]:
         return frozenset(t for m in self.members for t, _ in m.assets)
 
