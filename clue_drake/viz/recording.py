@@ -100,7 +100,12 @@ CAMERA_VIEW_SIZE = (192, 144)
 """(px) width and height of each of the two images per tick: 83 ticks take ~1 MB."""
 JPEG_QUALITY = 70
 DEPTH_RANGE = (0.0, 5.0)
-"""(m) depth colour scale: the camera's useful range (as the video's)."""
+"""(m) depth colour scale of the camera panel and the video: the camera's useful range."""
+
+
+def port_value(port, root_context):
+    """``port`` evaluated in its system's context within ``root_context``."""
+    return port.Eval(port.get_system().GetMyContextFromRoot(root_context))
 
 
 class CameraFrames:
@@ -116,14 +121,10 @@ class CameraFrames:
         self.times: list[float] = []
         self.jpegs: list[bytes] = []
 
-    @staticmethod
-    def _eval(port, root_context):
-        return port.Eval(port.get_system().GetMyContextFromRoot(root_context))
-
     def on_tick(self, k: int, root_context) -> None:
-        rgb = np.asarray(self._eval(self._rgb, root_context).data)[..., :3]
-        depth = np.asarray(self._eval(self._depth, root_context).data)[..., 0]
-        self.add(root_context.get_time(), rgb, depth, self._eval(self._detections, root_context))
+        rgb = np.asarray(port_value(self._rgb, root_context).data)[..., :3]
+        depth = np.asarray(port_value(self._depth, root_context).data)[..., 0]
+        self.add(root_context.get_time(), rgb, depth, port_value(self._detections, root_context))
 
     def add(self, time: float, rgb: np.ndarray, depth: np.ndarray, detections) -> None:
         """One frame: ``rgb`` (H, W, 3) uint8 with ``detections``' boxes (pixels of

@@ -23,10 +23,8 @@ import numpy as np
 
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer
 from clue_drake.viz.map_colors import VALUE_RANGE
-from clue_drake.viz.recording import episode_title, metrics_line
+from clue_drake.viz.recording import DEPTH_RANGE, episode_title, metrics_line, port_value
 
-DEPTH_RANGE = (0.0, 5.0)
-"""(m) depth colour scale: the camera's useful range."""
 FORMATS = (".mp4", ".gif")
 FRAME_SIZE = (1280, 480)
 """(px) width and height, multiples of 16 as H.264 encoders want."""
@@ -39,10 +37,6 @@ def check_video_path(path) -> Path:
         raise ValueError(f"{path}: a video is written as {' or '.join(FORMATS)}; "
                          "the name must end in one of them")
     return path
-
-
-def _eval(port, root_context):
-    return port.Eval(port.get_system().GetMyContextFromRoot(root_context))
 
 
 class EpisodeVideo:
@@ -100,7 +94,7 @@ class EpisodeVideo:
 
     def on_tick(self, k: int, root_context) -> None:
         """Draws the frame of tick ``k`` from the diagram's outputs at ``root_context``."""
-        values = {name: _eval(port, root_context) for name, port in self._ports.items()}
+        values = {name: port_value(port, root_context) for name, port in self._ports.items()}
         self._trail.append(np.asarray(values["pose"][:2], dtype=float))
         self._draw(values, f"tick {k + 1} of {self._clue.scenario.max_steps}")
 
