@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from clue_drake.util.args import int_at_least
+from clue_drake.world.counterfactual import RULES as COUNTERFACTUAL_RULES
 from clue_drake.world.house import HOUSE_SIZES
 
 
@@ -33,6 +34,9 @@ def register(sub):
                                     "starts are drawn on each house's navigable grid from --seed.")
     g.add_argument("--houses", help="house seeds, e.g. 0-19 (default 0-19 without --house-files)")
     g.add_argument("--size", choices=HOUSE_SIZES, default="small", help="size preset of the seeds' houses")
+    g.add_argument("--counterfactual", choices=COUNTERFACTUAL_RULES, default="",
+                   help="the seeds' houses furnished against ProcTHOR's room statistics by this rule "
+                        "(docs/houses.md, 'Counterfactual houses')")
     g.add_argument("--house-files", nargs="+", default=[], metavar="FILE",
                    help="house files (house generate, or your own) to draw episodes in too")
     g.add_argument("--per-house", type=int_at_least(1), default=6, help="episodes per house (default 6)")
@@ -79,7 +83,8 @@ def _generate(args) -> int:
     houses = args.houses if args.houses is not None or args.house_files else "0-19"
     episodes = generate_episodes(house_seeds=_int_ranges(houses) if houses else [],
                                  episodes_per_house=args.per_house, seed=args.seed,
-                                 size=args.size, house_files=args.house_files)
+                                 size=args.size, house_files=args.house_files,
+                                 counterfactual=args.counterfactual)
     save_episodes(episodes, args.out)
     print(f"{len(episodes)} episodes -> {args.out}")
     return 0

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from clue_drake.util.args import float_at_least, int_at_least
 from clue_drake.util.text import figures_table
+from clue_drake.world.counterfactual import RULES as COUNTERFACTUAL_RULES
 from clue_drake.world.house import HOUSE_SIZES
 
 
@@ -26,6 +27,9 @@ def register(sub):
     g.add_argument("--out", type=Path, required=True, help="output file, .json or .yaml/.yml")
     g.add_argument("--size", choices=HOUSE_SIZES, default="small",
                    help="house size preset: small (4-7 rooms, the default) or hm3d (10-18 rooms)")
+    g.add_argument("--counterfactual", choices=COUNTERFACTUAL_RULES, default="",
+                   help="furnish against ProcTHOR's room statistics on purpose: room-swap furnishes "
+                        "two seeded pairs of room types each as the other (docs/houses.md)")
     g.set_defaults(func=_generate)
 
     c = hsub.add_parser(
@@ -52,10 +56,10 @@ def _generate(args) -> int:
 
     if args.out.suffix.lower() not in (".json", ".yaml", ".yml"):
         raise ValueError(f"{args.out}: output must end in .json, .yaml or .yml")
-    house = generate_house(args.seed, house_config(args.size))
+    house = generate_house(args.seed, house_config(args.size, args.counterfactual))
     save_house(house, args.out)
     print(f"wrote {args.out}: {len(house.rooms)} rooms, {len(house.objects)} objects "
-          f"(seed {args.seed}, size {args.size})")
+          f"(seed {args.seed}, size {args.size}, furnishing {house.furnishing_source})")
     return 0
 
 

@@ -3,7 +3,9 @@
 An episode is (house, target category present in the house, start pose on the
 navigable grid, perception seed). The house is a generator seed and size preset
 (regenerated, so an episode file is small and self-contained) or a house file
-(``house_file``, e.g. a user's own or an edited house; its seed is then null).
+(``house_file``, e.g. a user's own or an edited house; its seed is then null). A seeded
+house may be furnished by a counterfactual rule (``house_counterfactual``,
+``world/counterfactual.py``); its episode ids start with "c" instead of "h".
 Files written before ``house_size``/``house_file`` existed read as small seeded houses.
 """
 
@@ -18,6 +20,7 @@ import numpy as np
 
 from clue_drake.util.io import atomic_write_text
 from clue_drake.world.categories import CATEGORIES, HM3D_TARGETS
+from clue_drake.world.counterfactual import RULES as COUNTERFACTUAL_RULES
 from clue_drake.world.house import HOUSE_SIZES
 
 EPISODES_VERSION = 1
@@ -33,25 +36,28 @@ class EpisodeSpec:
     start_distance: float  # geodesic d0 to the nearest goal view point, metres
     house_size: str = "small"  # the generator preset of house_seed
     house_file: str = ""  # a house file instead of house_seed (then house_seed is None)
+    house_counterfactual: str = ""  # the generator's counterfactual rule for house_seed ("" = none)
 
 
-_OPTIONAL = {"house_size": "small", "house_file": ""}
+_OPTIONAL = {"house_size": "small", "house_file": "", "house_counterfactual": ""}
 
 
 def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_TARGETS,
                       seed: int = 0, min_start_distance: float = 1.5, size: str = "small",
-                      house_files=()) -> list[EpisodeSpec]:
+                      house_files=(), counterfactual: str = "") -> list[EpisodeSpec]:
     """``episodes_per_house`` episodes in each house (the seeds' houses at ``size``, then
     the house files), cycling through the ``targets`` each house holds so every target
     gets its share; starts are sampled at least ``min_start_distance`` (geodesic) from
-    the target's view points. A house holding none of ``targets`` is a ValueError."""
+    the target's view points; the seeds' houses are furnished by the ``counterfactual``
+    rule when one is named. A house holding none of ``targets`` is a ValueError."""
     from clue_drake.world.generator import generate_house, house_config
     from clue_drake.world.ground_truth import GroundTruth
     from clue_drake.world.house import load_house
 
     rng = np.random.default_rng(seed)
-    cfg = house_config(size)
-    houses = [(int(s), f"h{int(s):04d}", "", lambda s=s: generate_house(int(s), cfg))
+    cfg = house_config(size, counterfactual)
+    prefix = "c" if counterfactual else "h"
+    houses = [(int(s), f"{prefix}{int(s):04d}", "", lambda s=s: generate_house(int(s), cfg))
               for s in house_seeds]
     houses += [(None, f"f{i:03d}", str(f), lambda f=f: load_house(f)) for i, f in enumerate(house_files)]
     episodes = []
@@ -74,7 +80,8 @@ def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_T
                 house_seed=house_seed, target=target,
                 start=[round(float(x), 4), round(float(y), 4), round(yaw, 4)],
                 seed=int(rng.integers(0, 2**31 - 1)), start_distance=round(float(d0), 4),
-                house_size=house.size if house_file else size, house_file=house_file))
+                house_size=house.size if house_file else size, house_file=house_file,
+                house_counterfactual="" if house_file else counterfactual))
     return episodes
 
 
@@ -102,6 +109,9 @@ def _field_error(e: dict) -> str | None:
         ("house_size", e["house_size"] in HOUSE_SIZES or (e["house_file"] and e["house_size"] == "custom"),
          f"one of {', '.join(HOUSE_SIZES)}"),
         ("house_file", isinstance(e["house_file"], str), "a path string"),
+        ("house_counterfactual", e["house_counterfactual"] == ""
+         or (e["house_counterfactual"] in COUNTERFACTUAL_RULES and not e["house_file"]),
+         f"\"\" or, with a house_seed, one of {', '.join(COUNTERFACTUAL_RULES)}"),
         ("target", e["target"] in CATEGORIES, f"a category the houses hold ({', '.join(CATEGORIES)})"),
         ("start", isinstance(e["start"], list) and len(e["start"]) == 3
          and all(_is_number(v) for v in e["start"]), "[x, y, yaw], finite numbers"),

@@ -25,6 +25,7 @@ from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from clue_drake.core.grid import GridLayer
 from clue_drake.knowledge.loader import KnowledgeBase
+from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.sim.scenario import Scenario
 from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
@@ -81,7 +82,14 @@ class ClueDiagram:
 def scenario_house(scenario: Scenario) -> House:
     if scenario.house.file:
         return load_house(scenario.house.file)
-    return generate_house(scenario.house.seed, house_config(scenario.house.size))
+    return generate_house(scenario.house.seed, house_config(scenario.house.size, scenario.house.counterfactual))
+
+
+def prompted_rooms(knowledge: TargetKnowledge, adapt: bool) -> list[str]:
+    """The room types whose prompts perception scores, channel 1 on: the contextual room,
+    then, when the knowledge adapts, every other room type (the adapted contextual room
+    may be any of them, and each object's room is read from them)."""
+    return [knowledge.contextual_room] + ([r for r in ROOM_TYPES if r != knowledge.contextual_room] if adapt else [])
 
 
 def episode_start(scenario: Scenario, ground_truth: GroundTruth, category: str) -> np.ndarray:
@@ -131,15 +139,18 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
                             initial_pose=tuple(start), pose_input=jackal.pose_input,
                             name="diff_drive_base")
     classes = [category] + [c for c in knowledge.contextual_objects if c != category]
+    rooms = prompted_rooms(knowledge, scenario.adaptation.enabled)
     perception = AddPerception(
         builder=builder, camera=jackal.sensor, config=scenario.perception,
-        prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
+        prompts=[target_prompt(category)] + [room_prompt(r) for r in rooms],
         classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed)
     mapping = AddMappingSystems(
         builder=builder, intrinsics=jackal.intrinsics, mapping_params=scenario.mapping,
         center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
+        adaptation_params=scenario.adaptation, room_channels={r: 1 + i for i, r in enumerate(rooms)},
+        n_channels=1 + len(rooms),
         # Perception's frame, not the camera: one render per tick (docs/architecture.md).
         depth_image=perception.GetOutputPort("depth_image"), camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),
@@ -168,6 +179,14 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         visualizer = AddNavigationVisualizer(
             builder=builder, meshcat=meshcat, ports=navigation_ports(mapping, exploration, perception),
             schedule=schedule, area=GridLayer(gt.spec, gt.footprint))
+        if mapping.knowledge_adaptation is not None:
+            from clue_drake.viz.meshcat_views import AddKnowledgeView
+
+            # Beside the house, past its +x edge, so the bars stand next to the map layers.
+            x_max = gt.spec.origin[0] + gt.spec.cols * gt.spec.resolution
+            AddKnowledgeView(builder=builder, meshcat=meshcat, prior=knowledge, schedule=schedule,
+                             knowledge=mapping.knowledge_adaptation.GetOutputPort("knowledge"),
+                             origin=(x_max + 0.5, gt.spec.origin[1] + 1.0))
     else:
         visualizer = None
 

@@ -58,6 +58,9 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
     # The cost of VERIFY: its ticks, and the metres the base drove on their commands
     # (a tick's command moves the base at the next tick).
     verify = {"ticks": 0, "metres": 0.0, "odometry": 0.0, "was_verifying": False}
+    adapter = clue.mapping.knowledge_adaptation
+    # [tick, contextual room, H, sightings] whenever the adapted room or H (2 decimals) changes.
+    knowledge_log = []
 
     def monitor(root_context):
         k = len(tick_ends)
@@ -70,6 +73,8 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
             mode = verifier.GetOutputPort("mode").Eval(verifier.GetMyContextFromRoot(root_context))
             verify["was_verifying"] = mode == NavMode.VERIFY
             verify["ticks"] += verify["was_verifying"]
+            if adapter is not None:
+                _log_knowledge(knowledge_log, k, adapter, root_context)
             if bar is not None:
                 bar.update()
             if on_tick is not None:
@@ -102,7 +107,17 @@ def simulate(clue: ClueDiagram, *, progress: bool = False, realtime_rate: float 
         "navigator": verifier.GetOutputPort("navigator").Eval(verifier.GetMyContextFromRoot(context)),
         "stage_ms": stage_ms,
         "wall_time_s": float(np.sum(tick_wall)),
+        "knowledge_log": knowledge_log,
     }
+
+
+def _log_knowledge(log: list, tick: int, adapter, root_context) -> None:
+    adapter_context = adapter.GetMyContextFromRoot(root_context)
+    k = adapter.GetOutputPort("knowledge").Eval(adapter_context)
+    entry = [tick, k.contextual_room, round(normalized_entropy(k.p_room_vector()), 2),
+             len(adapter.GetOutputPort("sightings").Eval(adapter_context))]
+    if not log or log[-1][1:3] != entry[1:3]:
+        log.append(entry)
 
 
 def run_episode(scenario: Scenario, *, meshcat=None, record_path=None, progress: bool = False,
@@ -165,6 +180,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
     else:
         end_reason = out["stop_reason"]
     k = clue.knowledge
+    adapted = {"adapted_knowledge": out["knowledge_log"]} if out["knowledge_log"] else {}
     return {
         "method": scenario.method,
         "target": scenario.target,
@@ -189,6 +205,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         **verification_cost(out, clue.house, category),
         "stage_ms": {n: round(v, 3) for n, v in out["stage_ms"].items()},
         "wall_time_s": round(out["wall_time_s"], 3),
+        **adapted,
     }
 
 
@@ -221,6 +238,7 @@ def episode_scenario(episode: EpisodeSpec, method: str, scenario_path: str | Non
     base = load_scenario(scenario_path, method=method) if scenario_path else preset_scenario(method)
     base.house.seed, base.house.file = episode.house_seed or 0, episode.house_file
     base.house.size = episode.house_size
+    base.house.counterfactual = episode.house_counterfactual
     base.target = episode.target
     base.start = list(episode.start)
     base.seed = episode.seed

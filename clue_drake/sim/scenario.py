@@ -13,6 +13,9 @@ preset                 fusion          exploration                      verifica
 clue                   adaptive (1-H,  CLUE §IV-B: TSP until a frontier  multi-view
                        H)              scores > tau_s, then greedy best
 clue_apexnav_switch    adaptive        ApexNav's mode switch            multi-view
+clue_adaptive          adaptive, from  CLUE §IV-B                       multi-view
+                       P(room|target)
+                       adapted online
 target_only            target only     CLUE §IV-B                       multi-view
 rooms_only             (1, 0)          CLUE §IV-B                       multi-view
 objects_only           (0, 1)          CLUE §IV-B                       multi-view
@@ -35,6 +38,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 from clue_drake.core.depth_projection import MappingParams
 from clue_drake.core.fusion import FusionParams
+from clue_drake.core.knowledge_adaptation import KnowledgeAdaptationParams
 from clue_drake.core.object_cues import ObjectCueParams
 from clue_drake.core.planning import PlanningParams
 from clue_drake.core.value_map import ValueMapParams
@@ -42,6 +46,7 @@ from clue_drake.perception.factory import PerceptionConfig
 from clue_drake.systems.diff_drive import DiffDriveBaseParams
 from clue_drake.systems.exploration import ExplorationSystemsConfig
 from clue_drake.systems.schedule import TickSchedule
+from clue_drake.world.counterfactual import check_rule
 from clue_drake.world.scene import RgbdCameraParams
 
 
@@ -52,6 +57,7 @@ class HouseSource:
     seed: int = 0
     file: str = ""
     size: str = "small"  # the generator's size preset for ``seed`` (docs/houses.md)
+    counterfactual: str = ""  # the generator's counterfactual rule for ``seed`` ("" = none; docs/houses.md)
 
 
 @dataclass
@@ -84,6 +90,9 @@ class Scenario:
     value_map: ValueMapParams = field(default_factory=ValueMapParams)
     object_cues: ObjectCueParams = field(default_factory=ObjectCueParams)
     fusion: FusionParams = field(default_factory=FusionParams)
+    adaptation: KnowledgeAdaptationParams = field(default_factory=KnowledgeAdaptationParams)
+    """Online adaptation of P(room | target) and the contextual objects (preset
+    ``clue_adaptive``; docs/knowledge.md, "Online adaptation")."""
     exploration: ExplorationSystemsConfig = field(default_factory=lambda: ExplorationSystemsConfig(
         planning=PlanningParams(safety_margin=0.10)))
     """The closed loop's margin is 0.10 m, not PlanningParams' 0.05: with 0.05 the agent
@@ -106,16 +115,21 @@ class Scenario:
         if self.max_steps < 1 or not self.success_distance > 0:
             raise ValueError("Scenario: success_distance must be > 0 and max_steps >= 1, "
                              f"got {self.success_distance}, {self.max_steps}")
+        if self.house.counterfactual and self.house.file:
+            raise ValueError(f"Scenario.house.counterfactual: {self.house.counterfactual!r} applies to a "
+                             f"generated house, not to the house file {self.house.file!r}")
+        check_rule(self.house.counterfactual)
         for part in (self.schedule, self.camera, self.base, self.perception, self.mapping, self.value_map,
-                     self.object_cues, self.fusion, self.exploration):
+                     self.object_cues, self.fusion, self.adaptation, self.exploration):
             part.validate()
 
 
 def _preset(fusion: FusionParams, strategy: str = "clue", verify: bool = True,
             semantic_threshold: float | None = None,
-            value_map: ValueMapParams | None = None):
+            value_map: ValueMapParams | None = None, adapt: bool = False):
     def apply(s: Scenario) -> None:
         s.fusion = fusion
+        s.adaptation.enabled = adapt
         s.exploration.exploration.strategy = strategy
         if semantic_threshold is not None:
             s.exploration.exploration.semantic_threshold = semantic_threshold
@@ -127,6 +141,7 @@ def _preset(fusion: FusionParams, strategy: str = "clue", verify: bool = True,
 PRESETS = {
     "clue": _preset(FusionParams("adaptive")),
     "clue_apexnav_switch": _preset(FusionParams("adaptive"), strategy="apexnav"),
+    "clue_adaptive": _preset(FusionParams("adaptive"), adapt=True),
     "target_only": _preset(FusionParams("target_only")),
     "rooms_only": _preset(FusionParams("rooms_only")),
     "objects_only": _preset(FusionParams("objects_only")),

@@ -33,10 +33,12 @@ from clue_drake.core.depth_projection import FrameProjection, MappingParams, pro
 from clue_drake.core.fusion import FusionParams, fuse, fusion_weights
 from clue_drake.core.geometric_map import Frontiers, GeometricMap
 from clue_drake.core.grid import UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.knowledge_adaptation import KnowledgeAdaptationParams
 from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams
 from clue_drake.core.value_map import ValueMap, ValueMapParams
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics
+from clue_drake.systems.knowledge_adaptation import KnowledgeAdaptation
 from clue_drake.systems.schedule import TickSchedule
 from clue_drake.util.timing import StageTimer, timed_stage
 
@@ -233,6 +235,7 @@ class ObjectCueLayer(LeafSystem):
         input_ports:
         - detections
         - camera_pose
+        - knowledge
         output_ports:
         - v_object
         - object_nodes
@@ -242,6 +245,9 @@ class ObjectCueLayer(LeafSystem):
     - camera_pose: RigidTransform, the sensor pose X_WB as for :class:`DepthProjection`
       (= X_WC with RgbdSensor's default frames), recorded on each node as the image
       pose (optional: unconnected, nodes record None).
+    - knowledge: TargetKnowledge whose ``contextual_objects`` give cor per class
+      (optional: unconnected, the one given at construction; the adapted knowledge of
+      :class:`~clue_drake.systems.knowledge_adaptation.KnowledgeAdaptation` when connected).
     - v_object: GridLayer float32.
     - object_nodes: list[ObjectNode] (for the verifier and for drawing).
 
@@ -259,12 +265,13 @@ class ObjectCueLayer(LeafSystem):
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._pose = self.DeclareAbstractInputPort(
             "camera_pose", AbstractValue.Make(RigidTransform()))
+        self._knowledge = self.DeclareAbstractInputPort("knowledge", AbstractValue.Make(knowledge))
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(ObjectCueMap(spec, params)))
         state_ticket = self.abstract_state_ticket(self._state)
         self.DeclareAbstractOutputPort(
             "v_object", lambda: _empty_layer(spec, np.float32), self._calc_v_object,
-            prerequisites_of_calc={state_ticket})
+            prerequisites_of_calc={state_ticket, self.input_port_ticket(self._knowledge.get_index())})
         self.DeclareAbstractOutputPort(
             "object_nodes", lambda: AbstractValue.Make([]),
             lambda c, out: out.set_value(list(self._cues(c).nodes)),
@@ -275,7 +282,9 @@ class ObjectCueLayer(LeafSystem):
         return context.get_abstract_state(self._state).get_value()
 
     def _calc_v_object(self, context, output) -> None:
-        output.set_value(GridLayer(self._spec, self._cues(context).value_map(self._cor)))
+        cor = (self._knowledge.Eval(context).contextual_objects if self._knowledge.HasValue(context)
+               else self._cor)
+        output.set_value(GridLayer(self._spec, self._cues(context).value_map(cor)))
 
     @timed_stage("object_cue_layer")
     def _tick(self, context, state) -> None:
@@ -298,11 +307,14 @@ class SemanticFusion(LeafSystem):
         - v_target
         - v_room
         - v_object
+        - knowledge
         output_ports:
         - v_sem
         - weights
 
     - v_target, v_room, v_object: GridLayer float32 on the same grid.
+    - knowledge: TargetKnowledge whose ``p_room`` gives H (optional: unconnected, the one
+      given at construction; connected, the adapted knowledge, so the weights follow it).
     - v_sem: GridLayer float32.
     - weights: BasicVector (w_room, w_object).
 
@@ -316,15 +328,22 @@ class SemanticFusion(LeafSystem):
         self._spec = spec
         self._params = params or FusionParams()
         self._params.validate()
-        self._weights = fusion_weights(self._params, knowledge.p_room)
+        self._prior_weights = fusion_weights(self._params, knowledge.p_room)
         self._maps = [self.DeclareAbstractInputPort(name, _empty_layer(spec, np.float32))
                       for name in ("v_target", "v_room", "v_object")]
+        self._knowledge = self.DeclareAbstractInputPort("knowledge", AbstractValue.Make(knowledge))
+        knowledge_ticket = self.input_port_ticket(self._knowledge.get_index())
         self.DeclareAbstractOutputPort(
             "v_sem", lambda: _empty_layer(spec, np.float32), self._calc_v_sem,
-            prerequisites_of_calc={self.input_port_ticket(p.get_index()) for p in self._maps})
+            prerequisites_of_calc={self.input_port_ticket(p.get_index()) for p in self._maps} | {knowledge_ticket})
         self.DeclareVectorOutputPort(
-            "weights", 2, lambda c, out: out.SetFromVector(self._weights),
-            prerequisites_of_calc={self.nothing_ticket()})
+            "weights", 2, lambda c, out: out.SetFromVector(self._weights(c)),
+            prerequisites_of_calc={knowledge_ticket})
+
+    def _weights(self, context) -> tuple[float, float]:
+        if not self._knowledge.HasValue(context):
+            return self._prior_weights
+        return fusion_weights(self._params, self._knowledge.Eval(context).p_room)
 
     @timed_stage("semantic_fusion")
     def _calc_v_sem(self, context, output) -> None:
@@ -333,7 +352,7 @@ class SemanticFusion(LeafSystem):
             if layer.spec != self._spec:
                 raise ValueError(f"SemanticFusion: input {name} is on grid {layer.spec}, "
                                  f"expected {self._spec}")
-        w_room, w_object = self._weights
+        w_room, w_object = self._weights(context)
         output.set_value(GridLayer(self._spec, fuse(*(layer.data for layer in layers), w_room, w_object)))
 
 
@@ -346,6 +365,7 @@ class MappingSystems:
     object_cue_layer: ObjectCueLayer
     semantic_fusion: SemanticFusion
     spec: GridSpec
+    knowledge_adaptation: KnowledgeAdaptation | None = None
 
 
 def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
@@ -354,6 +374,8 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
                       value_map_params: ValueMapParams | None = None,
                       object_cue_params: ObjectCueParams | None = None,
                       fusion_params: FusionParams | None = None,
+                      adaptation_params: KnowledgeAdaptationParams | None = None,
+                      room_channels: dict[str, int] | None = None,
                       n_channels: int = 2, schedule: TickSchedule | None = None,
                       timer: StageTimer | None = None,
                       X_BD: RigidTransform | None = None,
@@ -366,7 +388,12 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     ``{prefix}value_map_integrator``, ``{prefix}object_cue_layer`` and
     ``{prefix}semantic_fusion``, wires them to each other, and connects whichever source
     ports are given (the rest are left for the caller to connect or export).
-    ``knowledge`` is the target's TargetKnowledge; the map is centred on ``center_xy``."""
+    ``knowledge`` is the target's TargetKnowledge; the map is centred on ``center_xy``.
+
+    With ``adaptation_params.enabled`` it also adds ``{prefix}knowledge_adaptation``
+    (``room_channels``: each room type's value-map channel), which reads the object nodes
+    and value maps and feeds the object-cue layer and the fusion its adapted knowledge,
+    and the fusion its adapted contextual room's channel as v_room."""
     mapping_params = mapping_params or MappingParams()
     spec = mapping_params.grid_spec(center_xy)
     dp = builder.AddNamedSystem(f"{prefix}depth_projection", DepthProjection(
@@ -380,8 +407,17 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     fu = builder.AddNamedSystem(f"{prefix}semantic_fusion", SemanticFusion(
         spec=spec, knowledge=knowledge, params=fusion_params, timer=timer))
 
+    adapter = None
+    if adaptation_params is not None and adaptation_params.enabled:
+        adapter = builder.AddNamedSystem(f"{prefix}knowledge_adaptation", KnowledgeAdaptation(
+            spec=spec, prior=knowledge, room_channels=room_channels or {}, params=adaptation_params, timer=timer))
+        builder.Connect(oc.GetOutputPort("object_nodes"), adapter.GetInputPort("object_nodes"))
+        builder.Connect(vm.GetOutputPort("value_maps"), adapter.GetInputPort("value_maps"))
+        for sink in (oc, fu):
+            builder.Connect(adapter.GetOutputPort("knowledge"), sink.GetInputPort("knowledge"))
+
     builder.Connect(dp.GetOutputPort("projection"), vm.GetInputPort("projection"))
-    for name, src in (("v_target", vm), ("v_room", vm), ("v_object", oc)):
+    for name, src in (("v_target", vm), ("v_room", adapter or vm), ("v_object", oc)):
         builder.Connect(src.GetOutputPort(name), fu.GetInputPort(name))
     for port, sinks in ((depth_image, [dp.GetInputPort("depth_image")]),
                         (camera_pose, [dp.GetInputPort("camera_pose"),
@@ -391,4 +427,4 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
         if port is not None:
             for sink in sinks:
                 builder.Connect(port, sink)
-    return MappingSystems(dp, vm, oc, fu, spec)
+    return MappingSystems(dp, vm, oc, fu, spec, adapter)

@@ -458,3 +458,96 @@ def AddNavigationVisualizer(*, builder: DiagramBuilder, meshcat: Meshcat,
     for port_name, output in ports.items():
         builder.Connect(output, visualizer.GetInputPort(port_name))
     return visualizer
+
+
+@dataclass
+class KnowledgeViewParams:
+    """Where and how the bar chart of P(room | target) stands."""
+
+    prefix: str = "/clue/knowledge"
+    bar_width: float = 0.25  # (m) along x; bars are ROOM_TYPES' order, left to right
+    bar_gap: float = 0.05  # (m)
+    height_per_probability: float = 2.0  # (m) a bar of P = 1 is this tall
+    adapted_rgb: list[float] = field(default_factory=lambda: [0.85, 0.35, 0.1])
+    prior_rgb: list[float] = field(default_factory=lambda: [0.6, 0.6, 0.6])
+    contextual_rgb: list[float] = field(default_factory=lambda: [0.95, 0.8, 0.1])
+    """the adapted contextual room's bar."""
+
+
+class KnowledgeView(LeafSystem):
+    """Draws the target's P(room | target) as bars beside the house: one thin grey bar
+    per room type for the offline prior, and in front of it a coloured bar for the
+    adapted knowledge (yellow for the adapted contextual room), in ROOM_TYPES order
+    from ``origin`` along +x (docs/knowledge.md, "Online adaptation").
+
+    .. pydrake_system::
+
+        name: KnowledgeView
+        input_ports:
+        - knowledge
+
+    - knowledge: TargetKnowledge, the adapted knowledge (KnowledgeAdaptation's output).
+
+    Publishes every tick at the schedule's "visualizer" phase; the adapted bars are
+    scaled to each new P(room | target), recorded at its time while the Meshcat records.
+    """
+
+    def __init__(self, *, meshcat: Meshcat, prior, origin=(0.0, 0.0),
+                 params: KnowledgeViewParams | None = None, schedule: TickSchedule | None = None):
+        from pydrake.geometry import Box, Rgba
+        from pydrake.math import RigidTransform
+
+        from clue_drake.knowledge.rooms import ROOM_TYPES
+
+        super().__init__()
+        self.set_name("knowledge_view")
+        self._meshcat, self._params = meshcat, params or KnowledgeViewParams()
+        self._rooms, self._RigidTransform = ROOM_TYPES, RigidTransform
+        self._origin = np.asarray(origin, dtype=float)
+        p = self._params
+        self._knowledge = self.DeclareAbstractInputPort("knowledge", AbstractValue.Make(prior))
+        self._shown: dict | None = None
+        meshcat.Delete(p.prefix)
+        for i, room in enumerate(ROOM_TYPES):
+            height = max(prior.p_room[room] * p.height_per_probability, 1e-3)
+            meshcat.SetObject(f"{p.prefix}/prior/{i}", Box(p.bar_width / 3, p.bar_width / 3, height),
+                              Rgba(*p.prior_rgb, 0.8))
+            meshcat.SetTransform(f"{p.prefix}/prior/{i}", RigidTransform(
+                [*self._bar_xy(i, -p.bar_width / 3), height / 2]))
+            # A unit-tall bar, scaled to P by the "scale" property (which recordings keep).
+            for kind, rgb in (("adapted", p.adapted_rgb), ("contextual", p.contextual_rgb)):
+                meshcat.SetObject(f"{p.prefix}/{kind}/{i}", Box(p.bar_width, p.bar_width, 1.0), Rgba(*rgb, 1.0))
+        schedule = schedule or TickSchedule()
+        self.DeclarePeriodicPublishEvent(schedule.period, schedule.offset("visualizer"), self._on_tick)
+        self.DeclareForcedPublishEvent(self._on_tick)
+
+    def _bar_xy(self, i: int, dy: float = 0.0) -> list[float]:
+        p = self._params
+        return [self._origin[0] + i * (p.bar_width + p.bar_gap), self._origin[1] + dy]
+
+    def _on_tick(self, context) -> EventStatus:
+        k = self._knowledge.Eval(context)
+        shown = {"p_room": dict(k.p_room), "contextual_room": k.contextual_room}
+        if shown == self._shown:
+            return EventStatus.Succeeded()
+        self._shown = shown
+        p, m, t = self._params, self._meshcat, context.get_time()
+        for i, room in enumerate(self._rooms):
+            height = max(k.p_room[room] * p.height_per_probability, 1e-3)
+            for kind in ("adapted", "contextual"):
+                path = f"{p.prefix}/{kind}/{i}"
+                m.SetProperty(path, "visible", (kind == "contextual") == (room == k.contextual_room), t)
+                m.SetTransform(path, self._RigidTransform([*self._bar_xy(i), height / 2]), t)
+                m.SetProperty(path, "scale", [1.0, 1.0, height], t)
+        return EventStatus.Succeeded()
+
+
+def AddKnowledgeView(*, builder: DiagramBuilder, meshcat: Meshcat, knowledge: OutputPort, prior,
+                     origin=(0.0, 0.0), params: KnowledgeViewParams | None = None,
+                     schedule: TickSchedule | None = None) -> KnowledgeView:
+    """Adds a :class:`KnowledgeView` (named ``knowledge_view``) of ``knowledge``, with
+    ``prior`` (the offline TargetKnowledge) drawn beside it, its first bar at ``origin``."""
+    view = builder.AddSystem(KnowledgeView(meshcat=meshcat, prior=prior, origin=origin, params=params,
+                                           schedule=schedule))
+    builder.Connect(knowledge, view.GetInputPort("knowledge"))
+    return view

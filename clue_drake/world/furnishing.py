@@ -41,10 +41,13 @@ if TYPE_CHECKING:
 _GAP = 0.01  # clearance kept between touching boxes (m), so overlaps are never ambiguous
 
 
-def furnish(house: House, rng, cfg: HouseGeneratorConfig) -> list[HouseObject] | None:
+def furnish(house: House, rng, cfg: HouseGeneratorConfig,
+            furnished_as: dict[str, str] | None = None) -> list[HouseObject] | None:
     """The objects of ``house``'s rooms, drawn from ``rng``; None when a room or a
-    target could not be placed (the caller draws the furnishing again)."""
-    hf = _HouseFurnisher(house, rng, cfg)
+    target could not be placed (the caller draws the furnishing again).
+    ``furnished_as`` maps a room type to the one whose statistics furnish it
+    (counterfactual houses, ``world/counterfactual.py``); unlisted types are their own."""
+    hf = _HouseFurnisher(house, rng, cfg, furnished_as or {})
     furnishers = [_RoomFurnisher(hf, r) for r in house.rooms]
     if not all(_furnish_room(rf, house) for rf in furnishers):
         return None
@@ -411,12 +414,17 @@ def _rot_bounds(b, yaw):
 
 
 class _HouseFurnisher:
-    def __init__(self, house: House, rng, cfg: HouseGeneratorConfig):
+    def __init__(self, house: House, rng, cfg: HouseGeneratorConfig, furnished_as: dict[str, str]):
         self.house, self.rng, self.cfg = house, rng, cfg
+        self.furnished_as = furnished_as
         self.spec = house_grid(house, 0.05)
         self.walls = rasterize_walls(house, self.spec)
         self.objects: list[HouseObject] = []
         self.counts: dict[str, int] = {}
+
+    def statistics_type(self, room: Room) -> str:
+        """The room type whose statistics furnish ``room``."""
+        return self.furnished_as.get(room.type, room.type)
 
     def door_zones_of(self, room_id: str):
         """[(clearance polygon, (door centre, unit normal into the room))] of the room's doors."""
@@ -474,7 +482,7 @@ def _furnish_room(rf: _RoomFurnisher, house: House) -> bool:
     rng, cfg, room = rf.rng, rf.cfg, rf.room
     consts = pt.sampler_constants()
     ann = pt.placement_annotations()
-    rtype = room.type
+    rtype = rf.hf.statistics_type(room)
     placed_types: set[str] = set()
     groups = [g for g in pt.asset_groups().values() if _group_weight(g, rtype) > 0]
     if rng.random() >= consts["P_ALLOW_HOUSE_PLANT_GROUP"]:
@@ -564,7 +572,7 @@ def _ensure_target(hf: _HouseFurnisher, furnishers, category: str, ptype: str) -
     order = rng.permutation(len(furnishers))
     for i in order:
         rf = furnishers[i]
-        if _weight(ptype, rf.room.type) == 0:
+        if _weight(ptype, hf.statistics_type(rf.room)) == 0:
             continue
         for _ in range(3):
             if ptype == "HousePlant":

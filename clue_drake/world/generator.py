@@ -22,10 +22,11 @@ docs/houses.md describes every rule and where each number comes from.
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from clue_drake.world import counterfactual as counterfactual_module
 from clue_drake.world.categories import HM3D_TARGETS
 from clue_drake.world.floor_plan import floor_plan
 from clue_drake.world.furnishing import furnish
@@ -77,6 +78,7 @@ class HouseGeneratorConfig:
     room_count: list[int] = field(default_factory=lambda: [10, 18])  # hallway included
     agent_radius: float = 0.18  # r: the robot disc every room must stay reachable for (m)
     max_attempts: int = 30  # furnishings drawn before giving up on a seed
+    counterfactual: str = ""  # a rule of world/counterfactual.py ("" = ProcTHOR's statistics)
 
 
 # Half the diagonal of the Jackal's 0.420 x 0.310 m chassis box (models/jackal.sdf),
@@ -84,8 +86,14 @@ class HouseGeneratorConfig:
 JACKAL_CIRCUMSCRIBED_RADIUS = 0.27
 
 
-def house_config(size: str = "small") -> HouseGeneratorConfig:
-    """The generator preset for a house size (docs/houses.md, "Sizes")."""
+def house_config(size: str = "small", counterfactual: str = "") -> HouseGeneratorConfig:
+    """The generator preset for a house size (docs/houses.md, "Sizes"), furnished by a
+    ``counterfactual`` rule when one is named (world/counterfactual.py)."""
+    counterfactual_module.check_rule(counterfactual)
+    return replace(_size_config(size), counterfactual=counterfactual)
+
+
+def _size_config(size: str) -> HouseGeneratorConfig:
     if size == "small":
         return HouseGeneratorConfig()
     if size == "hm3d":
@@ -133,6 +141,10 @@ def _check_config(cfg: HouseGeneratorConfig) -> None:
             or min(cfg.max_floor_objects) < 0 or min(cfg.max_floor_objects_weights) < 0
             or sum(cfg.max_floor_objects_weights) <= 0):
         bad("max_floor_objects_weights", "expected one weight >= 0 per max_floor_objects value, not all 0")
+    try:
+        counterfactual_module.check_rule(cfg.counterfactual)
+    except ValueError as e:
+        bad("counterfactual", str(e))
     if cfg.placement_tries < 1 or cfg.max_attempts < 1:
         bad("max_attempts" if cfg.max_attempts < 1 else "placement_tries", "must be >= 1")
 
@@ -159,11 +171,12 @@ def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfi
         raise ValueError(f"generate_house: seed must be a non-negative integer, got {seed!r}")
     _check_config(config)
     rng = np.random.default_rng(int(seed))
+    furnished_as = counterfactual_module.furnished_as(config.counterfactual, int(seed))
+    source = counterfactual_module.furnishing_source(config.counterfactual)
     for _ in range(config.max_attempts):
         rooms, walls, doors = floor_plan(rng, config)
-        house = House(rooms, walls, doors, [], seed=int(seed), furnishing_source="procthor",
-                      size=config.size)
-        objects = furnish(house, rng, config)
+        house = House(rooms, walls, doors, [], seed=int(seed), furnishing_source=source, size=config.size)
+        objects = furnish(house, rng, config, furnished_as)
         if objects is not None:
             house.objects = objects
             if _valid(house, config):
