@@ -20,6 +20,7 @@ from clue_drake.core.knowledge_adaptation import (
     KnowledgeAdaptationParams,
     RoomSighting,
     adapt_knowledge,
+    evidence_weights,
     room_at,
 )
 from clue_drake.core.object_cues import ObjectNode
@@ -39,13 +40,14 @@ def knowledge(p_room: dict, room: str, objects: dict) -> TargetKnowledge:
 
 
 PRIOR = knowledge({"bathroom": 0.8, "kitchen": 0.2}, "bathroom", {"sink": 0.5, "towel": 0.25, "mirror": 1.0})
+WEIGHTS = {"toilet": 1.0, "sink": 0.5, "towel": 0.25, "mirror": 1.0}  # picture: 0
 SIGHTINGS = [RoomSighting("toilet", "kitchen"), RoomSighting("sink", "kitchen"),
              RoomSighting("sink", "bathroom"), RoomSighting("towel", "garage"),
              RoomSighting("picture", "kitchen")]  # a picture says nothing about toilets
 
 
 def test_update_rule_by_hand():
-    k = adapt_knowledge(PRIOR, SIGHTINGS, strength=2.0)
+    k = adapt_knowledge(PRIOR, SIGHTINGS, strength=2.0, weights=WEIGHTS)
     # Weights: toilet 1, sinks 0.5 each, towel 0.25, picture 0; W = 2.25, s + W = 4.25.
     assert k.p_room["bathroom"] == pytest.approx((2 * 0.8 + 0.5) / 4.25)  # 0.494
     assert k.p_room["kitchen"] == pytest.approx((2 * 0.2 + 1.5) / 4.25)  # 0.447
@@ -62,11 +64,11 @@ def test_update_rule_by_hand():
     p = np.array([2.1, 1.9, 0.25]) / 4.25
     assert normalized_entropy(k.p_room_vector()) == pytest.approx(-(p * np.log(p)).sum() / np.log(10))
     # Two more toilets in the kitchen: s + W = 6.25, P'(kitchen) = 3.9 / 6.25 > P'(bathroom) = 2.1 / 6.25.
-    more = adapt_knowledge(PRIOR, SIGHTINGS + [RoomSighting("toilet", "kitchen")] * 2, strength=2.0)
+    more = adapt_knowledge(PRIOR, SIGHTINGS + [RoomSighting("toilet", "kitchen")] * 2, 2.0, WEIGHTS)
     assert more.p_room["kitchen"] == pytest.approx(0.624) and more.p_room["bathroom"] == pytest.approx(0.336)
     assert more.contextual_room == "kitchen"
     # A stronger prior moves less: s = 20 keeps P'(bathroom) = 16.5 / 22.25.
-    assert adapt_knowledge(PRIOR, SIGHTINGS, 20.0).p_room["bathroom"] == pytest.approx(16.5 / 22.25)
+    assert adapt_knowledge(PRIOR, SIGHTINGS, 20.0, WEIGHTS).p_room["bathroom"] == pytest.approx(16.5 / 22.25)
 
 
 def test_no_evidence_gives_the_prior_exactly():
@@ -74,16 +76,17 @@ def test_no_evidence_gives_the_prior_exactly():
     for name in kb.categories:
         prior = kb.target(name)
         for sightings in ([], [RoomSighting("xyzzy", "garage")]):  # none, or none that bears on it
-            adapted = adapt_knowledge(prior, sightings, strength=4.0)
+            weights = evidence_weights(prior, {c: kb.entropy(c) for c in prior.contextual_objects if c in kb})
+            adapted = adapt_knowledge(prior, sightings, strength=4.0, weights=weights)
             assert adapted == prior and adapted is not prior
             assert adapted.p_room is not prior.p_room
 
 
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="strength"):
-        adapt_knowledge(PRIOR, [], strength=0.0)
+        adapt_knowledge(PRIOR, [], strength=0.0, weights=WEIGHTS)
     with pytest.raises(ValueError, match="attic"):
-        adapt_knowledge(PRIOR, [RoomSighting("sink", "attic")], strength=1.0)
+        adapt_knowledge(PRIOR, [RoomSighting("sink", "attic")], strength=1.0, weights=WEIGHTS)
     with pytest.raises(ValueError, match="KnowledgeAdaptationParams.strength"):
         KnowledgeAdaptationParams(strength=-1.0)
 
@@ -115,7 +118,7 @@ def test_room_at_reads_the_room_channels_around_the_object():
 def adapter_diagram(nodes):
     values, channels = room_maps()
     builder = DiagramBuilder()
-    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels,
+    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, weights=WEIGHTS,
                                                     params=KnowledgeAdaptationParams(True, strength=2.0)))
     for name, value in (("object_nodes", nodes), ("value_maps", GridLayer(SPEC, values))):
         src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(value)))
@@ -152,7 +155,7 @@ def test_fusion_and_object_cues_read_the_adapted_knowledge_after_scripted_detect
     values, channels = room_maps()
     builder = DiagramBuilder()
     oc = builder.AddSystem(ObjectCueLayer(spec=SPEC, knowledge=PRIOR))
-    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels,
+    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, weights=WEIGHTS,
                                                     params=KnowledgeAdaptationParams(True, strength=2.0)))
     fu = builder.AddSystem(SemanticFusion(spec=SPEC, knowledge=PRIOR, params=FusionParams("adaptive")))
     dets = [Detection("toilet", 0.9, (0, 0, 1, 1), position_W=np.array([3.5, 1.0, 0.4])),
@@ -231,7 +234,7 @@ def test_counterfactual_room_swap_is_seeded_and_swaps_the_rooms():
             rooms = {room_type[o.room] for o in house.objects_of(category)}
             assert rooms == {swap[home]}, (seed, category, rooms)
     pairings = {tuple(sorted(counterfactual.furnished_as("room-swap", s).items())) for s in range(12)}
-    assert len(pairings) == 3  # the seed picks among all three pairings
+    assert len(pairings) == 2  # the seed picks between the two pairings
     assert counterfactual.furnished_as("", 3) == {}
     with pytest.raises(ValueError, match="counterfactual rule.*room-swap"):
         house_config("small", "upside-down")
@@ -251,3 +254,8 @@ def test_counterfactual_episodes_carry_the_rule_into_the_scenario(tmp_path):
     (tmp_path / "bad.json").write_text((tmp_path / "e.json").read_text().replace('"room-swap"', '"flip"', 1))
     with pytest.raises(ValueError, match=r"episodes\[0\]\.house_counterfactual"):
         load_episodes(tmp_path / "bad.json")
+
+
+def test_evidence_weights_by_hand():
+    w = evidence_weights(PRIOR, {"sink": 0.4, "towel": 0.8})  # mirror's own H unknown
+    assert w == {"toilet": 1.0, "sink": pytest.approx(0.5 * 0.6), "towel": pytest.approx(0.25 * 0.2), "mirror": 0.0}

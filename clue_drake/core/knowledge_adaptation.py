@@ -6,10 +6,13 @@ agent's own object nodes (one per physical object it detected) are each placed i
 type by its own room value maps: the room type whose channel is highest, on average,
 over the observed map cells within ``room_radius`` of the node. Each sighting of the
 target, or of a contextual object O_j, is evidence about where the target is in *this*
-house, weighted by what it says about the target: 1 for the target itself, the prior
-cor(target, O_j) for a contextual object (the knowledge's own statement of how often the
-two stand together). With ``s`` the one strength parameter (how many sightings the
-prior is worth), W the summed weight and n_k the weight seen in room type k::
+house, weighted by what it says about the target: 1 for the target itself, and
+``w_j = cor(target, O_j) (1 - H(O_j))`` for a contextual object: the knowledge's own
+statement of how often the two stand together, times how much O_j's room says at all
+(H(O_j) the normalised entropy of the knowledge's own P(room | O_j); a trash can, H =
+0.78, found in every room, says little; a nightstand, H = 0.07, a lot). With ``s`` the
+one strength parameter (how many sightings the prior is worth), W the summed weight and
+n_k the weight seen in room type k::
 
     P'(k | target) = (s P(k | target) + n_k) / (s + W)
 
@@ -93,17 +96,20 @@ def room_at(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict
     return rooms[int(np.argmax(window[use].mean(axis=0)))]
 
 
-def sighting_weight(prior: TargetKnowledge, category: str) -> float:
-    """What one sighting of ``category`` says about where the target is: 1 for the
-    target, the prior cor(target, category) for a contextual object, else 0."""
-    if category == prior.category:
-        return 1.0
-    return float(prior.contextual_objects.get(category, 0.0))
+def evidence_weights(prior: TargetKnowledge, room_entropy: dict[str, float]) -> dict[str, float]:
+    """What one sighting of each category says about where the target is: 1 for the
+    target, cor(target, O_j) (1 - H(O_j)) for each contextual object O_j whose own
+    H(O_j) is in ``room_entropy`` (from the knowledge base), 0 for the others."""
+    weights = {obj: cor * (1.0 - room_entropy[obj]) if obj in room_entropy else 0.0
+               for obj, cor in prior.contextual_objects.items()}
+    return {**weights, prior.category: 1.0}
 
 
-def adapt_knowledge(prior: TargetKnowledge, sightings: Sequence[RoomSighting], strength: float) -> TargetKnowledge:
+def adapt_knowledge(prior: TargetKnowledge, sightings: Sequence[RoomSighting], strength: float,
+                    weights: dict[str, float]) -> TargetKnowledge:
     """The module's update rule: ``prior`` with P(room | target), the contextual room
-    and the contextual objects' cor adapted to ``sightings``; ``prior`` itself (a copy)
+    and the contextual objects' cor adapted to ``sightings``, each weighing ``weights``
+    of its category (:func:`evidence_weights`; unlisted: 0); ``prior`` itself (a copy)
     when no sighting carries weight."""
     if not (np.isfinite(strength) and strength > 0):
         raise ValueError(f"adapt_knowledge: strength must be a finite number > 0, got {strength!r}")
@@ -113,7 +119,7 @@ def adapt_knowledge(prior: TargetKnowledge, sightings: Sequence[RoomSighting], s
     p0 = prior.p_room_vector()
     counts = np.zeros(len(ROOM_TYPES))
     for s in sightings:
-        counts[ROOM_TYPES.index(s.room)] += sighting_weight(prior, s.category)
+        counts[ROOM_TYPES.index(s.room)] += weights.get(s.category, 0.0)
     weight = float(counts.sum())
     p = p0 + (counts - weight * p0) / (strength + weight)
     p_room = {r: float(v) for r, v in zip(ROOM_TYPES, p)}

@@ -24,6 +24,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from clue_drake.core.grid import GridLayer
+from clue_drake.core.knowledge_adaptation import evidence_weights
 from clue_drake.knowledge.loader import KnowledgeBase
 from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.knowledge.schema import TargetKnowledge
@@ -150,7 +151,8 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
         adaptation_params=scenario.adaptation, room_channels={r: 1 + i for i, r in enumerate(rooms)},
-        n_channels=1 + len(rooms),
+        n_channels=1 + len(rooms), evidence_weights=evidence_weights(
+            knowledge, {c: kb.entropy(c) for c in knowledge.contextual_objects if c in kb}),
         # Perception's frame, not the camera: one render per tick (docs/architecture.md).
         depth_image=perception.GetOutputPort("depth_image"), camera_pose=jackal.X_WC,
         scores=perception.GetOutputPort("scores"),

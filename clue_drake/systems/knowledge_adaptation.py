@@ -25,8 +25,10 @@ from clue_drake.util.timing import StageTimer, timed_stage
 
 class KnowledgeAdaptation(LeafSystem):
     """Object nodes + room value maps -> adapted TargetKnowledge and the adapted
-    contextual room's value map. Stateless: both are functions of the two inputs, which
-    are state read-outs upstream, so caching computes them once per tick.
+    contextual room's value map. ``weights``: each category's evidence weight
+    (:func:`~clue_drake.core.knowledge_adaptation.evidence_weights`). Stateless: both
+    are functions of the two inputs, which are state read-outs upstream, so caching
+    computes them once per tick.
 
     .. pydrake_system::
 
@@ -44,14 +46,15 @@ class KnowledgeAdaptation(LeafSystem):
       names the channel of each room type of ROOM_TYPES.
     - knowledge: TargetKnowledge, the prior adapted to the sightings (the prior itself,
       equal field for field, before any sighting).
-    - sightings: list[RoomSighting], each node placed in a room type (nodes on no
-      observed cell are left out until they are).
+    - sightings: list[RoomSighting], each node of a category with weight > 0 placed in
+      a room type (nodes on no observed cell are left out until they are).
     - v_room: GridLayer float32, the channel of the adapted contextual room (the
       prior's contextual-room channel until the evidence moves it).
     """
 
     def __init__(self, *, spec: GridSpec, prior: TargetKnowledge, room_channels: dict[str, int],
-                 params: KnowledgeAdaptationParams | None = None, timer: StageTimer | None = None):
+                 weights: dict[str, float], params: KnowledgeAdaptationParams | None = None,
+                 timer: StageTimer | None = None):
         super().__init__()
         missing = [r for r in ROOM_TYPES if r not in room_channels]
         if missing:
@@ -59,6 +62,7 @@ class KnowledgeAdaptation(LeafSystem):
         self._timer = timer
         self._spec = spec
         self._prior = prior
+        self._weights = dict(weights)
         self._params = params or KnowledgeAdaptationParams()
         self._params.validate()
         self._room_channels = {r: room_channels[r] for r in ROOM_TYPES}
@@ -88,7 +92,7 @@ class KnowledgeAdaptation(LeafSystem):
         """Each node of a category that bears on the target, placed in its room type."""
         if layer.spec != self._spec:
             raise ValueError(f"KnowledgeAdaptation: input value_maps is on grid {layer.spec}, expected {self._spec}")
-        relevant = {self._prior.category, *self._prior.contextual_objects}
+        relevant = {c for c, w in self._weights.items() if w > 0}
         out = []
         for node in nodes:
             if node.category not in relevant:
@@ -102,7 +106,7 @@ class KnowledgeAdaptation(LeafSystem):
     @timed_stage("knowledge_adaptation")
     def _calc_adapted(self, context, output) -> None:
         sightings = self.sightings(self._nodes.Eval(context), self._maps.Eval(context))
-        output.set_value((adapt_knowledge(self._prior, sightings, self._params.strength), sightings))
+        output.set_value((adapt_knowledge(self._prior, sightings, self._params.strength, self._weights), sightings))
 
     def _calc_v_room(self, context, output) -> None:
         room = self._adapted.Eval(context)[0].contextual_room

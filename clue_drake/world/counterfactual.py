@@ -8,9 +8,9 @@ ProcTHOR's statistics of the other room type of its pair (its placement weights,
 priority and required types) while keeping its own type: a room labelled "bathroom" is
 furnished as a bedroom (bed, dresser, ...), the "bedroom" as a bathroom (toilet, sink,
 ...). The house is otherwise drawn as usual (floor plan, sampler, validity), so only
-where objects stand relative to room types changes. Which of the three pairings a house
-gets is drawn from its seed by a generator of its own, so the floor plan draws are those
-of the commonsense house of the same seed. Room types outside the pairs (dining room,
+where objects stand relative to room types changes. Which pairing a house gets is drawn
+from its seed by a generator of its own, which leaves the house's own generator to draw
+the floor plan and furniture as usual. Room types outside the pairs (dining room,
 hallway, office, laundry room) keep their own statistics. A counterfactual house records
 ``furnishing_source: counterfactual-room-swap``, and so does every result row run in it.
 """
@@ -21,12 +21,14 @@ import numpy as np
 
 RULES = ("room-swap",)
 
-# Every pairing of the four room types into two swaps. Each moves every target with a
-# fixed room (toilet, bed, couch, tv) to a room type its ProcTHOR weight gives 0.
+# Pairings of the four room types into two swaps. Each moves every target with a fixed
+# room (toilet, bed, couch, tv) to a room type its ProcTHOR weight gives 0. The third
+# pairing (bathroom <-> living room, bedroom <-> kitchen) is left out: a 5-7.5 m^2
+# bathroom rarely fits the sofa and TV a living room requires, and 2 of 12 seeds drawn
+# with it (900-919, 950-961) found no valid house in 30 attempts.
 ROOM_SWAP_PAIRINGS = (
     (("bathroom", "bedroom"), ("kitchen", "living room")),
     (("bathroom", "kitchen"), ("bedroom", "living room")),
-    (("bathroom", "living room"), ("bedroom", "kitchen")),
 )
 # The counterfactual draw's own stream: numpy's SeedSequence of (seed, this).
 _STREAM = 0xC0FA
