@@ -259,3 +259,30 @@ def test_counterfactual_episodes_carry_the_rule_into_the_scenario(tmp_path):
 def test_evidence_weights_by_hand():
     w = evidence_weights(PRIOR, {"sink": 0.4, "towel": 0.8})  # mirror's own H unknown
     assert w == {"toilet": 1.0, "sink": pytest.approx(0.5 * 0.6), "towel": pytest.approx(0.25 * 0.2), "mirror": 0.0}
+
+
+def test_meshcat_view_draws_prior_and_adapted_bars():
+    from pydrake.geometry import Meshcat, MeshcatParams
+    from test_viz_recording import _commands
+
+    from clue_drake.viz.meshcat_views import AddKnowledgeView
+
+    meshcat = Meshcat(MeshcatParams(host="localhost", port=None))
+    adapted = adapt_knowledge(PRIOR, SIGHTINGS + [RoomSighting("toilet", "kitchen")] * 2, 2.0, WEIGHTS)
+    builder = DiagramBuilder()
+    src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(adapted)))
+    AddKnowledgeView(builder=builder, meshcat=meshcat, knowledge=src.get_output_port(), prior=PRIOR)
+    diagram = builder.Build()
+    diagram.ForcedPublish(diagram.CreateDefaultContext())
+    kitchen, bathroom = ROOM_TYPES.index("kitchen"), ROOM_TYPES.index("bathroom")
+    for i in range(len(ROOM_TYPES)):
+        assert meshcat.HasPath(f"/clue/knowledge/prior/{i}") and meshcat.HasPath(f"/clue/knowledge/adapted/{i}")
+    last = {}
+    for c in _commands(meshcat.StaticHtml()):
+        if c.get("type") == "set_property":
+            last[(c["path"], c["property"])] = c["value"]
+    # Bars 2 m tall at P = 1: the kitchen (now the contextual room) in yellow, at 2 * 0.624.
+    assert last[(f"/clue/knowledge/contextual/{kitchen}", "scale")] == pytest.approx([1, 1, 2 * 0.624])
+    assert last[(f"/clue/knowledge/contextual/{kitchen}", "visible")] is True
+    assert last[(f"/clue/knowledge/adapted/{kitchen}", "visible")] is False
+    assert last[(f"/clue/knowledge/adapted/{bathroom}", "scale")] == pytest.approx([1, 1, 2 * 0.336])
