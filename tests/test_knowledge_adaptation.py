@@ -251,6 +251,16 @@ def test_counterfactual_episodes_carry_the_rule_into_the_scenario(tmp_path):
     assert loaded == episodes and loaded[0].house_counterfactual == "room-swap"
     scenario = episode_scenario(loaded[0], "clue")
     assert scenario.house.counterfactual == "room-swap"
+    # A pair that fails still records the furnishing source.
+    from dataclasses import replace
+
+    from clue_drake.sim.episode import run_benchmark_pair
+    from clue_drake.world.categories import CATEGORIES
+
+    house = generate_house(3, house_config("small", "room-swap"))
+    absent = next(c for c in CATEGORIES if not house.objects_of(c))
+    row = run_benchmark_pair(replace(loaded[0], target=absent), "clue")
+    assert row["end_reason"] == "error" and row["furnishing_source"] == "counterfactual-room-swap"
     (tmp_path / "bad.json").write_text((tmp_path / "e.json").read_text().replace('"room-swap"', '"flip"', 1))
     with pytest.raises(ValueError, match=r"episodes\[0\]\.house_counterfactual"):
         load_episodes(tmp_path / "bad.json")

@@ -26,6 +26,7 @@ from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.eval.metrics import episode_metrics
 from clue_drake.sim.diagram import ClueDiagram, build_clue_diagram
 from clue_drake.sim.scenario import Scenario, load_scenario, preset_scenario
+from clue_drake.world.counterfactual import furnishing_source
 from clue_drake.world.house import house_file_sha256
 
 
@@ -253,6 +254,7 @@ def run_benchmark_pair(episode: EpisodeSpec, method: str, scenario_path: str | N
     except Exception as e:  # noqa: BLE001 - recorded, reported, never silently dropped
         row = {"method": method, "target": episode.target, "house_seed": episode.house_seed,
                "house_size": episode.house_size, "house_file": episode.house_file,
+               **({} if episode.house_file else {"furnishing_source": furnishing_source(episode.house_counterfactual)}),
                "success": 0.0, "spl": 0.0, "soft_spl": 0.0,
                "distance_to_goal": episode.start_distance, "path_length": 0.0,
                "start_distance": episode.start_distance, "steps": 0,

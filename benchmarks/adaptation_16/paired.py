@@ -1,0 +1,45 @@
+"""SR and SPL per method, and paired differences between methods on the same episodes,
+from benchmark folders (one per method and house kind): how the figures of
+benchmarks/README.md ("adaptation_16") were computed.
+
+    python benchmarks/adaptation_16/paired.py FOLDER...   (each holding results.jsonl)
+"""
+
+import sys
+from collections import defaultdict
+
+import numpy as np
+
+from clue_drake.eval.benchmark import read_results
+from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
+
+
+def main(folders: list[str]) -> None:
+    # (furnishing source, method) -> episode id -> row
+    runs = defaultdict(dict)
+    for folder in folders:
+        for r in read_results(folder):
+            runs[(r.get("furnishing_source", "?"), r["method"])][r["episode_id"]] = r
+    for (source, method), rows in sorted(runs.items()):
+        sr = [r["success"] for r in rows.values()]
+        spl = [r["spl"] for r in rows.values()]
+        lo, hi = wilson_interval(int(sum(sr)), len(sr))
+        slo, shi = bootstrap_mean_interval(spl)
+        print(f"{source:26s} {method:14s} n={len(sr):2d}  SR {100 * bounded_mean(sr):5.1f} "
+              f"({100 * lo:.1f}-{100 * hi:.1f})  SPL {100 * bounded_mean(spl):5.1f} ({100 * slo:.1f}-{100 * shi:.1f})")
+    for source in sorted({s for s, _ in runs}):
+        methods = sorted(m for s, m in runs if s == source)
+        for i, a in enumerate(methods):
+            for b in methods[i + 1:]:
+                common = sorted(set(runs[source, a]) & set(runs[source, b]))
+                if not common:
+                    continue
+                for metric in ("success", "spl"):
+                    d = np.array([runs[source, a][e][metric] - runs[source, b][e][metric] for e in common])
+                    lo, hi = bootstrap_mean_interval(d)
+                    print(f"{source:26s} {a} - {b}: {metric} {100 * d.mean():+5.1f} points "
+                          f"(paired 95% bootstrap {100 * lo:+.1f} to {100 * hi:+.1f}, n={len(common)})")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
