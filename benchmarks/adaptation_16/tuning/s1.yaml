@@ -1,0 +1,2 @@
+method: clue_adaptive
+adaptation: {strength: 1}
