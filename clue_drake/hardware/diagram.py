@@ -106,7 +106,8 @@ def build_hardware_diagram(scenario: Scenario, source, *, transport=None, meshca
         raise ValueError(f"Scenario.world.kind: the hardware diagram needs 'ros', got {scenario.world.kind!r}")
     ros, schedule, timer = scenario.world.ros, scenario.schedule, StageTimer()
     required_images(scenario)
-    knowledge = (knowledge_base or KnowledgeBase.load(scenario.knowledge_file or None)).target(scenario.target)
+    kb = knowledge_base or KnowledgeBase.load(scenario.knowledge_file or None)
+    knowledge = kb.target(scenario.target)
     lookup = stand_in_lookup(scenario) if scenario.perception.backend == "simulated" else None
     first = source.frame_for_tick(0, None, ros.connect_timeout)
     if first is None:
@@ -121,7 +122,7 @@ def build_hardware_diagram(scenario: Scenario, source, *, transport=None, meshca
         safety=ros.safety, schedule=schedule, transport=transport))
     robot_state = sensors.GetOutputPort("robot_state")
     stack = AddNavigationStack(
-        builder=builder, scenario=scenario, knowledge=knowledge, camera=sensors, intrinsics=K,
+        builder=builder, scenario=scenario, knowledge=knowledge, knowledge_base=kb, camera=sensors, intrinsics=K,
         camera_pose=sensors.GetOutputPort("camera_pose"), robot_state=robot_state,
         command=command.GetInputPort("command"), lookup=lookup,
         center_xy=(float(first.robot_pose[0]), float(first.robot_pose[1])), timer=timer)

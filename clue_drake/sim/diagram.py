@@ -24,7 +24,9 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, Output
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from clue_drake.core.grid import GridLayer
+from clue_drake.core.knowledge_adaptation import evidence_weights
 from clue_drake.knowledge.loader import KnowledgeBase
+from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.sim.scenario import Scenario
 from clue_drake.systems.diff_drive import AddDiffDriveBase, DiffDriveBase
@@ -82,7 +84,14 @@ class ClueDiagram:
 def scenario_house(scenario: Scenario) -> House:
     if scenario.house.file:
         return load_house(scenario.house.file)
-    return generate_house(scenario.house.seed, house_config(scenario.house.size))
+    return generate_house(scenario.house.seed, house_config(scenario.house.size, scenario.house.counterfactual))
+
+
+def prompted_rooms(knowledge: TargetKnowledge, adapt: bool) -> list[str]:
+    """The room types whose prompts perception scores, channel 1 on: the contextual room,
+    then, when the knowledge adapts, every other room type (the adapted contextual room
+    may be any of them, and each object's room is read from them)."""
+    return [knowledge.contextual_room] + ([r for r in ROOM_TYPES if r != knowledge.contextual_room] if adapt else [])
 
 
 def episode_start(scenario: Scenario, ground_truth: GroundTruth, category: str) -> np.ndarray:
@@ -131,7 +140,7 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         robot_state, camera_pose = odometry.GetOutputPort("robot_state"), odometry.GetOutputPort("camera_pose")
     stack = AddNavigationStack(
         builder=builder, scenario=scenario, knowledge=knowledge, camera=jackal.sensor,
-        intrinsics=jackal.intrinsics, camera_pose=camera_pose, lookup=lookup,
+        knowledge_base=kb, intrinsics=jackal.intrinsics, camera_pose=camera_pose, lookup=lookup,
         center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
         robot_state=robot_state, command=base.GetInputPort("command"), timer=timer)
     perception, mapping, exploration = stack.perception, stack.mapping, stack.exploration
@@ -151,6 +160,14 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         visualizer = AddNavigationVisualizer(
             builder=builder, meshcat=meshcat, ports=navigation_ports(mapping, exploration, perception),
             schedule=schedule, area=GridLayer(gt.spec, gt.footprint))
+        if mapping.knowledge_adaptation is not None:
+            from clue_drake.viz.meshcat_views import AddKnowledgeView
+
+            # Beside the house, past its +x edge, so the bars stand next to the map layers.
+            x_max = gt.spec.origin[0] + gt.spec.cols * gt.spec.resolution
+            AddKnowledgeView(builder=builder, meshcat=meshcat, prior=knowledge, schedule=schedule,
+                             knowledge=mapping.knowledge_adaptation.GetOutputPort("knowledge"),
+                             origin=(x_max + 0.5, gt.spec.origin[1] + 1.0))
     else:
         visualizer = None
 
@@ -205,15 +222,16 @@ def exploration_config(scenario: Scenario):
 
 
 def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge: TargetKnowledge,
-                       camera, intrinsics, camera_pose: OutputPort, robot_state: OutputPort,
-                       command: InputPort, center_xy, lookup: LabelLookup | None,
+                       knowledge_base: KnowledgeBase, camera, intrinsics, camera_pose: OutputPort,
+                       robot_state: OutputPort, command: InputPort, center_xy, lookup: LabelLookup | None,
                        timer: StageTimer) -> NavigationStack:
     """Adds perception, the mapping systems and the exploration systems of ``scenario``
     and wires them between the world side's ports: ``camera`` (an ``RgbdSensor``, or
     anything with its port accessors and default render cameras, as the hardware
     interface in clue_drake/hardware/systems.py), its ``camera_pose`` (X_W of the optical
     frame) and ``intrinsics``, the base's ``robot_state`` [x, y, θ] and its ``command``
-    input [v, ω]. ``lookup`` is the label lookup the simulated perception backend reads;
+    input [v, ω]. ``knowledge_base`` gives the contextual objects' entropies that weigh
+    their sightings when the knowledge adapts online. ``lookup`` is the label lookup the simulated perception backend reads;
     the maps are centred on ``center_xy``. The simulator and the robot call this one
     function, so they run the same systems (docs/hardware.md)."""
     schedule = scenario.schedule
@@ -221,15 +239,19 @@ def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge
     # ApexNav's fusion also needs detections of the target's look-alikes.
     look_alikes = scenario.exploration.navigation.stopping.similar_objects.get(category, [])
     classes = list(dict.fromkeys([category, *knowledge.contextual_objects, *look_alikes]))
+    rooms = prompted_rooms(knowledge, scenario.adaptation.enabled)
     perception = AddPerception(
         builder=builder, camera=camera, config=scenario.perception,
-        prompts=[target_prompt(category), room_prompt(knowledge.contextual_room)],
+        prompts=[target_prompt(category)] + [room_prompt(r) for r in rooms],
         classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed,
         camera_pose=camera_pose)
+    contextual_entropy = {c: knowledge_base.entropy(c) for c in knowledge.contextual_objects if c in knowledge_base}
     mapping = AddMappingSystems(
         builder=builder, intrinsics=intrinsics, mapping_params=scenario.mapping,
         center_xy=center_xy, value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
+        adaptation_params=scenario.adaptation, room_channels={r: 1 + i for i, r in enumerate(rooms)},
+        n_channels=1 + len(rooms), evidence_weights=evidence_weights(knowledge, contextual_entropy),
         # Perception's frame, not the camera: one render per tick (docs/architecture.md).
         depth_image=perception.GetOutputPort("depth_image"), camera_pose=camera_pose,
         scores=perception.GetOutputPort("scores"),
