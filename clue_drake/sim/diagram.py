@@ -231,8 +231,8 @@ def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge
     interface in clue_drake/hardware/systems.py), its ``camera_pose`` (X_W of the optical
     frame) and ``intrinsics``, the base's ``robot_state`` [x, y, θ] and its ``command``
     input [v, ω]. ``knowledge_base`` gives the contextual objects' entropies that weigh
-    their sightings when the knowledge adapts online. ``lookup`` is the label lookup the simulated perception backend reads;
-    the maps are centred on ``center_xy``. The simulator and the robot call this one
+    their sightings when the knowledge adapts online. ``lookup`` is the label lookup the
+    simulated perception backend reads; the maps are centred on ``center_xy``. The simulator and the robot call this one
     function, so they run the same systems (docs/hardware.md)."""
     schedule = scenario.schedule
     category = knowledge.category
