@@ -57,3 +57,28 @@ def test_bootstrap_interval_brackets_mean_and_is_seeded():
     a = bootstrap_mean_interval(values, seed=3)
     assert a == bootstrap_mean_interval(values, seed=3)
     assert a[0] < 0.5 < a[1]
+
+
+def test_mcnemar_exact_by_hand():
+    from clue_drake.eval.metrics import mcnemar_exact
+
+    # Discordant: 3 where only a succeeded, 1 where only b did; concordant pairs do not count.
+    a, b = [1, 1, 1, 0, 0, 1, 0], [0, 0, 0, 0, 1, 1, 0]
+    only_a, only_b, p = mcnemar_exact(a, b)
+    assert (only_a, only_b) == (3, 1)
+    assert p == pytest.approx(10 / 16)  # P(X <= 1) + P(X >= 3), X ~ Bin(4, 1/2)
+    assert mcnemar_exact([1] * 6, [0] * 6)[2] == pytest.approx(2 / 64)
+    assert mcnemar_exact([1, 0], [1, 0]) == (0, 0, 1.0)
+    with pytest.raises(ValueError, match="different lengths"):
+        mcnemar_exact([1, 0], [1])
+
+
+def test_paired_difference_cancels_the_spread_between_episodes():
+    from clue_drake.eval.metrics import paired_difference
+
+    # Episodes differ a lot, a beats b by exactly 0.1 on each: the paired interval is that point.
+    a, b = [0.9, 0.5, 0.2, 0.7], [0.8, 0.4, 0.1, 0.6]
+    mean, low, high = paired_difference(a, b)
+    assert (mean, low, high) == pytest.approx((0.1, 0.1, 0.1))
+    mean, low, high = paired_difference([1.0, 0.5, 0.0], [0.5, 0.5, 0.5])
+    assert mean == pytest.approx(0.0) and -0.5 <= low < 0.0 < high <= 0.5

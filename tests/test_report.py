@@ -230,3 +230,19 @@ def test_a_folder_provenance_file_speaks_for_rows_without_their_own(tmp_path):
     (tmp_path / "provenance.json").write_text('{"provenance": {}, "notes": []}')
     with pytest.raises(ValueError, match=r"provenance.json: expected exactly the fields"):
         write_report(tmp_path)
+
+
+def test_paired_comparisons_use_only_the_shared_episodes(tmp_path):
+    from clue_drake.eval.report import paired_comparisons
+
+    rows = ([_row(f"e{i}", "clue", success=1.0, spl=0.6) for i in range(5)]
+            + [_row(f"e{i}", "vlfm", success=float(i < 2), spl=0.5 if i < 2 else 0.0) for i in range(4)])
+    (c,) = paired_comparisons(rows, ["clue", "vlfm"])
+    # e4 has no vlfm run: 4 shared; clue alone succeeds on e2, e3.
+    assert (c["n"], c["only_reference"], c["only_method"]) == (4, 2, 0)
+    assert c["d_sr"] == pytest.approx(0.5) and c["mcnemar_p"] == pytest.approx(0.5)
+    assert c["d_spl"] == pytest.approx((0.1 + 0.1 + 0.6 + 0.6) / 4)
+    (tmp_path / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in rows))
+    report = write_report(tmp_path).read_text()
+    assert "## Paired comparisons with clue (same episodes)" in report
+    assert "| vlfm | 4 | +50.0 | 2 / 0 | 0.500 | +35.0 |" in report

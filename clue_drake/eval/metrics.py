@@ -88,3 +88,28 @@ def bootstrap_mean_interval(values, *, seed: int = 0, resamples: int = 2000) -> 
     low = float(np.clip(res.confidence_interval.low, v.min(), mean))
     high = float(np.clip(res.confidence_interval.high, mean, v.max()))
     return (low, high)
+
+
+def mcnemar_exact(successes_a, successes_b) -> tuple[int, int, float]:
+    """Exact McNemar test of paired successes (the same episodes under two methods):
+    the discordant counts (a only, b only) and the two-sided p-value of a binomial
+    test on them at 1/2; p = 1 when no pair is discordant."""
+    from scipy.stats import binomtest
+
+    a, b = np.asarray(successes_a, dtype=bool), np.asarray(successes_b, dtype=bool)
+    if a.shape != b.shape:
+        raise ValueError(f"mcnemar_exact: paired outcomes of different lengths {a.size} and {b.size}")
+    only_a, only_b = int((a & ~b).sum()), int((~a & b).sum())
+    p = 1.0 if only_a + only_b == 0 else float(binomtest(only_a, only_a + only_b, 0.5).pvalue)
+    return only_a, only_b, p
+
+
+def paired_difference(values_a, values_b, *, seed: int = 0) -> tuple[float, float, float]:
+    """Mean of the per-episode differences a - b and its 95% paired-bootstrap interval
+    (episodes resampled together, so the spread between episodes cancels)."""
+    a, b = np.asarray(values_a, dtype=float), np.asarray(values_b, dtype=float)
+    if a.shape != b.shape:
+        raise ValueError(f"paired_difference: paired values of different lengths {a.size} and {b.size}")
+    d = a - b
+    low, high = bootstrap_mean_interval(d, seed=seed)
+    return (bounded_mean(d), low, high)

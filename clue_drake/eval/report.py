@@ -1,8 +1,9 @@
 """Benchmark report: Markdown tables and matplotlib plots from ``results.jsonl``.
 
 SR and SPL per method with 95% intervals (Wilson for SR, percentile bootstrap for
-SPL), a per-target table like the paper's Table III with each target's H, failure
-reasons, and per-stage wall time per tick beside the render time.
+SPL), paired comparisons of every method with the first one on the episodes both ran
+(exact McNemar for SR, paired bootstrap for SPL), a per-target table like the paper's
+Table III with each target's H, failure reasons, and per-stage wall time per tick beside the render time.
 
 Total over its rows: all successes or failures, one episode, a method or target with
 no runs, error rows without diagnostics all give a report and plots (a missing figure
@@ -17,7 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results
-from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
+from clue_drake.eval.metrics import (
+    bootstrap_mean_interval,
+    bounded_mean,
+    mcnemar_exact,
+    paired_difference,
+    wilson_interval,
+)
 from clue_drake.eval.provenance import load_folder_provenance
 from clue_drake.eval.provenance import report_lines as provenance_lines
 from clue_drake.util.io import atomic_write_text
@@ -45,6 +52,10 @@ def _pct(x: float) -> str:
     return "—" if not np.isfinite(x) else f"{100 * x:.1f}"
 
 
+def _signed(x: float) -> str:
+    return "—" if not np.isfinite(x) else f"{100 * x:+.1f}"
+
+
 def _num(x: float, digits: int) -> str:
     return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
 
@@ -68,6 +79,30 @@ def summarize(rows: list[dict], methods=()) -> dict:
             "dtg": bounded_mean([min(r["distance_to_goal"], 1e3) for r in rs]),
             "steps": bounded_mean([r["steps"] for r in rs]),
         }
+    return out
+
+
+def paired_comparisons(rows: list[dict], methods: list[str]) -> list[dict]:
+    """Each of ``methods[1:]`` against ``methods[0]`` on the episodes both ran: n, the
+    SR difference with the discordant counts and McNemar's exact p, and the SPL
+    difference with its paired 95% interval (fractions, reference minus other)."""
+    if not methods:
+        return []
+    by = {}
+    for r in rows:
+        by.setdefault(r["method"], {})[r["episode_id"]] = r
+    ref = methods[0]
+    out = []
+    for m in methods[1:]:
+        common = sorted(set(by.get(ref, {})) & set(by.get(m, {})))
+        a = [by[ref][e] for e in common]
+        b = [by[m][e] for e in common]
+        only_ref, only_other, p = mcnemar_exact([r["success"] for r in a], [r["success"] for r in b])
+        d_sr = paired_difference([r["success"] for r in a], [r["success"] for r in b])
+        d_spl = paired_difference([r["spl"] for r in a], [r["spl"] for r in b])
+        out.append({"reference": ref, "method": m, "n": len(common), "d_sr": d_sr[0],
+                    "only_reference": only_ref, "only_method": only_other, "mcnemar_p": p,
+                    "d_spl": d_spl[0], "d_spl_ci": d_spl[1:]})
     return out
 
 
@@ -116,6 +151,19 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         lines.append(f"| {m} | {s['n']} | {_pct(s['sr'])} | {_pct(s['sr_ci'][0])}–{_pct(s['sr_ci'][1])} "
                      f"| {_pct(s['spl'])} | {_pct(s['spl_ci'][0])}–{_pct(s['spl_ci'][1])} "
                      f"| {_pct(s['soft_spl'])} | {_num(s['dtg'], 2)} | {_num(s['steps'], 0)} |")
+
+    comparisons = paired_comparisons(rows, methods)
+    if comparisons:
+        lines += ["", f"## Paired comparisons with {methods[0]} (same episodes)", "",
+                  f"Differences are {methods[0]} minus the other method, in points. SR: the episodes only one "
+                  "of the two succeeded on, and the exact McNemar test on them; SPL: paired bootstrap "
+                  "(episodes resampled together).", "",
+                  f"| method | n shared | ΔSR | {methods[0]} only / other only | McNemar p "
+                  "| ΔSPL | ΔSPL 95% CI |", "|---|---|---|---|---|---|---|"]
+        for c in comparisons:
+            lines.append(f"| {c['method']} | {c['n']} | {_signed(c['d_sr'])} | {c['only_reference']} / "
+                         f"{c['only_method']} | {_num(c['mcnemar_p'], 3)} | {_signed(c['d_spl'])} "
+                         f"| {_signed(c['d_spl_ci'][0])} to {_signed(c['d_spl_ci'][1])} |")
 
     def target_entropy(t):
         # Error rows carry no entropy; a target with none sorts last.
