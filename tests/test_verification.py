@@ -18,6 +18,7 @@ from clue_drake.core.verification import (
     NavMode,
     StopReason,
     VerificationParams,
+    VerifyPhase,
     ViewOutcome,
     classify_view,
     sees,
@@ -255,16 +256,17 @@ def test_single_detection_acceptance_when_verification_is_off():
     assert nav.stop_reason == StopReason.SUCCESS
 
 
-def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
+def test_a_verification_that_cannot_get_a_second_view_does_not_accept():
     # The strip map of the seek test; the candidate has had one view already. The
-    # agent seeks another (until seek_timeout_ticks = 40), then decides on that view.
+    # agent seeks another (until seek_timeout_ticks = 40), then tries once more at the
+    # fallback separation (none either), then decides on that view without accepting.
     spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
     geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
     geo.data[70:90, 2:34] = FREE
     pose = np.array([1.0, 4.0, 0.0])
     field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), spec, pose[:2])
     for outcome, seeks, events in ((ViewOutcome.MISS, 40, ["defer"]),
-                                   (ViewOutcome.AGREE, 40, ["single_view", "accept"])):
+                                   (ViewOutcome.AGREE, 40, ["single_view", "defer"])):
         nav = Navigator("toilet")
         nav.mode = NavMode.VERIFY
         nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[outcome],
@@ -274,9 +276,97 @@ def test_after_one_view_with_no_viewpoint_left_the_agent_seeks_then_decides():
             labels.append(nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo,
                                    frontier_available=True).label)
         # One view of k' = 1: a miss is too little to reject (min_reject_views = 2),
-        # an agreeing one accepts (m' = min(2, 1) = 1), logged as a single-view accept.
+        # and one agreeing view never accepts: both are deferred, the agreeing one
+        # logged as "single_view"; the agent goes back to exploring.
         assert labels.count("seek") == seeks and [e for _, e, _ in nav.events] == events
         assert nav.views_taken == 0  # the view given, none taken here
+        assert nav.mode == NavMode.EXPLORE and nav.accepted is None and len(nav.deferred) == 1
+        assert nav.candidate is None
+
+
+def wedge_room():
+    """Seen floor x in [1.0, 3.8), y in [2.5, 5.5) west of the 0.4 m box at (4, 4), the
+    rest unknown: every viewpoint lies within 56 deg of due west (bearing 180 deg)."""
+    spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
+    geo = GridLayer(spec, np.full(spec.shape, UNKNOWN, np.uint8))
+    geo.data[50:110, 20:76] = FREE
+    geo.data[76:84, 76:84] = OCCUPIED
+    return geo
+
+
+def test_with_no_viewpoint_60_degrees_round_a_second_view_is_taken_30_degrees_round():
+    geo = wedge_room()
+    pose = np.array([2.0, 4.0, 0.0])
+    nav = Navigator("toilet")
+    nav.mode = NavMode.VERIFY
+    nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[ViewOutcome.AGREE],
+                              bearings=[math.pi], observed_bearings=[math.pi])
+    goals = []
+    for _ in range(30):
+        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), geo.spec,
+                                       pose[:2])
+        goal = nav.step(pose=pose, detections=[det("toilet", TARGET_XY)] if seen(pose) else [],
+                        reachability=lambda: field, geo=geo, frontier_available=True)
+        goals.append(goal)
+        if goal.kind == GoalKind.ROTATE:
+            pose[2] = goal.heading
+        elif goal.kind == GoalKind.POINT:
+            pose[:2] = goal.point
+        if nav.mode != NavMode.VERIFY:
+            break
+    # None 60 deg round: one seek tick (to the seen cell nearest the box, where the
+    # map does not grow), then the fallback viewpoint, whose view agrees: accepted on two.
+    trips = [g.point for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")]
+    assert [g.label for g in goals if g.kind == GoalKind.POINT][:2] == ["seek", "viewpoint 2/3"]
+    gap = abs(bearing_from_target(np.array([*trips[0], 0.0])) % 360 - 180)
+    assert 30 - 1e-6 <= gap < 60
+    assert [e for _, e, _ in nav.events] == ["accept"] and nav.views_taken == 1
+    assert nav.mode == NavMode.APPROACH
+
+
+def test_a_view_is_taken_where_the_way_to_a_viewpoint_passes_one():
+    # Viewed once from the west; on its way round the box to a viewpoint in the east,
+    # the agent stands north of it, 1.5 m from its surface (bearing 90 deg, 90 deg from
+    # the west view): with views_on_the_way it looks there rather than driving on.
+    geo, params = house(), PlanningParams()
+    pose = np.array([4.0, 5.7, 0.0])
+    field = compute_distance_field(traversable_mask(geo, params, agent_xy=pose[:2]), geo.spec, pose[:2])
+    for on_the_way in (True, False):
+        nav = Navigator("toilet")
+        nav.params.verification.views_on_the_way = on_the_way
+        nav.mode = NavMode.VERIFY
+        nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[ViewOutcome.AGREE],
+                                  viewpoints=np.array([[5.7, 4.0]]), bearings=[math.pi, 0.0],
+                                  observed_bearings=[math.pi], phase=VerifyPhase.TRAVEL, phase_ticks=3)
+        goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo, frontier_available=True)
+        if on_the_way:
+            # Facing the box (south, -90 deg) from where it stands, the viewpoint moved here.
+            assert goal.kind == GoalKind.ROTATE and goal.heading == pytest.approx(-math.pi / 2)
+            np.testing.assert_allclose(nav.candidate.viewpoints[-1], pose[:2])
+            assert nav.candidate.bearings[-1] == pytest.approx(math.pi / 2)
+            assert [e for _, e, _ in nav.events] == ["view_on_the_way"]
+        else:
+            assert goal.kind == GoalKind.POINT and goal.point.tolist() == [5.7, 4.0] and nav.events == []
+
+
+def test_a_view_ends_at_its_first_agreeing_tick():
+    # Facing the box from a viewpoint: observe_ticks = 2, but an agreeing first tick
+    # decides the view (AGREE whatever the second shows).
+    geo, params = house(), PlanningParams()
+    pose = np.array([2.1, 4.0, 0.0])
+    field = compute_distance_field(traversable_mask(geo, params, agent_xy=pose[:2]), geo.spec, pose[:2])
+    for end_on_agree, ticks in ((True, 1), (False, 2)):
+        nav = Navigator("toilet")
+        nav.params.verification.end_view_on_agree = end_on_agree
+        nav.mode = NavMode.VERIFY
+        nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), viewpoints=pose[None, :2].copy(),
+                                  bearings=[math.pi], phase=VerifyPhase.OBSERVE)
+        for tick in range(1, 4):
+            nav.step(pose=pose, detections=[det("toilet", TARGET_XY)] if tick == 1 else [], reachability=lambda: field,
+                     geo=geo, frontier_available=True)
+            if nav.candidate.outcomes:
+                break
+        assert tick == ticks and nav.candidate.outcomes == [ViewOutcome.AGREE] and nav.views_taken == 1
 
 
 def test_approach_without_a_reachable_cell_near_the_target_drives_nearest_faces_then_stops():

@@ -26,11 +26,15 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   times. While none is reachable (a candidate seen from afar, across unseen floor),
   the agent drives towards the candidate ("seek", ``seek_timeout_ticks`` in all) and
   looks again every tick; only then are the views taken all there is (why:
-  docs/verification.md).
+  docs/verification.md). After one view with no viewpoint left, a second one is sought
+  at ``fallback_bearing_separation`` (a small room has no viewpoint 60 deg round), with
+  at least one more try. On the way to a viewpoint, a point the agent passes that is a
+  viewpoint itself (``views_on_the_way``) is where the view is taken.
 
   *A view*: the agent faces the candidate and, over the next ``observe_ticks`` ticks
   (after ``settle_ticks`` more), sweeping its heading by +-``observe_sweep`` so that
-  each tick is a new image, classifies it: AGREE when a target-class detection lies
+  each tick is a new image (ending at the first agreeing tick, ``end_view_on_agree``),
+  classifies it: AGREE when a target-class detection lies
   near the candidate (a point of its localised cluster within r_assoc of one of the
   candidate's, so partial views of one large object associate), else DISAGREE when
   another class does (the votes per class are kept), else MISS. Agreeing detections
@@ -38,8 +42,10 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
 
   *The decision*: accept as soon as agree >= m' and agree >= rho k' (k' = k while
   views remain to be taken, m' = min(m, k')), reject as soon as that can no longer
-  happen; when no further viewpoint can be found, k' is the number of views taken
-  (so one agreeing view accepts; event "single_view", counted in the result rows).
+  happen; when no further viewpoint can be found, k' is the number of views taken, but
+  a candidate is never accepted on one view (k >= 2): a lone agreeing view defers it
+  (event "single_view", counted in the result rows), so it is verified again when seen
+  later or at the last look around.
   Rejection needs at least ``min_reject_views`` views that saw the candidate and did
   not agree (one miss is the detector's 10-40 % miss rate, not evidence); with fewer,
   or none at all, the candidate is deferred: ignored for ``defer_ticks`` only, so the
@@ -168,6 +174,14 @@ class VerificationParams:
     """Bearings tried around the candidate (every 10 deg)."""
     min_bearing_separation: float = math.radians(60)
     """(rad) viewpoints' bearings from the candidate differ at least this much."""
+    fallback_bearing_separation: float = math.radians(30)
+    """(rad) when one view is taken and no viewpoint ``min_bearing_separation`` from
+    those tried is left (a small room), a second one this far in bearing from them is
+    sought (0.8 m apart at 1.5 m): a candidate is never accepted on one view."""
+    views_on_the_way: bool = True
+    """Take a view where the agent passes a point that is a viewpoint (within
+    ``viewpoint_radii`` of the candidate's surface, a new bearing, in sight) on its way
+    to the one it was sent to, instead of driving on."""
     surface_tolerance: float = 0.1
     """(m) a sight line reaches the candidate at a cell this close to one of its
     points (its seen surface); see :func:`sees`."""
@@ -184,10 +198,13 @@ class VerificationParams:
     detections are read from the next tick on, which come from an image taken while
     facing whether perception is direct-feedthrough or latched one tick."""
     observe_ticks: int = 2
-    """Ticks a view is observed; any agreeing tick makes it AGREE. A detector gives
-    the same answer on the same image, so each tick turns the camera a little
-    (``observe_sweep``): two ticks halve a 20-50 % per-image miss rate at one tick's
-    cost, while a look-alike confused 5-10 % of the time rarely agrees twice in 3 views."""
+    """Ticks a view is observed; any agreeing tick makes it AGREE, so the view ends at
+    its first agreeing tick (``end_view_on_agree``). A detector gives the same answer
+    on the same image, so each tick turns the camera a little (``observe_sweep``): two
+    ticks halve a 20-50 % per-image miss rate at one tick's cost, while a look-alike
+    confused 5-10 % of the time rarely agrees twice in 3 views."""
+    end_view_on_agree: bool = True
+    """End a view at its first agreeing tick: later ticks cannot change its outcome."""
     observe_sweep: float = 0.15
     """(rad) the heading alternates facing +- this while observing (within the 0.2
     rad face tolerance, the candidate stays near the image centre)."""
@@ -215,8 +232,12 @@ class VerificationParams:
     def validate(self) -> None:
         """Raises ValueError on a bad field (also for values loaded from YAML, which
         bypass ``__post_init__``)."""
-        if self.num_viewpoints < 1:
-            raise ValueError(f"VerificationParams.num_viewpoints must be >= 1, got {self.num_viewpoints}")
+        if self.num_viewpoints < 2:
+            # A candidate is never accepted on one view (the paper's multi-view check).
+            raise ValueError(f"VerificationParams.num_viewpoints must be >= 2, got {self.num_viewpoints}")
+        if not 0 < self.fallback_bearing_separation <= self.min_bearing_separation:
+            raise ValueError("VerificationParams.fallback_bearing_separation must be in (0, min_bearing_separation], "
+                             f"got {self.fallback_bearing_separation}")
         if not 0 < self.accept_fraction <= 1:
             raise ValueError(f"VerificationParams.accept_fraction must be in (0, 1], got {self.accept_fraction}")
         if self.min_agree < 1:
@@ -348,22 +369,23 @@ def _bearing(candidate_xy, xy) -> float:
 
 def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLayer,
                       params: VerificationParams, avoid_bearings: Sequence[float] = (),
-                      candidate_points=None) -> np.ndarray:
+                      candidate_points=None, separation: float | None = None) -> np.ndarray:
     """Up to k viewpoints (K, 2) around the candidate, in visiting order.
 
-    For each sampled bearing at least ``min_bearing_separation`` from every one of
-    ``avoid_bearings`` (viewpoints already tried), the first radius of
+    For each sampled bearing at least ``separation`` (default
+    ``min_bearing_separation``) from every one of ``avoid_bearings`` (viewpoints
+    already tried), the first radius of
     ``viewpoint_radii`` (out from the candidate's seen surface, ``candidate_points``
     (K, 2), default its centre: from the centre by the points' extent along the
     bearing plus r_v) whose point is reachable from the agent (``distance_field``)
     and :func:`sees` the candidate gives that bearing's point. The nearest (by
     path length) goes first; the next ones are chosen greedily to be as far in bearing
-    from those already chosen as possible, at least ``min_bearing_separation`` away;
-    then they are ordered nearest-neighbour from the first."""
+    from those already chosen as possible, at least ``separation`` away; then they are
+    ordered nearest-neighbour from the first."""
     c = np.asarray(candidate_xy, dtype=float)[:2]
     surface_xy = c[None] if candidate_points is None else np.asarray(candidate_points, float).reshape(-1, 2)
     surface = cKDTree(surface_xy)
-    sep = params.min_bearing_separation - 1e-9
+    sep = (params.min_bearing_separation if separation is None else separation) - 1e-9
     bearings, points = [], []
     for b in np.arange(params.bearing_samples) * 2 * math.pi / params.bearing_samples:
         if any(abs(wrap_angle(b - a)) < sep for a in avoid_bearings):
@@ -421,6 +443,9 @@ class Candidate:
     phase: VerifyPhase = VerifyPhase.SEEK
     phase_ticks: int = 0
     seek_ticks: int = 0
+    relaxed: bool = False
+    """Viewpoints are sought ``fallback_bearing_separation`` apart (a second view after
+    the first left no viewpoint at ``min_bearing_separation``)."""
     current: ViewOutcome = ViewOutcome.MISS
     outcomes: list = field(default_factory=list)
     votes: Counter = field(default_factory=Counter)
@@ -584,10 +609,10 @@ class Navigator:
         candidate while none is reachable; decide (or defer) once none is left."""
         c, vp = self.candidate, self.params.verification
         if c.failures <= vp.max_viewpoint_failures:
-            points = self._here_as_viewpoint(pose, geo)
+            points = self._here_as_viewpoint(pose, geo, c.bearings)
             if not len(points):
                 points = select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
-                                           candidate_points=c.points)
+                                           candidate_points=c.points, separation=self._separation())
             if len(points):
                 c.viewpoints = np.vstack([c.viewpoints, points[:1]])
                 c.bearings.append(_bearing(c.position, points[0]))
@@ -602,25 +627,35 @@ class Navigator:
                     c.phase = VerifyPhase.SEEK
                     c.seek_ticks += 1
                     return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=seek, label="seek")
+        if len(c.outcomes) == 1 and not c.relaxed:
+            # One view and no viewpoint far enough round (a small room): a second one
+            # nearer in bearing, with at least one more try.
+            c.relaxed, c.failures = True, min(c.failures, vp.max_viewpoint_failures)
+            return self._next_viewpoint(pose, reachability, geo)
         decision = verification_decision(c.outcomes, len(c.outcomes), vp) if c.outcomes else None
         if decision == "accept" and len(c.outcomes) < 2:
-            # Accepted on one view, for want of a second viewpoint: logged, so that
-            # reports count it (docs/verification.md, "Cost").
+            # Never accepted on one view: deferred (so seen again later, or at the last
+            # look around) and logged, so that reports count it (docs/verification.md).
             self.events.append((self.tick, "single_view", c.position.tolist()))
+            decision = None
         return self._decide(decision, pose, reachability)
 
-    def _here_as_viewpoint(self, pose, geo) -> np.ndarray:
+    def _separation(self) -> float:
+        vp = self.params.verification
+        return vp.fallback_bearing_separation if self.candidate.relaxed else vp.min_bearing_separation
+
+    def _here_as_viewpoint(self, pose, geo, bearings) -> np.ndarray:
         """(1, 2) the agent's own position when it already is a viewpoint (its distance
-        to the candidate's surface within ``viewpoint_radii``, a new bearing, the
-        candidate in sight), else (0, 2): a view taken where the agent stands saves a
-        trip."""
+        to the candidate's surface within ``viewpoint_radii``, a bearing far enough from
+        ``bearings``, the candidate in sight), else (0, 2): a view taken where the agent
+        stands saves a trip."""
         c, vp = self.candidate, self.params.verification
         surface = cKDTree(c.points)
         distance = surface.query(pose[:2], k=1)[0]
         bearing = _bearing(c.position, pose[:2])
-        sep = vp.min_bearing_separation - 1e-9
+        sep = self._separation() - 1e-9
         if (min(vp.viewpoint_radii) <= distance <= max(vp.viewpoint_radii)
-                and all(abs(wrap_angle(bearing - b)) >= sep for b in c.bearings)
+                and all(abs(wrap_angle(bearing - b)) >= sep for b in bearings)
                 and sees(geo, pose[:2], c.position, surface, vp.surface_tolerance)):
             return pose[None, :2].copy()
         return np.zeros((0, 2))
@@ -632,7 +667,13 @@ class Navigator:
         c.phase_ticks += 1
         if c.phase == VerifyPhase.TRAVEL:
             target = c.viewpoints[-1]
-            if np.linalg.norm(pose[:2] - target) > vp.viewpoint_tolerance:
+            reached = np.linalg.norm(pose[:2] - target) <= vp.viewpoint_tolerance
+            if not reached and vp.views_on_the_way and len(self._here_as_viewpoint(pose, geo, c.bearings[:-1])):
+                # Passing a point that is a viewpoint too: the view is taken here.
+                c.viewpoints[-1], c.bearings[-1] = pose[:2].copy(), _bearing(c.position, pose[:2])
+                self.events.append((self.tick, "view_on_the_way", c.position.tolist()))
+                reached = True
+            if not reached:
                 # The planner's path status is about last tick's goal: this viewpoint's
                 # from the second tick of travel on. A viewpoint the grown map shows
                 # unreachable (an obstacle seen late) is given up at once: the path
@@ -666,7 +707,8 @@ class Navigator:
                 c.points = c.points[::-(-len(c.points) // vp.max_candidate_points)]
             rank = [ViewOutcome.MISS, ViewOutcome.DISAGREE, ViewOutcome.AGREE]
             c.current = max(c.current, outcome, key=rank.index)
-            if c.phase_ticks >= vp.settle_ticks + vp.observe_ticks:
+            if c.phase_ticks >= vp.settle_ticks + vp.observe_ticks or \
+                    (vp.end_view_on_agree and c.current == ViewOutcome.AGREE):
                 c.outcomes.append(c.current)
                 self.views_taken += 1
                 c.observed_bearings.append(c.bearings[-1])
