@@ -116,6 +116,21 @@ def test_stuck_monitor_detects_backs_off_and_rotates():
     assert not m.recovering and m.recoveries == 1 and not m.gave_up
 
 
+def test_the_bumper_starts_the_recovery_at_the_first_contact():
+    # The base reports one contact after the second forward command: backing off and the
+    # point run into come at once, not after the six-tick window of the stuck detection.
+    want = Command(0.5, 0.0)
+    for bumper, backs_at in ((True, 2), (False, 6)):
+        m = StuckMonitor(StuckParams(bumper=bumper), TICK)
+        pose = np.array([1.0, 2.0, 0.0])
+        out = [m.update(pose, want, contacts) for contacts in (0, 0, 1, 1, 1, 1, 1)]
+        assert all(c is want for c in out[:backs_at]) and out[backs_at].v == -0.2
+        assert np.allclose(m.blocked_points, [[1.28, 2.0]]) and m.bumps == int(bumper)
+    # No bumper connected (contacts None): the stuck detection alone, as before.
+    m = StuckMonitor(StuckParams(), TICK)
+    assert [m.update(np.zeros(3), want, None) for _ in range(6)] == [want] * 6 and m.bumps == 0
+
+
 def test_stuck_monitor_ignores_turning_and_gives_up_eventually():
     m = StuckMonitor(StuckParams(max_recoveries=2), TICK)
     pose = np.zeros(3)

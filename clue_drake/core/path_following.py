@@ -158,6 +158,12 @@ class StuckParams:
     (agent radius + a virtual obstacle's radius)."""
     max_blocked_points: int = 50
     """Keep at most this many reported points (oldest dropped)."""
+    bumper: bool = True
+    """A contact (the base's contact count rising: what a Jackal's bumper, or its stalled
+    wheels, tell) starts the recovery at once and reports the point run into, rather
+    than pushing on for the ``window_ticks`` stuck detection needs. It is the last
+    line against an obstacle met in the camera's near blind zone (docs/verification.md,
+    "Contacts")."""
 
     def __post_init__(self):
         self.validate()
@@ -187,20 +193,31 @@ class StuckMonitor:
     last_stuck_xy: np.ndarray | None = None
     blocked_points: list = field(default_factory=list)
     gave_up: bool = False
+    contacts: int = 0
+    """The base's contact count last seen (the bumper)."""
+    bumps: int = 0
+    """Recoveries the bumper started."""
 
     @property
     def recovering(self) -> bool:
         return bool(self.recovery)
 
-    def update(self, pose, wanted: Command) -> Command:
+    def update(self, pose, wanted: Command, contacts: int | None = None) -> Command:
+        """``contacts``: the base's contact count (None: no bumper connected)."""
         p = self.params
         xy = np.asarray(pose[:2], dtype=float)
         if self.last_stuck_xy is not None and \
                 np.linalg.norm(xy - self.last_stuck_xy) >= p.progress_reset_distance:
             self.recoveries = 0
             self.last_stuck_xy = None
+        bumped = contacts is not None and contacts > self.contacts
+        if contacts is not None:
+            self.contacts = contacts
         if self.recovery:
             return self.recovery.pop(0)
+        if bumped and p.bumper and self.commanded:
+            self.bumps += 1
+            return self._start_recovery(pose, forward=self.commanded[-1] >= 0)
         self.positions.append(xy)
         window = self.commanded[-p.window_ticks:]
         if len(window) == p.window_ticks:

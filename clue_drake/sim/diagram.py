@@ -151,7 +151,8 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),
         detections=perception.GetOutputPort("detections"),
-        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"))
+        robot_state=base.GetOutputPort("robot_state"), command=base.GetInputPort("command"),
+        contact_count=base.GetOutputPort("contact_count"))
     pose_logger = LogVectorOutput(base.GetOutputPort("robot_state"), builder,
                                   publish_triggers={TriggerType.kPeriodic},
                                   publish_period=schedule.period)

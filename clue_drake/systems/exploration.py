@@ -293,6 +293,7 @@ class PathFollower(LeafSystem):
         - path
         - nav_goal
         - robot_state
+        - contact_count
         output_ports:
         - command
         - follower_status
@@ -300,7 +301,9 @@ class PathFollower(LeafSystem):
 
     Inputs: ``path`` the FrontierPlanner's PlannedPath; ``nav_goal`` the
     NavigationVerifier's NavGoal (ROTATE: turn to its heading; STOP: stand still;
-    FRONTIER/POINT: follow the path); ``robot_state`` [x, y, theta].
+    FRONTIER/POINT: follow the path); ``robot_state`` [x, y, theta];
+    ``contact_count`` [contacts] the bumper (DiffDriveBase's "contact_count"; optional:
+    unconnected, only the stuck detection acts).
 
     Outputs: ``command`` [v (m/s), omega (rad/s)], held for the whole tick (feed it to
     DiffDriveBase's "command"); ``follower_status`` :class:`FollowerStatus`;
@@ -321,6 +324,7 @@ class PathFollower(LeafSystem):
         self._nav_goal = self.DeclareAbstractInputPort(
             "nav_goal", AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
         self._pose = self.DeclareVectorInputPort("robot_state", 3)
+        self._contacts = self.DeclareVectorInputPort("contact_count", 1)
         self._command = self.DeclareDiscreteState(2)
         self._state = self.DeclareAbstractState(AbstractValue.Make(
             StuckMonitor(stuck, schedule.period)))
@@ -347,14 +351,15 @@ class PathFollower(LeafSystem):
         goal: NavGoal = self._nav_goal.Eval(context)
         path: PlannedPath = self._path.Eval(context)
         monitor: StuckMonitor = state.get_mutable_abstract_state(self._state).get_mutable_value()
+        contacts = int(self._contacts.Eval(context)[0]) if self._contacts.HasValue(context) else None
         if goal.kind == GoalKind.STOP:
             command = Command(0.0, 0.0)
         elif goal.kind == GoalKind.ROTATE:
-            command = monitor.update(pose, turn_towards(pose, goal.heading, self._params))
+            command = monitor.update(pose, turn_towards(pose, goal.heading, self._params), contacts)
         elif path.is_empty:
-            command = monitor.update(pose, Command(0.0, 0.0))
+            command = monitor.update(pose, Command(0.0, 0.0), contacts)
         else:
-            command = monitor.update(pose, follow_path(path.waypoints, pose, self._params))
+            command = monitor.update(pose, follow_path(path.waypoints, pose, self._params), contacts)
         state.get_mutable_discrete_state(self._command).SetFromVector([command.v, command.omega])
         return EventStatus.Succeeded()
 
@@ -373,12 +378,14 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str, max_ticks: in
                           schedule: TickSchedule | None = None,
                           timer: StageTimer | None = None,
                           geometric_map=None, frontiers=None, v_sem=None, detections=None,
-                          robot_state=None, command=None, prefix: str = "") -> ExplorationHandles:
+                          robot_state=None, command=None, contact_count=None,
+                          prefix: str = "") -> ExplorationHandles:
     """Adds FrontierPlanner, NavigationVerifier and PathFollower, wires them together
     (goal, path, reachability, status, blocked points), and connects whichever outside ports are
     given: the output ports ``geometric_map``, ``frontiers``, ``v_sem``, ``detections``,
-    ``robot_state`` (e.g. DiffDriveBase's "robot_state") to the systems' inputs, and the
-    follower's command to the input port ``command`` (e.g. DiffDriveBase's "command")."""
+    ``robot_state`` (e.g. DiffDriveBase's "robot_state") and ``contact_count`` (its
+    "contact_count", the follower's bumper) to the systems' inputs, and the follower's
+    command to the input port ``command`` (e.g. DiffDriveBase's "command")."""
     config = config or ExplorationSystemsConfig()
     config.validate()
     planner = FrontierPlanner(planning=config.planning, exploration=config.exploration,
@@ -404,7 +411,8 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str, max_ticks: in
                          (detections, [verifier.GetInputPort("detections")]),
                          (robot_state, [planner.GetInputPort("robot_state"),
                                         verifier.GetInputPort("robot_state"),
-                                        follower.GetInputPort("robot_state")])):
+                                        follower.GetInputPort("robot_state")]),
+                         (contact_count, [follower.GetInputPort("contact_count")])):
         if port is not None:
             for inp in inputs:
                 builder.Connect(port, inp)
