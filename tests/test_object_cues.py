@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from clue_drake.core.grid import GridLayer, GridSpec
+from clue_drake.core.grid import FREE, OCCUPIED, GridLayer, GridSpec
 from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams, amplitude_and_sigma
 from clue_drake.perception.types import Detection
 
@@ -75,3 +75,31 @@ def test_bad_parameters_and_correlations_raise():
         ObjectCueParams(sigma0=0.0)
     with pytest.raises(ValueError, match="'sink'"):
         ObjectCueMap(SPEC, PARAMS).value_map({"sink": 1.5})
+
+
+def test_geodesic_spread_stays_behind_walls_and_goes_round_through_doors():
+    # A wall along x = 2.0-2.05 m (column 40) splits the 4 m room; the bathtub at
+    # (1.025, 1.025) stands on an OCCUPIED cell (its seen surface). A = 0.8, sigma = 1 m.
+    codes = np.full(SPEC.shape, FREE, np.uint8)
+    codes[:, 40] = OCCUPIED
+    codes[20, 20] = OCCUPIED
+    cues = ObjectCueMap(SPEC, ObjectCueParams(A0=1.0, sigma0=0.2, association_radius=0.5, spread="geodesic"))
+    cues.update([det("bathtub", (1.025, 1.025))])
+    v = GridLayer(SPEC, cues.value_map(COR, codes))
+    # On its side of the wall, open floor: the straight line is the path (fast marching
+    # is within a few % of it).
+    assert v.value_at([1.525, 1.025]) == pytest.approx(0.8 * np.exp(-0.125), rel=0.02)
+    # 1.1 m away behind the wall: nothing (the Euclidean rule gives 0.8 e^-0.605 = 0.44).
+    assert v.value_at([2.125, 1.025]) == 0.0
+    # A door at y = 2.0-2.5 m (rows 40-49): the far side is reached round through it,
+    # (2.125, 1.025) round the door's corner (2.0, 2.0): 1.38 + 0.98 = 2.36 m away, not 1.1 m.
+    codes[40:50, 40] = FREE
+    v = GridLayer(SPEC, cues.value_map(COR, codes))
+    d = np.sqrt(-2 * np.log(v.value_at([2.125, 1.025]) / 0.8))
+    assert 2.36 <= d <= 2.36 * 1.07  # fast marching runs a few % long round a corner
+    # In the doorway's line of sight the path is the straight line again.
+    assert v.value_at([2.125, 2.225]) == pytest.approx(0.8 * np.exp(-(1.1 ** 2 + 1.2 ** 2) / 2), rel=0.03)
+    with pytest.raises(ValueError, match="geodesic"):
+        cues.value_map(COR)
+    with pytest.raises(ValueError, match="spread"):
+        ObjectCueParams(spread="manhattan")

@@ -12,14 +12,25 @@ Each node j of a class with correlation cor = cor(target, O_j) adds a Gaussian b
 target is likely near some related object", which two chairs side by side do not make
 twice as likely, and the max keeps v_object within [0, A0] like the other value maps.
 Classes with no correlation to the target add nothing (their nodes are still kept).
+
+``spread`` chooses d. "euclidean" (the paper's rule): the straight-line distance, so a
+cue reaches through walls and unseen space up to ``cutoff_sigmas`` sigma (~6 m).
+"geodesic" (an option beyond the paper, reported as an ablation): the shortest path
+over the agent's own map through cells that are not OCCUPIED (free and unknown), from
+the node's seen surface: a sink seen in one room raises the frontiers of that room and
+of the rooms its doors open onto, not those behind a wall. Fast marching
+(``scikit-fmm``) on the bump's window, from the non-occupied cells nearest the node
+(within one cell of the nearest; the node is the centre of a seen surface, itself on
+OCCUPIED cells); a cell no path reaches gets no cue.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
 from dataclasses import dataclass, field
 
 import numpy as np
+import skfmm
 
-from clue_drake.core.grid import GridSpec
+from clue_drake.core.grid import OCCUPIED, GridSpec
 from clue_drake.perception.types import Detection
 
 
@@ -32,6 +43,9 @@ class ObjectCueParams:
     sigma0: float = 0.5  # base spread sigma_0 [m] (eq. 6)
     association_radius: float = 0.5  # same-class detections closer than this [m] are one node
     cutoff_sigmas: float = 4.0  # bump evaluated within this many sigma (exp(-8) beyond)
+    spread: str = "euclidean"
+    """d of eq. (4): "euclidean" (the paper's) or "geodesic" over the agent's map
+    (module docstring)."""
 
     def __post_init__(self):
         self.validate()
@@ -42,6 +56,11 @@ class ObjectCueParams:
         for name in ("A0", "sigma0", "association_radius", "cutoff_sigmas"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"ObjectCueParams.{name} must be > 0, got {getattr(self, name)}")
+        if self.spread not in SPREADS:
+            raise ValueError(f"ObjectCueParams.spread must be one of {SPREADS}, got {self.spread!r}")
+
+
+SPREADS = ("euclidean", "geodesic")
 
 
 @dataclass
@@ -111,10 +130,15 @@ class ObjectCueMap:
                 best, best_d = node, d
         return best
 
-    def value_map(self, correlations: dict[str, float]) -> np.ndarray:
+    def value_map(self, correlations: dict[str, float], codes: np.ndarray | None = None) -> np.ndarray:
         """v_object on the grid: max over nodes of eq. (4), each node's class looked up
-        in ``correlations`` (contextual object -> cor); unlisted classes add nothing."""
+        in ``correlations`` (contextual object -> cor); unlisted classes add nothing.
+        ``codes``: the geometric map (rows, cols) uint8, needed by the geodesic spread."""
         check_correlations(correlations)
+        geodesic = self.params.spread == "geodesic"
+        if geodesic and (codes is None or codes.shape != self.spec.shape):
+            raise ValueError(f"ObjectCueMap.value_map: spread 'geodesic' needs the geometric map "
+                             f"of shape {self.spec.shape}, got {None if codes is None else codes.shape}")
         out = self.spec.zeros(np.float32)
         res, (x0, y0) = self.spec.resolution, self.spec.origin
         for node in self.nodes:
@@ -132,6 +156,26 @@ class ObjectCueMap:
                 continue
             dx2 = (x0 + (np.arange(c0, c1) + 0.5) * res - x) ** 2
             dy2 = (y0 + (np.arange(r0, r1) + 0.5) * res - y) ** 2
-            bump = (A * np.exp(-(dy2[:, None] + dx2[None, :]) / (2 * sigma ** 2))).astype(np.float32)
+            d = np.sqrt(dy2[:, None] + dx2[None, :])
+            if geodesic:
+                d = geodesic_distance(d, codes[r0:r1, c0:c1] == OCCUPIED, res)
+            bump = (A * np.exp(-d ** 2 / (2 * sigma ** 2))).astype(np.float32)
             np.maximum(out[r0:r1, c0:c1], bump, out=out[r0:r1, c0:c1])
         return out
+
+
+def geodesic_distance(euclidean: np.ndarray, blocked: np.ndarray, resolution: float) -> np.ndarray:
+    """Path length (m) from a node through cells not ``blocked``, on a window where
+    ``euclidean`` is each cell's straight-line distance to the node: the non-blocked
+    cells within one cell of the nearest one are the start, at their straight-line
+    distance; blocked cells and cells no path reaches are inf."""
+    free = ~blocked
+    if not free.any():
+        return np.full(euclidean.shape, np.inf)
+    start = float(euclidean[free].min()) + resolution
+    phi = np.ma.MaskedArray(euclidean - start, blocked)
+    if not (phi > 0).any():  # the whole reachable window is start
+        return np.where(free, euclidean, np.inf)
+    marched = skfmm.distance(phi, dx=resolution)
+    d = np.where(euclidean <= start, euclidean, start + marched.filled(np.inf))
+    return np.where(free & ~np.ma.getmaskarray(marched), d, np.inf)

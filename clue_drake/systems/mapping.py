@@ -233,6 +233,7 @@ class ObjectCueLayer(LeafSystem):
         input_ports:
         - detections
         - camera_pose
+        - geometric_map
         output_ports:
         - v_object
         - object_nodes
@@ -242,6 +243,8 @@ class ObjectCueLayer(LeafSystem):
     - camera_pose: RigidTransform, the sensor pose X_WB as for :class:`DepthProjection`
       (= X_WC with RgbdSensor's default frames), recorded on each node as the image
       pose (optional: unconnected, nodes record None).
+    - geometric_map: GridLayer uint8, M_geo, over which the "geodesic" spread runs
+      (needed only by it).
     - v_object: GridLayer float32.
     - object_nodes: list[ObjectNode] (for the verifier and for drawing).
 
@@ -259,12 +262,15 @@ class ObjectCueLayer(LeafSystem):
         self._detections = self.DeclareAbstractInputPort("detections", AbstractValue.Make([]))
         self._pose = self.DeclareAbstractInputPort(
             "camera_pose", AbstractValue.Make(RigidTransform()))
+        self._geo = self.DeclareAbstractInputPort("geometric_map", _empty_layer(spec, np.uint8))
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(ObjectCueMap(spec, params)))
+        self._geodesic = self._cues_params(params).spread == "geodesic"
         state_ticket = self.abstract_state_ticket(self._state)
         self.DeclareAbstractOutputPort(
             "v_object", lambda: _empty_layer(spec, np.float32), self._calc_v_object,
-            prerequisites_of_calc={state_ticket})
+            prerequisites_of_calc={state_ticket} | (
+                {self.input_port_ticket(self._geo.get_index())} if self._geodesic else set()))
         self.DeclareAbstractOutputPort(
             "object_nodes", lambda: AbstractValue.Make([]),
             lambda c, out: out.set_value(list(self._cues(c).nodes)),
@@ -274,8 +280,17 @@ class ObjectCueLayer(LeafSystem):
     def _cues(self, context) -> ObjectCueMap:
         return context.get_abstract_state(self._state).get_value()
 
+    @staticmethod
+    def _cues_params(params: ObjectCueParams | None) -> ObjectCueParams:
+        return params or ObjectCueParams()
+
     def _calc_v_object(self, context, output) -> None:
-        output.set_value(GridLayer(self._spec, self._cues(context).value_map(self._cor)))
+        codes = None
+        if self._geodesic:
+            if not self._geo.HasValue(context):
+                raise RuntimeError("ObjectCueLayer: spread 'geodesic' needs the geometric_map input connected")
+            codes = self._geo.Eval(context).data
+        output.set_value(GridLayer(self._spec, self._cues(context).value_map(self._cor, codes)))
 
     @timed_stage("object_cue_layer")
     def _tick(self, context, state) -> None:
@@ -381,6 +396,7 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
         spec=spec, knowledge=knowledge, params=fusion_params, timer=timer))
 
     builder.Connect(dp.GetOutputPort("projection"), vm.GetInputPort("projection"))
+    builder.Connect(dp.GetOutputPort("geometric_map"), oc.GetInputPort("geometric_map"))
     for name, src in (("v_target", vm), ("v_room", vm), ("v_object", oc)):
         builder.Connect(src.GetOutputPort(name), fu.GetInputPort(name))
     for port, sinks in ((depth_image, [dp.GetInputPort("depth_image")]),
