@@ -103,3 +103,14 @@ def test_geodesic_spread_stays_behind_walls_and_goes_round_through_doors():
         cues.value_map(COR)
     with pytest.raises(ValueError, match="spread"):
         ObjectCueParams(spread="manhattan")
+
+
+def test_geodesic_spread_from_start_cells_walled_in_stays_there():
+    # The one free cell next to the node is closed in by occupied cells: no front to
+    # march, so that cell alone gets the cue.
+    codes = np.full(SPEC.shape, OCCUPIED, np.uint8)
+    codes[20, 21] = FREE
+    cues = ObjectCueMap(SPEC, ObjectCueParams(A0=1.0, sigma0=0.2, association_radius=0.5, spread="geodesic"))
+    cues.update([det("bathtub", (1.025, 1.025))])
+    v = cues.value_map(COR, codes)
+    assert np.count_nonzero(v) == 1 and v[20, 21] == pytest.approx(0.8 * np.exp(-0.05 ** 2 / 2), rel=1e-6)

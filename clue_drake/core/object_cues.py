@@ -21,7 +21,8 @@ the node's seen surface: a sink seen in one room raises the frontiers of that ro
 of the rooms its doors open onto, not those behind a wall. Fast marching
 (``scikit-fmm``) on the bump's window, from the non-occupied cells nearest the node
 (within one cell of the nearest; the node is the centre of a seen surface, itself on
-OCCUPIED cells); a cell no path reaches gets no cue.
+OCCUPIED cells); a cell no path reaches gets no cue (start cells walled in by occupied
+ones keep theirs only).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
@@ -173,9 +174,10 @@ def geodesic_distance(euclidean: np.ndarray, blocked: np.ndarray, resolution: fl
     if not free.any():
         return np.full(euclidean.shape, np.inf)
     start = float(euclidean[free].min()) + resolution
-    phi = np.ma.MaskedArray(euclidean - start, blocked)
-    if not (phi > 0).any():  # the whole reachable window is start
-        return np.where(free, euclidean, np.inf)
-    marched = skfmm.distance(phi, dx=resolution)
+    seeds = np.where(free & (euclidean <= start), euclidean, np.inf)
+    try:
+        marched = skfmm.distance(np.ma.MaskedArray(euclidean - start, blocked), dx=resolution)
+    except ValueError:  # no front to march: the start cells are walled in, or all there is
+        return seeds
     d = np.where(euclidean <= start, euclidean, start + marched.filled(np.inf))
     return np.where(free & ~np.ma.getmaskarray(marched), d, np.inf)
