@@ -8,7 +8,7 @@ within the same tick::
 
     verifier  NavigationVerifier  detections, pose, map, reachability  -> nav_goal, mode
     planner   FrontierPlanner     map, frontiers, v_sem, nav_goal      -> path, reachability
-    follower  PathFollower        path, nav_goal, pose                 -> command [v, omega]
+    follower  PathFollower        path, nav_goal, pose, contacts       -> command [v, omega]
 
 Every output is read from state, so the loop through the base (command -> pose ->
 verifier) has no algebraic loop; the verifier reads the planner's and follower's status
