@@ -142,7 +142,8 @@ def build_clue_diagram(scenario: Scenario, *, house: House | None = None,
         builder=builder, scenario=scenario, knowledge=knowledge, camera=jackal.sensor,
         knowledge_base=kb, intrinsics=jackal.intrinsics, camera_pose=camera_pose, lookup=lookup,
         center_xy=(float(start[0]), float(start[1])),  # the map is centred on the start
-        robot_state=robot_state, command=base.GetInputPort("command"), timer=timer)
+        robot_state=robot_state, command=base.GetInputPort("command"),
+        contact_count=base.GetOutputPort("contact_count"), timer=timer)
     perception, mapping, exploration = stack.perception, stack.mapping, stack.exploration
     pose_logger = LogVectorOutput(base.GetOutputPort("robot_state"), builder,
                                   publish_triggers={TriggerType.kPeriodic},
@@ -224,16 +225,17 @@ def exploration_config(scenario: Scenario):
 def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge: TargetKnowledge,
                        knowledge_base: KnowledgeBase, camera, intrinsics, camera_pose: OutputPort,
                        robot_state: OutputPort, command: InputPort, center_xy, lookup: LabelLookup | None,
-                       timer: StageTimer) -> NavigationStack:
+                       timer: StageTimer, contact_count: OutputPort | None = None) -> NavigationStack:
     """Adds perception, the mapping systems and the exploration systems of ``scenario``
     and wires them between the world side's ports: ``camera`` (an ``RgbdSensor``, or
     anything with its port accessors and default render cameras, as the hardware
     interface in clue_drake/hardware/systems.py), its ``camera_pose`` (X_W of the optical
-    frame) and ``intrinsics``, the base's ``robot_state`` [x, y, θ] and its ``command``
-    input [v, ω]. ``knowledge_base`` gives the contextual objects' entropies that weigh
-    their sightings when the knowledge adapts online. ``lookup`` is the label lookup the
-    simulated perception backend reads; the maps are centred on ``center_xy``. The simulator and the robot call this one
-    function, so they run the same systems (docs/hardware.md)."""
+    frame) and ``intrinsics``, the base's ``robot_state`` [x, y, θ], its ``command``
+    input [v, ω] and, where it has a bumper, its ``contact_count``. ``knowledge_base``
+    gives the contextual objects' entropies that weigh their sightings when the
+    knowledge adapts online. ``lookup`` is the label lookup the simulated perception
+    backend reads; the maps are centred on ``center_xy``. The simulator and the robot
+    call this one function, so they run the same systems (docs/hardware.md)."""
     schedule = scenario.schedule
     category = knowledge.category
     # ApexNav's fusion also needs detections of the target's look-alikes.
@@ -263,7 +265,7 @@ def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge
         frontiers=mapping.depth_projection.GetOutputPort("frontiers"),
         v_sem=mapping.semantic_fusion.GetOutputPort("v_sem"),
         detections=perception.GetOutputPort("detections"),
-        robot_state=robot_state, command=command)
+        robot_state=robot_state, command=command, contact_count=contact_count)
     return NavigationStack(perception, mapping, exploration)
 
 

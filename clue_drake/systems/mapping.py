@@ -236,6 +236,7 @@ class ObjectCueLayer(LeafSystem):
         - detections
         - camera_pose
         - knowledge
+        - geometric_map
         output_ports:
         - v_object
         - object_nodes
@@ -248,6 +249,8 @@ class ObjectCueLayer(LeafSystem):
     - knowledge: TargetKnowledge whose ``contextual_objects`` give cor per class
       (optional: unconnected, the one given at construction; the adapted knowledge of
       :class:`~clue_drake.systems.knowledge_adaptation.KnowledgeAdaptation` when connected).
+    - geometric_map: GridLayer uint8, M_geo, over which the "geodesic" spread runs
+      (needed only by it).
     - v_object: GridLayer float32.
     - object_nodes: list[ObjectNode] (for the verifier and for drawing).
 
@@ -266,12 +269,15 @@ class ObjectCueLayer(LeafSystem):
         self._pose = self.DeclareAbstractInputPort(
             "camera_pose", AbstractValue.Make(RigidTransform()))
         self._knowledge = self.DeclareAbstractInputPort("knowledge", AbstractValue.Make(knowledge))
+        self._geo = self.DeclareAbstractInputPort("geometric_map", _empty_layer(spec, np.uint8))
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(ObjectCueMap(spec, params)))
+        self._geodesic = self._cues_params(params).spread == "geodesic"
         state_ticket = self.abstract_state_ticket(self._state)
         self.DeclareAbstractOutputPort(
             "v_object", lambda: _empty_layer(spec, np.float32), self._calc_v_object,
-            prerequisites_of_calc={state_ticket, self.input_port_ticket(self._knowledge.get_index())})
+            prerequisites_of_calc={state_ticket, self.input_port_ticket(self._knowledge.get_index())} | (
+                {self.input_port_ticket(self._geo.get_index())} if self._geodesic else set()))
         self.DeclareAbstractOutputPort(
             "object_nodes", lambda: AbstractValue.Make([]),
             lambda c, out: out.set_value(list(self._cues(c).nodes)),
@@ -281,10 +287,19 @@ class ObjectCueLayer(LeafSystem):
     def _cues(self, context) -> ObjectCueMap:
         return context.get_abstract_state(self._state).get_value()
 
+    @staticmethod
+    def _cues_params(params: ObjectCueParams | None) -> ObjectCueParams:
+        return params or ObjectCueParams()
+
     def _calc_v_object(self, context, output) -> None:
         cor = (self._knowledge.Eval(context).contextual_objects if self._knowledge.HasValue(context)
                else self._cor)
-        output.set_value(GridLayer(self._spec, self._cues(context).value_map(cor)))
+        codes = None
+        if self._geodesic:
+            if not self._geo.HasValue(context):
+                raise RuntimeError("ObjectCueLayer: spread 'geodesic' needs the geometric_map input connected")
+            codes = self._geo.Eval(context).data
+        output.set_value(GridLayer(self._spec, self._cues(context).value_map(cor, codes)))
 
     @timed_stage("object_cue_layer")
     def _tick(self, context, state) -> None:
@@ -420,6 +435,7 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
             builder.Connect(adapter.GetOutputPort("knowledge"), sink.GetInputPort("knowledge"))
 
     builder.Connect(dp.GetOutputPort("projection"), vm.GetInputPort("projection"))
+    builder.Connect(dp.GetOutputPort("geometric_map"), oc.GetInputPort("geometric_map"))
     for name, src in (("v_target", vm), ("v_room", adapter or vm), ("v_object", oc)):
         builder.Connect(src.GetOutputPort(name), fu.GetInputPort(name))
     for port, sinks in ((depth_image, [dp.GetInputPort("depth_image")]),
