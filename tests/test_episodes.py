@@ -109,3 +109,10 @@ def test_box_episode_sets_draw_starts_the_jackal_box_can_run(tmp_path):
     assert '"collision": "box"' in out.read_text()
     save_episodes(disc, tmp_path / "disc.json")
     assert '"collision"' not in (tmp_path / "disc.json").read_text()
+
+
+def test_shuffled_sets_hold_the_same_episodes_in_a_seeded_order():
+    plain = generate_episodes(house_files=[TWO_ROOMS], episodes_per_house=6, seed=3)
+    shuffled = generate_episodes(house_files=[TWO_ROOMS], episodes_per_house=6, seed=3, shuffle=True)
+    assert shuffled != plain and sorted(shuffled, key=lambda e: e.episode_id) == plain
+    assert generate_episodes(house_files=[TWO_ROOMS], episodes_per_house=6, seed=3, shuffle=True) == shuffled

@@ -43,6 +43,9 @@ def register(sub):
     g.add_argument("--seed", type=int_at_least(0), default=0)
     g.add_argument("--collision", choices=("disc", "box"), default="disc",
                    help="draw starts for this base.collision (box: where the Jackal's chassis can turn)")
+    g.add_argument("--shuffle", action="store_true",
+                   help="list the episodes in a seeded random order, so a partial benchmark run "
+                        "samples every house")
     g.add_argument("--out", required=True, help="episodes JSON file")
     g.set_defaults(func=_generate)
 
@@ -86,7 +89,8 @@ def _generate(args) -> int:
     episodes = generate_episodes(house_seeds=_int_ranges(houses) if houses else [],
                                  episodes_per_house=args.per_house, seed=args.seed,
                                  size=args.size, house_files=args.house_files,
-                                 collision=args.collision, counterfactual=args.counterfactual)
+                                 collision=args.collision, counterfactual=args.counterfactual,
+                                 shuffle=args.shuffle)
     save_episodes(episodes, args.out)
     print(f"{len(episodes)} episodes -> {args.out}")
     return 0

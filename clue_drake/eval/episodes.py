@@ -50,14 +50,17 @@ COLLISIONS = ("disc", "box")
 
 def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_TARGETS,
                       seed: int = 0, min_start_distance: float = 1.5, size: str = "small",
-                      house_files=(), collision: str = "disc", counterfactual: str = "") -> list[EpisodeSpec]:
+                      house_files=(), collision: str = "disc", counterfactual: str = "",
+                      shuffle: bool = False) -> list[EpisodeSpec]:
     """``episodes_per_house`` episodes in each house (the seeds' houses at ``size``, then
     the house files), cycling through the ``targets`` each house holds so every target
     gets its share; starts are sampled at least ``min_start_distance`` (geodesic) from
     the target's view points, on the ground truth the episode build uses for the
     ``collision`` model; a target whose view points that robot cannot reach is left
     out of its house; the seeds' houses are furnished by the ``counterfactual`` rule
-    when one is named. A house holding none of ``targets`` (reachable) is a ValueError."""
+    when one is named. A house holding none of ``targets`` (reachable) is a ValueError.
+    ``shuffle`` lists the same episodes in an order drawn from ``seed`` (a stream of its
+    own), so the first pairs a long benchmark finishes are a sample of every house."""
     from clue_drake.world.generator import generate_house, house_config
     from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
     from clue_drake.world.house import load_house
@@ -100,6 +103,8 @@ def generate_episodes(*, house_seeds=(), episodes_per_house: int, targets=HM3D_T
                 house_size=house.size if house_file else size, house_file=house_file,
                 collision=collision,
                 house_counterfactual="" if house_file else counterfactual))
+    if shuffle:
+        episodes = [episodes[i] for i in np.random.default_rng([seed, 1]).permutation(len(episodes))]
     return episodes
 
 
