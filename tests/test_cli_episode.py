@@ -31,6 +31,7 @@ def test_episode_run_prints_json_and_records_a_self_contained_replay(tmp_path, c
     assert result["steps"] == 12 and result["end_reason"] == "timeout"
     assert result["house_file"] == TWO_ROOMS
     assert result["house_file_sha256"] == house_file_sha256(TWO_ROOMS) and result["house_size"] == "small"
+    assert (result["noise_scale"], result["odometry_drift"]) == (1.0, False)  # the defaults, in every row
     text = html.read_text()
     assert len(text) > 1_000_000  # Meshcat's viewer is inlined
     assert external_resources(text) == []

@@ -228,6 +228,8 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "actions": scenario.base.actions,
         "furnishing_source": clue.house.furnishing_source,
         "render_engine": clue.jackal.render_engine,
+        "noise_scale": scenario.perception.noise_scale,
+        "odometry_drift": scenario.perception.odometry.enabled,
         "seed": scenario.seed,
         "start": [float(v) for v in clue.start],
         "final_pose": [float(v) for v in out["final_pose"]],
