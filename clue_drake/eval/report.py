@@ -210,6 +210,24 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
                   + ", ".join(f"{m} {summary[m]['n']}" for m in methods)
                   + "); compare them on the episodes they share.**"]
 
+    costed = [r for r in rows if "verify_views" in r]
+    if costed:
+        lines += ["", "## Verification cost (mean per episode; decisions summed)", "",
+                  "views: viewpoints a view was taken from; on the way: views taken where the way to a "
+                  "viewpoint passed another; single view: a lone agreeing view deferred for want of a "
+                  "second; right: accept/reject decisions the ground truth bears out.", "",
+                  "| method | n | views | VERIFY ticks | VERIFY m | accept / reject / defer | single view "
+                  "| on the way | right |", "|---|---|---|---|---|---|---|---|---|"]
+        for m in methods:
+            rs = [r for r in costed if r["method"] == m]
+            total = {k: sum(r.get(f"verify_{k}", 0) for r in rs)
+                     for k in ("accept", "reject", "defer", "single_view", "view_on_the_way", "right")}
+            lines.append(f"| {m} | {len(rs)} | {_num(bounded_mean([r['verify_views'] for r in rs]), 2)} "
+                         f"| {_num(bounded_mean([r['verify_ticks'] for r in rs]), 1)} "
+                         f"| {_num(bounded_mean([r['verify_metres'] for r in rs]), 2)} "
+                         f"| {total['accept']} / {total['reject']} / {total['defer']} | {total['single_view']} "
+                         f"| {total['view_on_the_way']} | {total['right']} of {total['accept'] + total['reject']} |")
+
     stages = sorted({k for r in rows for k in r.get("stage_ms", {})})
     if stages:
         lines += ["", "## Wall time per tick (median over runs, ms)", "",
@@ -247,14 +265,91 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     ax.set_ylim(0, 100)
     ax.set_title(f"{title}: success rate by target (targets by entropy H, low to high)",
                  fontsize=10)
-    if methods:
-        # Outside the axes, so it never hides a bar.
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    _legend_outside(ax)
     fig.tight_layout()
     fig.savefig(out_dir / "sr_by_target.png", dpi=110)
     plt.close(fig)
 
-    lines += ["", "![SR and SPL](sr_spl.png)", "", "![SR by target](sr_by_target.png)", ""]
+    _plot_failures(plt, rows, methods, title, out_dir / "failures.png")
+    _plot_sr_vs_entropy(plt, per_target, targets, target_entropy, methods, title, out_dir / "sr_vs_entropy.png")
+    _plot_spl_vs_distance(plt, rows, methods, title, out_dir / "spl_vs_distance.png")
+    lines += ["", "![SR and SPL](sr_spl.png)", "", "![SR by target](sr_by_target.png)", "",
+              "![SR by target against H](sr_vs_entropy.png)", "", "![Why episodes failed](failures.png)", "",
+              "![SPL by start distance](spl_vs_distance.png)", ""]
     path = out_dir / "report.md"
     atomic_write_text(path, "\n".join(lines))
     return path
+
+
+def _plot_failures(plt, rows, methods, title, path) -> None:
+    """Stacked shares of each method's episodes by outcome (success, then FAILURES)."""
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    categories = [("success", "success")] + [(name, reason) for name, (reason, _) in FAILURES.items()]
+    bottom = np.zeros(len(methods))
+    for name, reason in categories:
+        share = np.array([np.nan_to_num(bounded_mean([failure_reason(r) == reason
+                                                       for r in rows if r["method"] == m])) * 100
+                          for m in methods])
+        ax.bar(np.arange(len(methods)), share, bottom=bottom, label=name)
+        bottom += share
+    n = Counter(r["method"] for r in rows)
+    ax.set_xticks(np.arange(len(methods)), [f"{m} (n={n[m]})" for m in methods], rotation=30, ha="right")
+    ax.set_ylabel("% of episodes")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"{title}: how episodes ended", fontsize=10)
+    _legend_outside(ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_sr_vs_entropy(plt, per_target, targets, target_entropy, methods, title, path) -> None:
+    """Each method's SR per target against the target's entropy H (Table III's question)."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for m in methods:
+        h = [target_entropy(t) for t in targets]
+        sr = [100 * per_target[(t, m)] for t in targets]
+        keep = [i for i in range(len(targets)) if np.isfinite(h[i]) and np.isfinite(sr[i])]
+        ax.plot([h[i] for i in keep], [sr[i] for i in keep], marker="o", label=m)
+    for t in targets:
+        if np.isfinite(target_entropy(t)):
+            ax.annotate(t, (target_entropy(t), 2), fontsize=7, rotation=90, va="bottom", ha="center")
+    ax.set_xlabel("target entropy H (normalised)")
+    ax.set_ylabel("SR %")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"{title}: success rate by target against H", fontsize=10)
+    _legend_outside(ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _plot_spl_vs_distance(plt, rows, methods, title, path) -> None:
+    """Mean SPL per method in bins of the start's geodesic distance to the goal."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    distances = np.array([r["start_distance"] for r in rows if np.isfinite(r.get("start_distance", np.nan))])
+    edges = np.unique(np.quantile(distances, np.linspace(0, 1, 6))) if distances.size else np.array([])
+    for m in methods:
+        rs = [r for r in rows if r["method"] == m and np.isfinite(r.get("start_distance", np.nan))]
+        if len(edges) < 2 or not rs:
+            continue
+        d = np.array([r["start_distance"] for r in rs])
+        spl = np.array([r["spl"] for r in rs])
+        b = np.clip(np.searchsorted(edges, d, side="right") - 1, 0, len(edges) - 2)
+        centres = [(edges[i] + edges[i + 1]) / 2 for i in range(len(edges) - 1) if (b == i).any()]
+        means = [100 * spl[b == i].mean() for i in range(len(edges) - 1) if (b == i).any()]
+        ax.plot(centres, means, marker="o", label=m)
+    ax.set_xlabel("start distance to the goal (geodesic, m; bins of equal count)")
+    ax.set_ylabel("SPL %")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"{title}: SPL by start distance", fontsize=10)
+    _legend_outside(ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _legend_outside(ax) -> None:
+    """A legend right of the axes, so it never hides a bar; none when nothing is drawn."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
