@@ -1,5 +1,6 @@
 """Episode sets from house seeds at a size preset and from house files."""
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -116,3 +117,21 @@ def test_shuffled_sets_hold_the_same_episodes_in_a_seeded_order():
     shuffled = generate_episodes(house_files=[TWO_ROOMS], episodes_per_house=6, seed=3, shuffle=True)
     assert shuffled != plain and sorted(shuffled, key=lambda e: e.episode_id) == plain
     assert generate_episodes(house_files=[TWO_ROOMS], episodes_per_house=6, seed=3, shuffle=True) == shuffled
+
+
+def test_a_set_drawn_for_one_collision_model_is_refused_by_the_other(tmp_path, capsys):
+    from clue_drake.eval.provenance import scenario_provenance
+    from clue_drake.sim.episode import check_episode_collision
+    from clue_drake.sim.scenario import preset_scenario
+
+    disc = generate_episodes(house_files=[TWO_ROOMS], episodes_per_house=2, seed=3)
+    box_scenario = preset_scenario("clue")
+    box_scenario.base.collision = "box"
+    with pytest.raises(ValueError, match=r"e\.json: 2 episode\(s\) .*'box'.*--collision box"):
+        check_episode_collision(disc, box_scenario, "e.json")
+    check_episode_collision(disc, preset_scenario("clue"), "e.json")  # the disc set under the disc
+    with pytest.raises(ValueError, match="base.collision 'disc'"):
+        episode_scenario(dataclasses.replace(disc[0], collision="box"), "clue")
+    box_file = tmp_path / "box.yaml"
+    box_file.write_text("method: clue\nbase: {collision: box}\n")
+    assert scenario_provenance("clue", str(box_file))["settings"]["base.collision"] == "box"

@@ -156,3 +156,13 @@ def test_the_episode_reads_the_drifting_pose_and_scores_the_true_one():
     # The initial spin turns in place: only the heading drifts, and it does.
     assert heading_errors[-1] > 1e-3
     np.testing.assert_allclose(out["trajectory"][:, :2], [clue.start[:2]] * len(out["trajectory"]), atol=1e-9)
+
+
+def test_drift_is_refused_on_a_robot_whose_odometry_drifts_by_itself():
+    from pathlib import Path
+
+    from clue_drake.sim.scenario import load_scenario
+
+    robot = Path(__file__).resolve().parents[1] / "diagrams" / "jackal_ros.yaml"
+    with pytest.raises(ValueError, match=r"perception.odometry: drift is simulated; on world.kind 'ros'"):
+        load_scenario(robot, text="{perception: {odometry: {translation_per_m: 0.02}}}")

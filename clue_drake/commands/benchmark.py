@@ -101,7 +101,8 @@ def _benchmark(args) -> int:
     from clue_drake.eval.episodes import load_episodes
     from clue_drake.eval.report import write_report
     from clue_drake.knowledge.loader import KnowledgeBase
-    from clue_drake.sim.scenario import PRESETS, load_scenario
+    from clue_drake.sim.episode import check_episode_collision
+    from clue_drake.sim.scenario import PRESETS, load_scenario, preset_scenario
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     unknown = [m for m in methods if m not in PRESETS]
@@ -110,9 +111,10 @@ def _benchmark(args) -> int:
     # Every input is checked before the first run: a bad one would fail every pair.
     episodes = load_episodes(args.episodes)[:args.limit]
     knowledge_file = None
-    if args.scenario:
-        for m in methods:
-            knowledge_file = load_scenario(args.scenario, method=m).knowledge_file or None
+    for m in methods:
+        scenario = load_scenario(args.scenario, method=m) if args.scenario else preset_scenario(m)
+        knowledge_file = scenario.knowledge_file or knowledge_file
+        check_episode_collision(episodes, scenario, args.episodes)
     kb = KnowledgeBase.load(knowledge_file)
     for target in sorted({e.target for e in episodes}):
         kb.match(target)  # one the knowledge cannot resolve would fail every pair

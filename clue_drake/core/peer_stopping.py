@@ -58,9 +58,11 @@ class PeerStoppingParams:
     backend does, and keep its boxes from 0.4 (VLFM's ``non_coco_threshold``, ApexNav's
     box threshold); VLFM's YOLOv7 threshold for COCO classes is 0.8 on YOLO's scale."""
     max_depth: float = 5.0
-    """(m) the depth camera's range (VLFM's provisional and recheck ranges scale it)."""
+    """(m) the depth camera's range (VLFM's provisional and recheck ranges scale it); the
+    diagram sets it from the scenario's ``mapping.max_depth``."""
     camera_hfov: float = math.radians(79.0)
-    """(rad) the camera's horizontal FoV (VLFM's recheck cone)."""
+    """(rad) the camera's horizontal FoV (VLFM's recheck cone); the diagram sets it from
+    the scenario's ``camera.hfov_deg``."""
     min_object_distance: float = 1.0
     """(m) VLFM ignores a detection whose nearest point is this close to the camera."""
     out_of_range_fraction: float = 0.95

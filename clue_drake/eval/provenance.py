@@ -58,16 +58,19 @@ def scenario_provenance(method: str, scenario_path: str | None) -> dict:
     start and seed left out: they are the row's own)."""
     from clue_drake.eval.episodes import EpisodeSpec
     from clue_drake.sim.episode import episode_scenario
+    from clue_drake.sim.scenario import load_scenario, preset_scenario
 
+    base = load_scenario(scenario_path, method=method) if scenario_path else preset_scenario(method)
     neutral = EpisodeSpec(episode_id="", house_seed=0, target="", start=[0.0, 0.0, 0.0],
-                          seed=0, start_distance=0.0)
+                          seed=0, start_distance=0.0, collision=base.base.collision)
     # The name is a label: the same parameters under another name are the same run.
     fields = _scenario_fields(episode_scenario(neutral, method, scenario_path))
     fields.pop("name")
     # The world side is the simulator in every benchmark row: its (robot) fields are
     # left out, so the hash of a scenario is what it was before they existed.
     fields = {k: v for k, v in fields.items() if not k.startswith("world.")}
-    default = _scenario_fields(episode_scenario(neutral, method, None))
+    default = _scenario_fields(episode_scenario(
+        dataclasses.replace(neutral, collision=preset_scenario(method).base.collision), method, None))
     canonical = json.dumps(fields, sort_keys=True)
     return {"scenario_sha256": hashlib.sha256(canonical.encode()).hexdigest(),
             "scenario_file": str(scenario_path) if scenario_path else None,

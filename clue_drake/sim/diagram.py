@@ -16,6 +16,7 @@ broken by discrete/abstract state updated on the tick, so there is no algebraic 
 LCM is never created; Meshcat only when given.
 """
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -213,13 +214,18 @@ class NavigationStack:
 
 
 def exploration_config(scenario: Scenario):
-    """The scenario's exploration settings; with the box footprint the planner keeps
-    the chassis' circumscribed disc clear, so the base can turn anywhere on a path."""
-    planning = scenario.exploration.planning
+    """The scenario's exploration settings. The peers' stopping rules get the camera's
+    range and FoV from the scenario (whatever the file or text set them to); with the
+    box footprint the planner keeps the chassis' circumscribed disc clear, so the base
+    can turn anywhere on a path."""
+    config = scenario.exploration
+    stopping = replace(config.navigation.stopping, max_depth=scenario.mapping.max_depth,
+                       camera_hfov=math.radians(scenario.camera.hfov_deg))
+    config = replace(config, navigation=replace(config.navigation, stopping=stopping))
     if scenario.base.collision != "box":
-        return scenario.exploration
-    radius = max(planning.agent_radius, scenario.base.circumscribed_radius)
-    return replace(scenario.exploration, planning=replace(planning, agent_radius=radius))
+        return config
+    radius = max(config.planning.agent_radius, scenario.base.circumscribed_radius)
+    return replace(config, planning=replace(config.planning, agent_radius=radius))
 
 
 def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge: TargetKnowledge,

@@ -272,9 +272,21 @@ def verification_cost(out: dict, house, category: str, radius: float = 1.0) -> d
             "verify_right": right}
 
 
+def check_episode_collision(episodes, scenario: Scenario, source) -> None:
+    """ValueError unless every episode's start was drawn for ``scenario``'s collision
+    model: a disc start may be a cell the box cannot stand in, and a box set run with
+    the disc would be recorded as a disc run."""
+    wrong = [e.episode_id for e in episodes if e.collision != scenario.base.collision]
+    if wrong:
+        raise ValueError(f"{source}: {len(wrong)} episode(s) (first {wrong[0]!r}) have starts drawn for another "
+                         f"collision model than the scenario's base.collision {scenario.base.collision!r}; "
+                         f"generate the set with `episodes generate --collision {scenario.base.collision}`")
+
+
 def episode_scenario(episode: EpisodeSpec, method: str, scenario_path: str | None = None) -> Scenario:
     """The scenario for one (episode, method) pair of a benchmark."""
     base = load_scenario(scenario_path, method=method) if scenario_path else preset_scenario(method)
+    check_episode_collision([episode], base, f"episode {episode.episode_id}")
     base.house.seed, base.house.file = episode.house_seed or 0, episode.house_file
     base.house.size = episode.house_size
     base.house.counterfactual = episode.house_counterfactual

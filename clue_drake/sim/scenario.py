@@ -7,7 +7,29 @@ loader is strict: an unknown key anywhere is an error naming it.
 
 Presets (the paper's Tables I–III, runnable):
 
-                     self.object_cues, self.fusion, self.adaptation, self.exploration, self.world):
+=======================  ============  ================================  ===============
+preset                   fusion        exploration                       verification
+=======================  ============  ================================  ===============
+clue                     adaptive      CLUE §IV-B: TSP until a frontier  multi-view
+                         (1-H, H)      scores > tau_s, then greedy best
+clue_apexnav_switch      adaptive      ApexNav's mode switch             multi-view
+clue_adaptive            adaptive,     CLUE §IV-B                        multi-view
+                         from P(room|
+                         target)
+                         adapted
+                         online
+target_only              target only   CLUE §IV-B                        multi-view
+rooms_only               (1, 0)        CLUE §IV-B                        multi-view
+objects_only             (0, 1)        CLUE §IV-B                        multi-view
+fixed_05_05              (0.5, 0.5)    CLUE §IV-B                        multi-view
+vlfm                     target only   VLFM: greedy best frontier by     VLFM's target
+                                       median of non-zero value cells,   cloud, stop
+                                       on VLFM's frontier map            within 0.9 m
+apexnav                  (1, 0)        ApexNav's mode switch             ApexNav's
+                                                                         target fusion
+vlfm_first_detection     target only   greedy best frontier (max)        first detection
+apexnav_first_detection  target only   ApexNav's mode switch             first detection
+=======================  ============  ================================  ===============
 
 Table III's fixed (1.0, 0.0) and (0.0, 1.0) are exactly ``rooms_only`` and
 ``objects_only``; ``vlfm`` and ``vlfm_first_detection`` also use VLFM's value-map update
@@ -19,7 +41,6 @@ ablations.
 """
 
 import copy
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -115,6 +136,9 @@ class Scenario:
             raise ValueError(f"Scenario.house.counterfactual: {self.house.counterfactual!r} applies to a "
                              f"generated house, not to the house file {self.house.file!r}")
         check_rule(self.house.counterfactual)
+        if self.world.kind != "simulation" and self.perception.odometry.enabled:
+            raise ValueError(f"Scenario.perception.odometry: drift is simulated; on world.kind "
+                             f"{self.world.kind!r} the robot's own odometry drifts (set its rates to 0)")
         for part in (self.schedule, self.camera, self.base, self.perception, self.mapping, self.value_map,
                      self.object_cues, self.fusion, self.adaptation, self.exploration, self.world):
             part.validate()
@@ -174,9 +198,8 @@ def _vlfm(s: Scenario) -> None:
     s.mapping.value_cone = "max_depth"
     s.mapping.column_angles = "linspace"
     s.exploration.navigation.stop_distance = 0.9  # pointnav_stop_radius
-    s.exploration.navigation.stopping = PeerStoppingParams(
-        rule="vlfm", detection_confidence=0.4, max_depth=s.mapping.max_depth,
-        camera_hfov=math.radians(s.camera.hfov_deg))
+    # Its camera range and FoV come from the scenario's when the diagram is built.
+    s.exploration.navigation.stopping = PeerStoppingParams(rule="vlfm", detection_confidence=0.4)
 
 
 def _apexnav(s: Scenario) -> None:
