@@ -14,7 +14,7 @@ scenario file's path (the same parameters from another file are the same run).
 Rows written before rows carried provenance may get it afterwards from a folder file,
 ``OUT/provenance.json`` (:func:`load_folder_provenance`): a ``provenance`` block of the
 same shape, holding only what is known (unknown fields null, never guessed), the
-``equivalent_settings`` that would give the same run with today's code (scenario keys,
+``equivalent_settings``, the closest today's code comes to that run (scenario keys,
 flattened, as ``settings`` names them) and ``notes``. The report reads it for rows
 without their own block; the rows themselves are never rewritten.
 """
@@ -210,7 +210,7 @@ def report_lines(rows: list[dict], folder: dict | None = None) -> list[str]:
                                                   for k, v in versions.items()) + ".")
     if folder and any(not r.get("provenance") for r in rows):
         lines += ["", f"Rows without their own provenance take the folder's ({FOLDER_FILE}), "
-                  "recorded after the run; with today's code the same run needs: "
+                  "recorded after the run; the closest settings of today's code (its notes say what they cannot undo): "
                   + (", ".join(f"{k}={v}" for k, v in folder["equivalent_settings"].items()) or "nothing")
                   + "."]
         lines += [f"- {note}" for note in folder["notes"]]

@@ -6,10 +6,17 @@
                                  depth_image │                                  │
                                              └─> depth_projection (M_geo, frontiers)
     value_map_integrator (v_target, v_room)  object_cue_layer (v_object) <──────┘
-                   └──────────> semantic_fusion (v_sem)
+          │      └─> [knowledge_adaptation] (adapted P(room|target), cor) ─┐
+          └──────────> semantic_fusion (v_sem) <──────────────────────────┘
     frontier_planner (path) <── navigation_verifier (explore/verify/approach/stop)
     path_follower (v, ω) ──> diff_drive_base (x, y, θ) ──> Jackal geometry ──> scene_graph
-                                               └──> pose_logger
+         ^ contact_count (bumper)  │    └──> pose_logger
+                                   └──> [odometry] (drifted pose the agent reads)
+
+Brackets: only when the scenario asks for it (``clue_adaptive``; odometry drift rates).
+The object cues also read M_geo (their geodesic spread). Perception, mapping and
+exploration are :func:`AddNavigationStack`, which the robot's diagram calls too
+(clue_drake/hardware/diagram.py).
 
 Every system is named and acts on the scenario's one :class:`TickSchedule`; the loop is
 broken by discrete/abstract state updated on the tick, so there is no algebraic loop.
