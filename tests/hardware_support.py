@@ -59,6 +59,15 @@ class StandIn:
 
         return [json.loads(line) for line in self.log.read_text().splitlines()] if self.log.exists() else []
 
+    def wait_until(self, logged, timeout: float = 20.0) -> None:
+        """Until ``logged(commands)`` holds (a stop sent on the way out may still be in
+        flight when the client returns) or ``timeout`` seconds pass."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        while not logged(self.commands()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+
     def close(self) -> None:
         self.process.terminate()
         try:

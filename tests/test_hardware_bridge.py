@@ -39,6 +39,7 @@ def test_the_agent_finds_the_toilet_through_the_bridge_along_the_simulated_traje
             bridge = run_hardware(hw)
         finally:
             transport.close()
+        stand_in.wait_until(lambda logged: len(logged) >= len(bridge["commands"]))
     finally:
         stand_in.close()
     sim = simulate(build_clue_diagram(load_scenario(path, text="{world: {kind: simulation}}")))
@@ -84,6 +85,7 @@ def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(
                 pytest.fail(f"the run ended by itself: {out['stop_reason']} after {out['steps']} ticks")
         finally:
             transport.close()
+        stand_in.wait_until(lambda logged: any(c["silent"] and (c["v"], c["omega"]) == (0.0, 0.0) for c in logged))
     finally:
         stand_in.close()
     # Whichever saw the late frame first, the watchdog thread or the loop's own wait
