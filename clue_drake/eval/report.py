@@ -261,14 +261,8 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     n_episodes = {t: len({r["episode_id"] for r in rows if r["target"] == t}) for t in targets}
     ax.set_xticks(np.arange(len(targets)) + 0.4 - width / 2,
                   [f"{t}\n(n={n_episodes[t]})" for t in targets])
-    ax.set_ylabel("SR %")
-    ax.set_ylim(0, 100)
-    ax.set_title(f"{title}: success rate by target (targets by entropy H, low to high)",
-                 fontsize=10)
-    _legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(out_dir / "sr_by_target.png", dpi=110)
-    plt.close(fig)
+    _save_percent_plot(plt, fig, ax, "SR %", f"{title}: success rate by target (targets by entropy H, low to high)",
+                       out_dir / "sr_by_target.png")
 
     _plot_failures(plt, rows, methods, title, out_dir / "failures.png")
     _plot_sr_vs_entropy(plt, per_target, targets, target_entropy, methods, title, out_dir / "sr_vs_entropy.png")
@@ -294,43 +288,32 @@ def _plot_failures(plt, rows, methods, title, path) -> None:
         bottom += share
     n = Counter(r["method"] for r in rows)
     ax.set_xticks(np.arange(len(methods)), [f"{m} (n={n[m]})" for m in methods], rotation=30, ha="right")
-    ax.set_ylabel("% of episodes")
-    ax.set_ylim(0, 100)
-    ax.set_title(f"{title}: how episodes ended", fontsize=10)
-    _legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_percent_plot(plt, fig, ax, "% of episodes", f"{title}: how episodes ended", path)
 
 
 def _plot_sr_vs_entropy(plt, per_target, targets, target_entropy, methods, title, path) -> None:
     """Each method's SR per target against the target's entropy H (Table III's question)."""
     fig, ax = plt.subplots(figsize=(7, 4.2))
+    h = [target_entropy(t) for t in targets]
     for m in methods:
-        h = [target_entropy(t) for t in targets]
         sr = [100 * per_target[(t, m)] for t in targets]
         keep = [i for i in range(len(targets)) if np.isfinite(h[i]) and np.isfinite(sr[i])]
         ax.plot([h[i] for i in keep], [sr[i] for i in keep], marker="o", label=m)
-    for t in targets:
-        if np.isfinite(target_entropy(t)):
-            ax.annotate(t, (target_entropy(t), 2), fontsize=7, rotation=90, va="bottom", ha="center")
+    for t, ht in zip(targets, h):
+        if np.isfinite(ht):
+            ax.annotate(t, (ht, 2), fontsize=7, rotation=90, va="bottom", ha="center")
     ax.set_xlabel("target entropy H (normalised)")
-    ax.set_ylabel("SR %")
-    ax.set_ylim(0, 100)
-    ax.set_title(f"{title}: success rate by target against H", fontsize=10)
-    _legend_outside(ax)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_percent_plot(plt, fig, ax, "SR %", f"{title}: success rate by target against H", path)
 
 
 def _plot_spl_vs_distance(plt, rows, methods, title, path) -> None:
     """Mean SPL per method in bins of the start's geodesic distance to the goal."""
     fig, ax = plt.subplots(figsize=(7, 4.2))
-    distances = np.array([r["start_distance"] for r in rows if np.isfinite(r.get("start_distance", np.nan))])
+    placed = [r for r in rows if np.isfinite(r.get("start_distance", np.nan))]
+    distances = np.array([r["start_distance"] for r in placed])
     edges = np.unique(np.quantile(distances, np.linspace(0, 1, 6))) if distances.size else np.array([])
     for m in methods:
-        rs = [r for r in rows if r["method"] == m and np.isfinite(r.get("start_distance", np.nan))]
+        rs = [r for r in placed if r["method"] == m]
         if len(edges) < 2 or not rs:
             continue
         d = np.array([r["start_distance"] for r in rs])
@@ -340,16 +323,18 @@ def _plot_spl_vs_distance(plt, rows, methods, title, path) -> None:
         means = [100 * spl[b == i].mean() for i in range(len(edges) - 1) if (b == i).any()]
         ax.plot(centres, means, marker="o", label=m)
     ax.set_xlabel("start distance to the goal (geodesic, m; bins of equal count)")
-    ax.set_ylabel("SPL %")
+    _save_percent_plot(plt, fig, ax, "SPL %", f"{title}: SPL by start distance", path)
+
+
+def _save_percent_plot(plt, fig, ax, ylabel: str, title: str, path) -> None:
+    """Finishes a plot whose y axis is a percentage (0-100) and writes it to ``path``,
+    with the legend right of the axes, so it never hides a bar (none when nothing is
+    drawn)."""
+    ax.set_ylabel(ylabel)
     ax.set_ylim(0, 100)
-    ax.set_title(f"{title}: SPL by start distance", fontsize=10)
-    _legend_outside(ax)
+    ax.set_title(title, fontsize=10)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def _legend_outside(ax) -> None:
-    """A legend right of the axes, so it never hides a bar; none when nothing is drawn."""
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
