@@ -114,3 +114,37 @@ def test_geodesic_spread_from_start_cells_walled_in_stays_there():
     cues.update([det("bathtub", (1.025, 1.025))])
     v = cues.value_map(COR, codes)
     assert np.count_nonzero(v) == 1 and v[20, 21] == pytest.approx(0.8 * np.exp(-0.05 ** 2 / 2), rel=1e-6)
+
+
+def test_memoised_map_follows_every_node_change_and_copies_stay_apart():
+    """value_map reuses each node's bump until the node, its cor or the params change:
+    every map equals one computed by a map with no memo, and a deep copy (Drake's state
+    clone) shares the memo but not the nodes."""
+    import copy
+
+    cues = ObjectCueMap(SPEC, PARAMS)
+    frames = [[det("sink", (1.0, 1.0))], [det("sink", (1.2, 1.0)), det("bathtub", (3.0, 2.0))], [],
+              [det("bathtub", (3.1, 2.2))], [det("sink", (0.2, 3.9))]]
+    for frame in frames:
+        cues.update(frame)
+        for cor in (COR, {"sink": 0.6}, COR):
+            v = cues.value_map(cor)
+            assert not v.flags.writeable
+            np.testing.assert_array_equal(v, _unmemoised(cues.nodes, cor))
+    # The sink moved from 1.0 to 1.1 (the mean of two sightings): its peak moved with it
+    # (the nearest cell centre is 0.035 m off: 0.3 exp(-0.035^2 / 0.5) = 0.2993).
+    assert GridLayer(SPEC, cues.value_map(COR)).value_at([1.1, 1.0]) == pytest.approx(0.2993, abs=1e-4)
+    clone = copy.deepcopy(cues)
+    assert clone._bumps is cues._bumps
+    clone.update([det("sink", (1.5, 1.0))])
+    assert cues.nodes[0].n_observations == 2 and clone.nodes[0].n_observations == 3
+    np.testing.assert_array_equal(clone.value_map(COR), _unmemoised(clone.nodes, COR))
+    np.testing.assert_array_equal(cues.value_map(COR), _unmemoised(cues.nodes, COR))
+    cues.params.sigma0 = 0.4  # params changed in place: the bumps are recomputed
+    np.testing.assert_array_equal(cues.value_map(COR), _unmemoised(cues.nodes, COR, cues.params))
+
+
+def _unmemoised(nodes, cor, params=PARAMS):
+    fresh = ObjectCueMap(SPEC, params)
+    fresh.nodes = nodes
+    return fresh.value_map(cor)

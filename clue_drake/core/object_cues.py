@@ -26,6 +26,7 @@ ones keep theirs only).
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,6 +101,19 @@ class ObjectCueMap:
         self.params = params or ObjectCueParams()
         self.params.validate()
         self.nodes: list[ObjectNode] = []
+        # Memo of value_map's pure function of (nodes, correlations, params): each node's
+        # bump by node index, and the last map (read-only). Shared by deep copies, since
+        # Drake copies this state twice a tick while most ticks change no node.
+        self._bumps: dict[int, tuple] = {}
+        self._last: list = [None, None]
+
+    def __deepcopy__(self, memo):
+        # Nodes are copied (update() changes them); their arrays are replaced, never
+        # written in place, so the copies share them, and the memo.
+        out = copy.copy(self)
+        out.nodes = [ObjectNode(n.category, n.position_W, n.confidence, list(n.image_poses))
+                     for n in self.nodes]
+        return out
 
     def reset(self) -> None:
         self.nodes = []
@@ -134,35 +148,57 @@ class ObjectCueMap:
     def value_map(self, correlations: dict[str, float], codes: np.ndarray | None = None) -> np.ndarray:
         """v_object on the grid: max over nodes of eq. (4), each node's class looked up
         in ``correlations`` (contextual object -> cor); unlisted classes add nothing.
-        ``codes``: the geometric map (rows, cols) uint8, needed by the geodesic spread."""
+        ``codes``: the geometric map (rows, cols) uint8, needed by the geodesic spread.
+        The euclidean map is read-only: it is handed out again while no node, cor or
+        parameter changes, and each node's bump is kept until that node changes."""
         check_correlations(correlations)
         geodesic = self.params.spread == "geodesic"
         if geodesic and (codes is None or codes.shape != self.spec.shape):
             raise ValueError(f"ObjectCueMap.value_map: spread 'geodesic' needs the geometric map "
                              f"of shape {self.spec.shape}, got {None if codes is None else codes.shape}")
+        # The geodesic bumps depend on the map, which changes every tick: not memoised.
+        shape = (self.params.A0, self.params.sigma0, self.params.cutoff_sigmas)
+        keys = [(node.category, correlations.get(node.category), node.position_W[0],
+                 node.position_W[1], shape) for node in self.nodes]
+        if not geodesic and self._last[0] == keys:
+            return self._last[1]
         out = self.spec.zeros(np.float32)
-        res, (x0, y0) = self.spec.resolution, self.spec.origin
-        for node in self.nodes:
-            cor = correlations.get(node.category)
-            if cor is None:
+        for i, (node, key) in enumerate(zip(self.nodes, keys)):
+            if key[1] is None:
                 continue
-            A, sigma = amplitude_and_sigma(cor, self.params)
-            reach = self.params.cutoff_sigmas * sigma
-            x, y = node.position_W[:2]
-            c0 = max(int(np.floor((x - reach - x0) / res)), 0)
-            c1 = min(int(np.ceil((x + reach - x0) / res)) + 1, self.spec.cols)
-            r0 = max(int(np.floor((y - reach - y0) / res)), 0)
-            r1 = min(int(np.ceil((y + reach - y0) / res)) + 1, self.spec.rows)
-            if c0 >= c1 or r0 >= r1:
-                continue
-            dx2 = (x0 + (np.arange(c0, c1) + 0.5) * res - x) ** 2
-            dy2 = (y0 + (np.arange(r0, r1) + 0.5) * res - y) ** 2
-            d = np.sqrt(dy2[:, None] + dx2[None, :])
-            if geodesic:
-                d = geodesic_distance(d, codes[r0:r1, c0:c1] == OCCUPIED, res)
-            bump = (A * np.exp(-d ** 2 / (2 * sigma ** 2))).astype(np.float32)
-            np.maximum(out[r0:r1, c0:c1], bump, out=out[r0:r1, c0:c1])
+            cached = None if geodesic else self._bumps.get(i)
+            if cached is None or cached[0] != key:
+                cached = (key, *self._bump(node, key[1], codes if geodesic else None))
+                if not geodesic:
+                    self._bumps[i] = cached
+            _, window, bump = cached
+            if bump is not None:
+                np.maximum(out[window], bump, out=out[window])
+        if not geodesic:
+            out.flags.writeable = False
+            self._last[:] = [keys, out]
         return out
+
+    def _bump(self, node: ObjectNode, cor: float, codes: np.ndarray | None):
+        """(window, bump) of one node's eq. (4) on the grid; bump None where the
+        window misses the grid. ``codes`` given: the geodesic spread over them."""
+        A, sigma = amplitude_and_sigma(cor, self.params)
+        reach = self.params.cutoff_sigmas * sigma
+        res, (x0, y0) = self.spec.resolution, self.spec.origin
+        x, y = node.position_W[:2]
+        c0 = max(int(np.floor((x - reach - x0) / res)), 0)
+        c1 = min(int(np.ceil((x + reach - x0) / res)) + 1, self.spec.cols)
+        r0 = max(int(np.floor((y - reach - y0) / res)), 0)
+        r1 = min(int(np.ceil((y + reach - y0) / res)) + 1, self.spec.rows)
+        window = (slice(r0, r1), slice(c0, c1))
+        if c0 >= c1 or r0 >= r1:
+            return window, None
+        dx2 = (x0 + (np.arange(c0, c1) + 0.5) * res - x) ** 2
+        dy2 = (y0 + (np.arange(r0, r1) + 0.5) * res - y) ** 2
+        d = np.sqrt(dy2[:, None] + dx2[None, :])
+        if codes is not None:
+            d = geodesic_distance(d, codes[window] == OCCUPIED, res)
+        return window, (A * np.exp(-d ** 2 / (2 * sigma ** 2))).astype(np.float32)
 
 
 def geodesic_distance(euclidean: np.ndarray, blocked: np.ndarray, resolution: float) -> np.ndarray:
