@@ -57,3 +57,20 @@ def test_modes_and_bad_inputs():
         fusion_weights(FusionParams(), {"bathroom": 0.5})
     with pytest.raises(ValueError, match="shapes differ"):
         fuse(V_T, V_R, np.zeros((3, 3), np.float32), 0.5, 0.5)
+
+
+def test_fuse_on_a_window_equals_the_whole_map():
+    """Maps that are 0 outside a window fuse there only, to the same bits, negative
+    fixed weights included (0 * w = -0.0 must still give +0 outside)."""
+    rng = np.random.default_rng(3)
+    maps = [np.zeros((30, 40), np.float32) for _ in range(3)]
+    window = (slice(5, 17), slice(9, 31))
+    for m in maps:
+        m[window] = rng.random((12, 22), dtype=np.float32)
+    for w_room, w_object in ((0.3, 0.7), (-0.5, 1.5)):
+        full = fuse(*maps, w_room, w_object)
+        part = fuse(*maps, w_room, w_object, window)
+        np.testing.assert_array_equal(part, full)
+        np.testing.assert_array_equal(np.signbit(part), np.signbit(full))
+        assert part.dtype == np.float32 and full[10, 10] == pytest.approx(
+            maps[0][10, 10] + w_room * maps[1][10, 10] + w_object * maps[2][10, 10], rel=1e-6)

@@ -122,7 +122,7 @@ def test_memoised_map_follows_every_node_change_and_copies_stay_apart():
     clone) shares the memo but not the nodes."""
     import copy
 
-    cues = ObjectCueMap(SPEC, PARAMS)
+    cues = ObjectCueMap(SPEC, ObjectCueParams(A0=1.0, sigma0=0.2, association_radius=0.5))
     frames = [[det("sink", (1.0, 1.0))], [det("sink", (1.2, 1.0)), det("bathtub", (3.0, 2.0))], [],
               [det("bathtub", (3.1, 2.2))], [det("sink", (0.2, 3.9))]]
     for frame in frames:
@@ -148,3 +148,14 @@ def _unmemoised(nodes, cor, params=PARAMS):
     fresh = ObjectCueMap(SPEC, params)
     fresh.nodes = nodes
     return fresh.value_map(cor)
+
+
+def test_support_holds_every_bump():
+    cues = ObjectCueMap(SPEC, PARAMS)
+    assert cues.support(COR) == (slice(0, 0), slice(0, 0))
+    cues.update([det("sink", (1.0, 1.0)), det("floor lamp", (3.5, 3.5))])
+    # sink: sigma = 0.5, reach 4 sigma = 2 m: cells floor(-1 / 0.05) .. ceil(3 / 0.05) + 1,
+    # clipped to the 80-cell grid; the lamp has no cor and adds nothing.
+    assert cues.support(COR) == (slice(0, 61), slice(0, 61))
+    v = cues.value_map(COR)
+    assert v[:61, :61].any() and not v[61:].any() and not v[:, 61:].any()

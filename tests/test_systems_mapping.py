@@ -22,7 +22,7 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 from pydrake.systems.sensors import CameraInfo, ImageDepth32F, RgbdSensor
 
 from clue_drake.core.depth_projection import FrameProjection, MappingParams
-from clue_drake.core.fusion import FusionParams
+from clue_drake.core.fusion import FusionParams, fuse
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer
 from clue_drake.core.object_cues import ObjectCueParams
 from clue_drake.knowledge.schema import TargetKnowledge
@@ -284,3 +284,22 @@ def test_bench_stages_reports_every_stage():
     assert fig["stages_total_ms"] == pytest.approx(sum(parts), rel=0.05)
     assert fig["stages_over_render"] == pytest.approx(fig["stages_total_ms"] / fig["render_ms"],
                                                       abs=1e-3)
+
+
+def test_semantic_fusion_on_the_inputs_supports():
+    """Inputs that say where they are non-zero are fused on the union of those windows:
+    the same v_sem as the whole-map eq. (8), and v_sem carries the union."""
+    fu = SemanticFusion(spec=SPEC, knowledge=KNOWLEDGE,
+                        params=FusionParams(mode="fixed", w_room=0.5, w_object=0.25))
+    ctx = fu.CreateDefaultContext()
+    windows = {"v_target": (slice(10, 30), slice(5, 20)), "v_room": (slice(12, 40), slice(8, 12)),
+               "v_object": (slice(0, 0), slice(0, 0))}
+    maps = {}
+    for k, (name, window) in enumerate(windows.items()):
+        maps[name] = np.zeros(SPEC.shape, np.float32)
+        maps[name][window] = 0.1 * (k + 1)
+        fu.GetInputPort(name).FixValue(ctx, AbstractValue.Make(GridLayer(SPEC, maps[name], window)))
+    v_sem = fu.GetOutputPort("v_sem").Eval(ctx)
+    assert v_sem.support == (slice(10, 40), slice(5, 20))
+    np.testing.assert_array_equal(v_sem.data, fuse(maps["v_target"], maps["v_room"], maps["v_object"], 0.5, 0.25))
+    assert v_sem.data[15, 10] == pytest.approx(0.1 + 0.5 * 0.2) and v_sem.data[35, 10] == pytest.approx(0.1)

@@ -92,3 +92,17 @@ def test_reset_and_bad_scores():
     with pytest.raises(ValueError, match="finite"):
         vm.update(view(0.0), [np.nan, 0.2])
     assert ValueMap(SPEC, 3).layer(2).data.shape == (20, 20)
+
+
+def test_window_bounds_the_observed_cells():
+    vm = ValueMap(SPEC, 2)
+    assert vm.window == (slice(0, 0), slice(0, 0))
+    vm.update(view(0.0, cells=[(5, 5), (6, 8)]), [0.2, 0.1])
+    vm.update(view(0.0, cells=[(4, 7)]), [0.3, 0.1])
+    assert vm.window == (slice(4, 7), slice(5, 9))
+    outside = np.ones(SPEC.shape, bool)
+    outside[vm.window] = False
+    assert not vm.values[outside].any() and not vm.confidence[outside].any()
+    assert vm.layer(0).support == vm.window
+    vm.reset()
+    assert vm.window == (slice(0, 0), slice(0, 0))

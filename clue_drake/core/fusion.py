@@ -74,11 +74,17 @@ def fusion_weights(params: FusionParams, p_room: dict[str, float]) -> tuple[floa
 
 
 def fuse(v_target: np.ndarray, v_room: np.ndarray, v_object: np.ndarray,
-         w_room: float, w_object: float) -> np.ndarray:
-    """Eq. (8), cell by cell, float32."""
+         w_room: float, w_object: float, window: tuple[slice, slice] | None = None) -> np.ndarray:
+    """Eq. (8), cell by cell, float32. ``window`` (rows slice, cols slice): one outside
+    which all three maps are 0; eq. (8) is then computed there only (it gives 0 outside,
+    the weights being finite)."""
     if not (v_target.shape == v_room.shape == v_object.shape):
         raise ValueError(f"fuse: map shapes differ: v_target {v_target.shape}, "
                          f"v_room {v_room.shape}, v_object {v_object.shape}")
+    if window is not None:
+        out = np.zeros(v_target.shape, np.float32)
+        out[window] = fuse(v_target[window], v_room[window], v_object[window], w_room, w_object)
+        return out
     out = v_room * np.float32(w_room)
     out += v_target
     out += v_object * np.float32(w_object)

@@ -95,10 +95,13 @@ class GridSpec:
 @dataclass
 class GridLayer:
     """One map read-out: values on a grid. ``data`` has shape ``spec.shape``; maps are
-    float32 and masks bool/uint8. This is what map output ports carry."""
+    float32 and masks bool/uint8. This is what map output ports carry. ``support``
+    (rows slice, cols slice), when known, is a window outside which every cell is 0, so
+    consumers may work on it alone."""
 
     spec: GridSpec
     data: np.ndarray
+    support: tuple[slice, slice] | None = None
 
     def __post_init__(self):
         if tuple(self.data.shape[:2]) != tuple(self.spec.shape):
@@ -112,6 +115,17 @@ class GridLayer:
         out = np.full(np.shape(row), np.nan, dtype=np.float64)
         out[inside] = self.data[row[inside], col[inside]]
         return out
+
+
+def union_window(windows) -> tuple[slice, slice]:
+    """The smallest window (rows slice, cols slice) holding every one of ``windows``
+    (empty ones, start >= stop, hold nothing); empty when all are."""
+    boxes = [(w[0].start, w[0].stop, w[1].start, w[1].stop) for w in windows
+             if w[0].start < w[0].stop and w[1].start < w[1].stop]
+    if not boxes:
+        return slice(0, 0), slice(0, 0)
+    r0, r1, c0, c1 = zip(*boxes)
+    return slice(min(r0), max(r1)), slice(min(c0), max(c1))
 
 
 # Cell codes of the geometric map M_geo (paper §III-B), shared by mapping and planning.

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import skfmm
 
-from clue_drake.core.grid import OCCUPIED, GridSpec
+from clue_drake.core.grid import OCCUPIED, GridSpec, union_window
 from clue_drake.perception.types import Detection
 
 
@@ -179,18 +179,30 @@ class ObjectCueMap:
             self._last[:] = [keys, out]
         return out
 
-    def _bump(self, node: ObjectNode, cor: float, codes: np.ndarray | None):
-        """(window, bump) of one node's eq. (4) on the grid; bump None where the
-        window misses the grid. ``codes`` given: the geodesic spread over them."""
-        A, sigma = amplitude_and_sigma(cor, self.params)
-        reach = self.params.cutoff_sigmas * sigma
+    def support(self, correlations: dict[str, float]) -> tuple[slice, slice]:
+        """A window (rows slice, cols slice) outside which :meth:`value_map` is 0."""
+        return union_window(self._window(node, cor) for node in self.nodes
+                            if (cor := correlations.get(node.category)) is not None)
+
+    def _window(self, node: ObjectNode, cor: float) -> tuple[slice, slice]:
+        """The cells within ``cutoff_sigmas`` sigma of the node, clipped to the grid."""
+        reach = self.params.cutoff_sigmas * amplitude_and_sigma(cor, self.params)[1]
         res, (x0, y0) = self.spec.resolution, self.spec.origin
         x, y = node.position_W[:2]
         c0 = max(int(np.floor((x - reach - x0) / res)), 0)
         c1 = min(int(np.ceil((x + reach - x0) / res)) + 1, self.spec.cols)
         r0 = max(int(np.floor((y - reach - y0) / res)), 0)
         r1 = min(int(np.ceil((y + reach - y0) / res)) + 1, self.spec.rows)
-        window = (slice(r0, r1), slice(c0, c1))
+        return slice(r0, r1), slice(c0, c1)
+
+    def _bump(self, node: ObjectNode, cor: float, codes: np.ndarray | None):
+        """(window, bump) of one node's eq. (4) on the grid; bump None where the
+        window misses the grid. ``codes`` given: the geodesic spread over them."""
+        A, sigma = amplitude_and_sigma(cor, self.params)
+        res, (x0, y0) = self.spec.resolution, self.spec.origin
+        x, y = node.position_W[:2]
+        window = self._window(node, cor)
+        (r0, r1), (c0, c1) = (window[0].start, window[0].stop), (window[1].start, window[1].stop)
         if c0 >= c1 or r0 >= r1:
             return window, None
         dx2 = (x0 + (np.arange(c0, c1) + 0.5) * res - x) ** 2

@@ -113,7 +113,10 @@ def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
     inflation = (params.agent_radius + params.safety_margin) / spec.resolution
     window = (slice(0, spec.rows), slice(0, spec.cols))
     if not params.unknown_traversable:
-        rows, cols = np.nonzero(codes != UNKNOWN)
+        # Only the bounding box is needed: the rows and columns holding a seen cell
+        # (cheaper than listing every seen cell on a large map).
+        seen = codes != UNKNOWN
+        rows, cols = np.flatnonzero(seen.any(axis=1)), np.flatnonzero(seen.any(axis=0))
         points = virtual if agent_xy is None else np.vstack([virtual, np.asarray(agent_xy, float)[:2]])
         if len(points):
             er, ec = spec.world_to_cell(points)

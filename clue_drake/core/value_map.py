@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from clue_drake.core.depth_projection import FrameProjection
-from clue_drake.core.grid import GridLayer, GridSpec
+from clue_drake.core.grid import GridLayer, GridSpec, union_window
 
 
 @dataclass
@@ -73,11 +73,14 @@ class ValueMap:
         self.values = np.zeros((*spec.shape, n_channels), dtype=np.float32)
         self.confidence = np.zeros(spec.shape, dtype=np.float32)
         self.observed = np.zeros(spec.shape, dtype=bool)
+        self.window: tuple[slice, slice] = (slice(0, 0), slice(0, 0))
+        """Bounding box of the observed cells: values and confidence are 0 outside it."""
 
     def reset(self) -> None:
         self.values[:] = 0
         self.confidence[:] = 0
         self.observed[:] = False
+        self.window = (slice(0, 0), slice(0, 0))
 
     def update(self, projection: FrameProjection, scores) -> None:
         """Write this frame's ``scores`` (one per channel) into its visible cells."""
@@ -115,6 +118,8 @@ class ValueMap:
         self.values[rr, cc] = np.where(seen[:, None], v_fused, scores)
         self.confidence[rr, cc] = np.where(seen, c_fused, c_cur)
         self.observed[rr, cc] = True
+        self.window = union_window([self.window, (slice(int(rr.min()), int(rr.max()) + 1),
+                                                  slice(int(cc.min()), int(cc.max()) + 1))])
 
     def layer(self, channel: int) -> GridLayer:
-        return GridLayer(self.spec, self.values[..., channel])
+        return GridLayer(self.spec, self.values[..., channel], self.window)

@@ -32,7 +32,7 @@ from pydrake.systems.sensors import ImageDepth32F
 from clue_drake.core.depth_projection import FrameProjection, MappingParams, project_depth
 from clue_drake.core.fusion import FusionParams, fuse, fusion_weights
 from clue_drake.core.geometric_map import Frontiers, GeometricMap
-from clue_drake.core.grid import UNKNOWN, GridLayer, GridSpec
+from clue_drake.core.grid import UNKNOWN, GridLayer, GridSpec, union_window
 from clue_drake.core.knowledge_adaptation import KnowledgeAdaptationParams
 from clue_drake.core.object_cues import ObjectCueMap, ObjectCueParams
 from clue_drake.core.value_map import ValueMap, ValueMapParams
@@ -207,7 +207,7 @@ class ValueMapIntegrator(LeafSystem):
             self.DeclareAbstractOutputPort(
                 name, lambda: _empty_layer(spec, np.float32),
                 lambda c, out, k=channel: out.set_value(
-                    GridLayer(spec, _readonly(self._map(c).values[..., k]))),
+                    GridLayer(spec, _readonly(self._map(c).values[..., k]), self._map(c).window)),
                 prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort(
             "confidence", lambda: _empty_layer(spec, np.float32),
@@ -299,7 +299,8 @@ class ObjectCueLayer(LeafSystem):
             if not self._geo.HasValue(context):
                 raise RuntimeError("ObjectCueLayer: spread 'geodesic' needs the geometric_map input connected")
             codes = self._geo.Eval(context).data
-        output.set_value(GridLayer(self._spec, self._cues(context).value_map(cor, codes)))
+        cues = self._cues(context)
+        output.set_value(GridLayer(self._spec, cues.value_map(cor, codes), cues.support(cor)))
 
     @timed_stage("object_cue_layer")
     def _tick(self, context, state) -> None:
@@ -368,7 +369,11 @@ class SemanticFusion(LeafSystem):
                 raise ValueError(f"SemanticFusion: input {name} is on grid {layer.spec}, "
                                  f"expected {self._spec}")
         w_room, w_object = self._weights(context)
-        output.set_value(GridLayer(self._spec, fuse(*(layer.data for layer in layers), w_room, w_object)))
+        # Where every input says where it is non-zero, eq. (8) runs on their union only.
+        window = (None if any(layer.support is None for layer in layers)
+                  else union_window(layer.support for layer in layers))
+        output.set_value(GridLayer(self._spec, fuse(*(layer.data for layer in layers), w_room, w_object, window),
+                                   window))
 
 
 @dataclass
