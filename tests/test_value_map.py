@@ -106,3 +106,23 @@ def test_window_bounds_the_observed_cells():
     assert vm.layer(0).support == vm.window
     vm.reset()
     assert vm.window == (slice(0, 0), slice(0, 0))
+
+
+def test_deep_copies_share_arrays_until_one_writes():
+    """Drake's state clone: a copy costs no array copy, and neither map sees the other's
+    later updates (nor an array handed out before them)."""
+    import copy
+
+    vm = ValueMap(SPEC, 2)
+    vm.update(view(0.0, cells=[(5, 5)]), [0.2, 0.1])
+    clone = copy.deepcopy(vm)
+    assert clone.values is vm.values
+    handed_out = vm.values
+    clone.update(view(0.0, cells=[(5, 5), (6, 6)]), [0.8, 0.9])
+    vm.update(view(0.0, cells=[(7, 7)]), [0.4, 0.4])
+    assert clone.values[5, 5].tolist() == pytest.approx([0.5, 0.5]) and clone.values[7, 7, 0] == 0
+    assert vm.values[5, 5].tolist() == pytest.approx([0.2, 0.1]) and vm.values[6, 6, 0] == 0
+    assert vm.values[7, 7, 0] == pytest.approx(0.4) and not clone.observed[7, 7]
+    assert handed_out[5, 5].tolist() == pytest.approx([0.2, 0.1]) and handed_out[7, 7, 0] == 0
+    clone.reset()
+    assert vm.observed.sum() == 2 and not clone.observed.any()

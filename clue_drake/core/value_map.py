@@ -19,6 +19,7 @@ cell unchanged.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,11 +76,27 @@ class ValueMap:
         self.observed = np.zeros(spec.shape, dtype=bool)
         self.window: tuple[slice, slice] = (slice(0, 0), slice(0, 0))
         """Bounding box of the observed cells: values and confidence are 0 outside it."""
+        self._shared = False
+
+    def __deepcopy__(self, memo):
+        # Copy on write: Drake clones this state twice a tick, and update() writes once.
+        # A copy shares the arrays; whichever of the two writes next copies them first
+        # (the arrays are written by update() and reset() only).
+        out = copy.copy(self)
+        out._shared = self._shared = True
+        return out
+
+    def _own_arrays(self) -> None:
+        if self._shared:
+            self.values, self.confidence, self.observed = (
+                self.values.copy(), self.confidence.copy(), self.observed.copy())
+            self._shared = False
 
     def reset(self) -> None:
-        self.values[:] = 0
-        self.confidence[:] = 0
-        self.observed[:] = False
+        self.values = np.zeros_like(self.values)
+        self.confidence = np.zeros_like(self.confidence)
+        self.observed = np.zeros_like(self.observed)
+        self._shared = False
         self.window = (slice(0, 0), slice(0, 0))
 
     def update(self, projection: FrameProjection, scores) -> None:
@@ -101,6 +118,7 @@ class ValueMap:
                            self.params.confidence_floor)
         rr = rr + projection.row0
         cc = cc + projection.col0
+        self._own_arrays()
         seen = self.observed[rr, cc]
         c_prev = self.confidence[rr, cc]
         v_prev = self.values[rr, cc]  # (K, n)
