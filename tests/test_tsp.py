@@ -49,3 +49,18 @@ def test_bad_cost_matrix_raises():
         solve_open_tsp(np.zeros((2, 3)))
     with pytest.raises(ValueError, match="NaN or a negative"):
         solve_open_tsp(np.array([[0, -1.0], [1.0, 0]]))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_brute_force_takes_the_first_least_order_like_min(seed):
+    """Ties (integer costs) and missing arcs: the same order as min() over
+    itertools.permutations with open_tour_cost, the rule the enumeration replaces."""
+    import itertools
+
+    rng = np.random.default_rng(seed)
+    n = 3 + seed
+    cost = rng.integers(1, 4, (n, n)).astype(float)
+    cost[rng.random((n, n)) < 0.2] = np.inf
+    expected = min(itertools.permutations(range(1, n)), key=lambda p: open_tour_cost(cost, (0,) + p))
+    assert brute_force_open_tsp(cost) == [0, *expected]
+    assert brute_force_open_tsp(np.zeros((1, 1))) == [0]

@@ -73,6 +73,14 @@ def brute_force_open_tsp(cost) -> list[int]:
     n = len(cost)
     if n > 9:
         raise ValueError(f"brute_force_open_tsp: {n} nodes is too many to enumerate (max 9)")
-    best = min(itertools.permutations(range(1, n)),
-               key=lambda p: open_tour_cost(cost, (0,) + p))
-    return [0, *best]
+    if n == 1:
+        return [0]
+    # Every order at once (at most 8! = 40320); legs summed left to right and the first
+    # least order taken, as open_tour_cost and min() over the orders would.
+    orders = np.array(list(itertools.permutations(range(1, n))), dtype=np.int64).reshape(-1, n - 1)
+    stops = np.hstack([np.zeros((len(orders), 1), np.int64), orders])
+    legs = cost[stops[:, :-1], stops[:, 1:]]
+    total = np.zeros(len(orders))
+    for k in range(n - 1):
+        total += legs[:, k]
+    return [0, *orders[int(np.argmin(total))].tolist()]
