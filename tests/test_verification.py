@@ -498,3 +498,84 @@ def test_classify_view_and_decision_rule():
     strict = VerificationParams(accept_fraction=1.0)
     assert verification_decision([A, A], 3, strict) is None
     assert verification_decision([A, A, M], 3, strict) == "reject"
+
+
+def dead_end(west_end: float):
+    """A 1 m wide corridor (y in [3.5, 4.5)) from x = ``west_end`` to the 0.4 m box at
+    (6, 4) against its east end: every viewpoint lies on the box's west bearing."""
+    spec = GridSpec((0.0, 0.0), 0.05, (160, 160))
+    geo = GridLayer(spec, np.full(spec.shape, OCCUPIED, np.uint8))
+    geo.data[70:90, int(round(west_end / 0.05)):130] = FREE
+    geo.data[76:84, 116:124] = OCCUPIED
+    return geo
+
+
+def verify_from(geo, nav, pose, ticks=60, next_frontier=None, target=(6.0, 4.0)):
+    """Step ``nav`` (in VERIFY) with an ideal robot and a detector that agrees whenever
+    the target is in view; returns the goals."""
+    pose = np.array(pose, float)
+    goals = []
+    for _ in range(ticks):
+        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), geo.spec,
+                                       pose[:2])
+        goal = nav.step(pose=pose, detections=[det("toilet", target)] if seen(pose, target) else [],
+                        reachability=lambda: field, geo=geo, frontier_available=True, next_frontier=next_frontier)
+        goals.append(goal)
+        if goal.kind == GoalKind.ROTATE:
+            pose[2] = goal.heading
+        elif goal.kind == GoalKind.POINT:
+            pose[:2] = goal.point
+        if nav.mode != NavMode.VERIFY:
+            break
+    return goals
+
+
+@pytest.mark.parametrize("west_end, counted", [(0.1, True), (3.6, False)])
+def test_a_second_view_on_the_same_bearing_counts_only_from_another_range(west_end, counted):
+    # One agreeing view from the west, 1.5 m out from the box's side (1.7 m from its
+    # centre). No other bearing is to be had: at 1.5 m out, 10 deg round is 0.26 m
+    # sideways, past the 0.27 m the corridor leaves the disc (0.5 - 0.18 - 0.05).
+    target = np.array([6.0, 4.0])
+    nav = Navigator("toilet")
+    nav.mode = NavMode.VERIFY
+    nav.candidate = Candidate(target.copy(), 0.8, box_surface(target), outcomes=[ViewOutcome.AGREE],
+                              bearings=[math.pi], observed_bearings=[math.pi], observed_ranges=[1.7])
+    goals = verify_from(dead_end(west_end), nav, (4.3, 4.0, 0.0), target=target)
+    trips = [g.point for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")]
+    events = [e for _, e, _ in nav.events]
+    if counted:
+        # Ranges 0.8-1.4 m and 2.0-2.6 m are within 1.0 m of 1.7 m; the first radius in
+        # another_range_radii far enough is 2.7 m out: x = 6 - 0.2 - 2.7 = 3.1.
+        assert len(trips) == 1 and trips[0] == pytest.approx([3.1, 4.0])
+        assert events == ["view_another_range", "accept"] and nav.views_taken == 1
+        assert nav.mode == NavMode.APPROACH
+    else:
+        # The corridor ends at x = 3.6 (the disc's centre reaches 3.83: 2.17 m from the
+        # centre at most), and 0.6 m out is 0.8 m: nothing 1.0 m in range from 1.7 m.
+        assert trips == [] and events == ["single_view", "defer"] and nav.views_taken == 0
+        assert nav.mode == NavMode.EXPLORE and nav.accepted is None
+
+
+def test_the_next_viewpoint_is_chosen_on_the_way_to_the_frontier():
+    # Viewed once from the west; the agent stands south-west of the box. The nearest
+    # viewpoint 60 deg round is south-west (bearing -120 deg); with frontier_weight 1 and
+    # the frontier north of the room, the viewpoint is the one north-west, nearly on the
+    # agent's straight way there (120 deg: 2.19 m + 2.15 m against 4.34 m).
+    pose = np.array([2.1, 3.6, 0.0])
+    frontier = np.array([4.0, 7.5])
+    chosen = {}
+    for weight, next_frontier in ((1.0, None), (0.0, frontier), (1.0, frontier)):
+        nav = Navigator("toilet")
+        nav.params.verification.frontier_weight = weight
+        nav.mode = NavMode.VERIFY
+        nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[ViewOutcome.AGREE],
+                                  bearings=[math.pi], observed_bearings=[math.pi], observed_ranges=[1.7],
+                                  phase=VerifyPhase.SEEK)
+        geo, params = house(), PlanningParams()
+        field = compute_distance_field(traversable_mask(geo, params, agent_xy=pose[:2]), geo.spec, pose[:2])
+        goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo, frontier_available=True,
+                        next_frontier=next_frontier)
+        assert goal.kind == GoalKind.POINT and goal.label == "viewpoint 2/3"
+        chosen[(weight, next_frontier is None)] = round(bearing_from_target(np.array([*goal.point, 0.0])))
+    assert chosen[(1.0, True)] == chosen[(0.0, False)] == -120
+    assert chosen[(1.0, False)] in (110, 120)

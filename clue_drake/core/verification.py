@@ -89,7 +89,7 @@ from scipy.spatial import cKDTree
 from clue_drake.core.grid import FREE, OCCUPIED, GridLayer
 from clue_drake.core.kinematics import wrap_angle
 from clue_drake.core.peer_stopping import ApexnavTargetRule, PeerStoppingParams, VlfmTargetRule, make_target_rule
-from clue_drake.core.planning import DistanceField
+from clue_drake.core.planning import DistanceField, compute_distance_field
 from clue_drake.perception.types import Detection
 
 
@@ -181,6 +181,21 @@ class VerificationParams:
     """(rad) when one view is taken and no viewpoint ``min_bearing_separation`` from
     those tried is left (a small room), a second one this far in bearing from them is
     sought (0.8 m apart at 1.5 m): a candidate is never accepted on one view."""
+    another_range_change: float = 1.0
+    """(m) when neither separation leaves a second viewpoint, one at any bearing counts
+    if its range to the candidate's centre differs from the first view's by at least
+    this (the same side seen at another scale, docs/verification.md); 1.0 m is the
+    perception error model's range bin, within which a detector's errors repeat."""
+    another_range_radii: list[float] = field(default_factory=lambda: [0.6, 0.9, 1.2, 1.5, 1.8, 2.1, 2.4, 2.7, 3.0])
+    """(m) distances out from the seen surface tried, in order, for that view (the
+    first far enough in range is taken on each bearing): near first, as a nearer view
+    shows the object larger; 0.6 m is past the camera's 0.5 m minimum depth (the top of
+    an object under 0.5 m is then below the lowest ray; a toilet's tank, a bed's head,
+    a couch's back are not), 3.0 m where the error model's recall has fallen by 0.1."""
+    frontier_weight: float = 0.0
+    """w: a viewpoint's cost is its path length from the agent plus w times its path
+    length to the frontier the agent was heading to (0: the nearest viewpoint), so the
+    trip for a rejected candidate also brings the agent nearer its next goal."""
     views_on_the_way: bool = True
     """Take a view where the agent passes a point that is a viewpoint (within
     ``viewpoint_radii`` of the candidate's surface, a new bearing, in sight) on its way
@@ -245,8 +260,13 @@ class VerificationParams:
             raise ValueError(f"VerificationParams.accept_fraction must be in (0, 1], got {self.accept_fraction}")
         if self.min_agree < 1:
             raise ValueError(f"VerificationParams.min_agree must be >= 1, got {self.min_agree}")
-        if len(self.viewpoint_radii) == 0 or min(self.viewpoint_radii) <= 0:
-            raise ValueError(f"VerificationParams.viewpoint_radii must be positive, got {self.viewpoint_radii}")
+        for name in ("viewpoint_radii", "another_range_radii"):
+            radii = getattr(self, name)
+            if len(radii) == 0 or min(radii) <= 0:
+                raise ValueError(f"VerificationParams.{name} must be positive, got {radii}")
+        for name in ("another_range_change", "frontier_weight"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("max_viewpoint_failures", "seek_timeout_ticks", "defer_ticks", "min_reject_views"):
             if getattr(self, name) < 0:
                 raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
@@ -376,19 +396,25 @@ def _bearing(candidate_xy, xy) -> float:
 
 def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLayer,
                       params: VerificationParams, avoid_bearings: Sequence[float] = (),
-                      candidate_points=None, separation: float | None = None) -> np.ndarray:
+                      candidate_points=None, separation: float | None = None,
+                      radii: Sequence[float] | None = None, avoid_ranges: Sequence[float] = (),
+                      next_frontier=None) -> np.ndarray:
     """Up to k viewpoints (K, 2) around the candidate, in visiting order.
 
     For each sampled bearing at least ``separation`` (default
     ``min_bearing_separation``) from every one of ``avoid_bearings`` (viewpoints
     already tried), the first radius of
-    ``viewpoint_radii`` (out from the candidate's seen surface, ``candidate_points``
-    (K, 2), default its centre: from the centre by the points' extent along the
-    bearing plus r_v) whose point is reachable from the agent (``distance_field``)
-    and :func:`sees` the candidate gives that bearing's point. The nearest (by
-    path length) goes first; the next ones are chosen greedily to be as far in bearing
-    from those already chosen as possible, at least ``separation`` away; then they are
-    ordered nearest-neighbour from the first."""
+    ``radii`` (default ``viewpoint_radii``; out from the candidate's seen surface,
+    ``candidate_points`` (K, 2), default its centre: from the centre by the points'
+    extent along the bearing plus r_v) whose point is reachable from the agent
+    (``distance_field``), :func:`sees` the candidate, and whose range to the centre
+    differs by ``another_range_change`` or more from each of ``avoid_ranges``, gives
+    that bearing's point. The cheapest goes first: its path length from the agent,
+    plus ``frontier_weight`` times its path length to ``next_frontier`` (xy, the
+    frontier the agent was heading to) when one is given; the next ones are chosen
+    greedily to be as far in bearing from those already chosen as possible, at least
+    ``separation`` away (cost breaking ties); then they are ordered nearest-neighbour
+    from the first."""
     c = np.asarray(candidate_xy, dtype=float)[:2]
     surface_xy = c[None] if candidate_points is None else np.asarray(candidate_points, float).reshape(-1, 2)
     surface = cKDTree(surface_xy)
@@ -399,8 +425,10 @@ def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLaye
             continue
         u = np.array([math.cos(b), math.sin(b)])
         extent = max(float(np.max((surface_xy - c) @ u)), 0.0)
-        for r in params.viewpoint_radii:
+        for r in params.viewpoint_radii if radii is None else radii:
             p = c + (extent + r) * u
+            if any(abs(extent + r - a) < params.another_range_change - 1e-9 for a in avoid_ranges):
+                continue
             if distance_field.is_reachable(p)[0] and sees(geo, p, c, surface, params.surface_tolerance):
                 bearings.append(b)
                 points.append(p)
@@ -409,6 +437,11 @@ def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLaye
         return np.zeros((0, 2))
     bearings, points = np.asarray(bearings), np.asarray(points)
     cost = distance_field.cost_to(points, max_snap=distance_field.spec.resolution)
+    if next_frontier is not None and params.frontier_weight > 0:
+        onward = compute_distance_field(distance_field.traversable, distance_field.spec, next_frontier)
+        onward = onward.cost_to(points, max_snap=distance_field.spec.resolution)
+        # A frontier cut off from the viewpoints (the map changed) says nothing.
+        cost = cost + params.frontier_weight * np.where(np.isfinite(onward), onward, 0.0)
     chosen = [int(np.argmin(cost))]
     while len(chosen) < params.num_viewpoints:
         gap = np.min(np.abs([[wrap_angle(b - bearings[j]) for j in chosen] for b in bearings]), axis=1)
@@ -450,9 +483,12 @@ class Candidate:
     phase: VerifyPhase = VerifyPhase.SEEK
     phase_ticks: int = 0
     seek_ticks: int = 0
-    relaxed: bool = False
-    """Viewpoints are sought ``fallback_bearing_separation`` apart (a second view after
-    the first left no viewpoint at ``min_bearing_separation``)."""
+    stage: int = 0
+    """Which second views are sought (module doc): 0 ``min_bearing_separation`` round,
+    1 ``fallback_bearing_separation`` round (the first view left none at 0), 2 at
+    another range (none at 1 either)."""
+    observed_ranges: list = field(default_factory=list)
+    """(m) the distance from the candidate's centre of each view taken."""
     current: ViewOutcome = ViewOutcome.MISS
     outcomes: list = field(default_factory=list)
     votes: Counter = field(default_factory=Counter)
@@ -492,6 +528,9 @@ class Navigator:
     """Views of candidates taken, all candidates together (a cost counter)."""
     target_rule: VlfmTargetRule | ApexnavTargetRule | None = None
     """The peer's target rule made from ``params.stopping`` (None: CLUE's own)."""
+    next_frontier: np.ndarray | None = None
+    """This tick's frontier the agent was last heading to (xy; None: none), which
+    viewpoints are chosen on the way to (``frontier_weight``)."""
 
     def __post_init__(self):
         if self.target_rule is None:
@@ -500,14 +539,16 @@ class Navigator:
     def step(self, *, pose, detections: Sequence[Detection],
              reachability: Callable[[], DistanceField], geo: GridLayer,
              frontier_available: bool, path_available: bool = True,
-             stuck: bool = False) -> NavGoal:
+             stuck: bool = False, next_frontier=None) -> NavGoal:
         """Advance one tick. ``pose`` is (x, y, theta); ``reachability()`` builds the
         distance field from the agent (called only when a candidate needs viewpoints
         or an approach point); ``frontier_available`` says whether the planner found a
         reachable frontier and ``path_available`` whether it found a path to last
         tick's goal (a viewpoint with no path is given up at once instead of waiting
-        out its timeout); ``stuck`` that the follower gave up."""
+        out its timeout); ``stuck`` that the follower gave up; ``next_frontier`` (xy
+        or None) the frontier the planner last chose."""
         pose = np.asarray(pose, dtype=float)
+        self.next_frontier = None if next_frontier is None else np.asarray(next_frontier, dtype=float)[:2].copy()
         if self.mode != NavMode.STOPPED:
             if stuck:
                 self._stop(StopReason.STUCK)
@@ -631,7 +672,9 @@ class Navigator:
             points = self._here_as_viewpoint(pose, geo, c.bearings)
             if not len(points):
                 points = select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
-                                           candidate_points=c.points, separation=self._separation())
+                                           candidate_points=c.points, separation=self._separation(),
+                                           radii=self._radii(), avoid_ranges=self._avoid_ranges(),
+                                           next_frontier=self.next_frontier)
             if len(points):
                 c.viewpoints = np.vstack([c.viewpoints, points[:1]])
                 c.bearings.append(_bearing(c.position, points[0]))
@@ -646,10 +689,10 @@ class Navigator:
                     c.phase = VerifyPhase.SEEK
                     c.seek_ticks += 1
                     return NavGoal(NavMode.VERIFY, GoalKind.POINT, point=seek, label="seek")
-        if len(c.outcomes) == 1 and not c.relaxed:
+        if len(c.outcomes) == 1 and c.stage < 2:
             # One view and no viewpoint far enough round (a small room): a second one
-            # nearer in bearing, with at least one more try.
-            c.relaxed, c.failures = True, min(c.failures, vp.max_viewpoint_failures)
+            # nearer in bearing, then one at another range, each with one more try.
+            c.stage, c.failures = c.stage + 1, min(c.failures, vp.max_viewpoint_failures)
             return self._next_viewpoint(pose, reachability, geo)
         decision = verification_decision(c.outcomes, len(c.outcomes), vp) if c.outcomes else None
         if decision == "accept" and len(c.outcomes) < 2:
@@ -661,7 +704,15 @@ class Navigator:
 
     def _separation(self) -> float:
         vp = self.params.verification
-        return vp.fallback_bearing_separation if self.candidate.relaxed else vp.min_bearing_separation
+        return (vp.min_bearing_separation, vp.fallback_bearing_separation, 0.0)[self.candidate.stage]
+
+    def _radii(self) -> list[float]:
+        vp = self.params.verification
+        return vp.viewpoint_radii + (vp.another_range_radii if self.candidate.stage == 2 else [])
+
+    def _avoid_ranges(self) -> list[float]:
+        """At stage 2 a view counts only at another range than those taken."""
+        return self.candidate.observed_ranges if self.candidate.stage == 2 else []
 
     def _here_as_viewpoint(self, pose, geo, bearings) -> np.ndarray:
         """(1, 2) the agent's own position when it already is a viewpoint (its distance
@@ -673,8 +724,10 @@ class Navigator:
         distance = surface.query(pose[:2], k=1)[0]
         bearing = _bearing(c.position, pose[:2])
         sep = self._separation() - 1e-9
-        if (min(vp.viewpoint_radii) <= distance <= max(vp.viewpoint_radii)
+        view_range = float(np.linalg.norm(pose[:2] - c.position))
+        if (min(self._radii()) <= distance <= max(self._radii())
                 and all(abs(wrap_angle(bearing - b)) >= sep for b in bearings)
+                and all(abs(view_range - a) >= vp.another_range_change - 1e-9 for a in self._avoid_ranges())
                 and sees(geo, pose[:2], c.position, surface, vp.surface_tolerance)):
             return pose[None, :2].copy()
         return np.zeros((0, 2))
@@ -731,6 +784,9 @@ class Navigator:
                 c.outcomes.append(c.current)
                 self.views_taken += 1
                 c.observed_bearings.append(c.bearings[-1])
+                c.observed_ranges.append(float(np.linalg.norm(pose[:2] - c.position)))
+                if c.stage == 2:
+                    self.events.append((self.tick, "view_another_range", c.position.tolist()))
                 decision = verification_decision(c.outcomes, vp.num_viewpoints, vp)
                 if decision is None:
                     return self._next_viewpoint(pose, reachability, geo)

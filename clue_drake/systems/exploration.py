@@ -202,6 +202,7 @@ class NavigationVerifier(LeafSystem):
         - reachability
         - planner_status
         - follower_status
+        - exploration
         output_ports:
         - nav_goal
         - mode
@@ -212,7 +213,9 @@ class NavigationVerifier(LeafSystem):
     ignored); ``robot_state`` [x, y, theta]; ``geometric_map`` GridLayer (for line of
     sight); ``reachability`` the FrontierPlanner's DistanceField of this tick (read
     only when a viewpoint must be checked); ``planner_status`` the FrontierPlanner's
-    :class:`PlannerStatus`; ``follower_status`` the PathFollower's :class:`FollowerStatus`.
+    :class:`PlannerStatus`; ``follower_status`` the PathFollower's :class:`FollowerStatus`;
+    ``exploration`` the FrontierPlanner's last FrontierChoice (its ``goal``: the frontier
+    that viewpoints are chosen on the way to; may be left unconnected).
 
     Outputs: ``nav_goal`` NavGoal (spin/face heading, viewpoint or approach point,
     frontier, stop); ``mode`` NavMode; ``stop_reason`` str ("" while running, else "success", "no_frontier", "budget" or
@@ -238,6 +241,7 @@ class NavigationVerifier(LeafSystem):
         self._reachability = self.DeclareAbstractInputPort("reachability", AbstractValue.Make(None))
         self._planner_status = self.DeclareAbstractInputPort("planner_status", AbstractValue.Make(PlannerStatus()))
         self._follower_status = self.DeclareAbstractInputPort("follower_status", AbstractValue.Make(FollowerStatus()))
+        self._exploration = self.DeclareAbstractInputPort("exploration", AbstractValue.Make(FrontierChoice.none()))
         self._nav = self.DeclareAbstractState(AbstractValue.Make(
             Navigator(target, navigation, max_ticks)))
         self._goal = self.DeclareAbstractState(AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
@@ -277,7 +281,9 @@ class NavigationVerifier(LeafSystem):
         goal = nav.step(pose=pose, detections=list(detections),
                         reachability=lambda: self._reachability.Eval(context), geo=geo,
                         frontier_available=planner.reachable_frontiers > 0, path_available=planner.has_path,
-                        stuck=self._follower_status.Eval(context).gave_up)
+                        stuck=self._follower_status.Eval(context).gave_up,
+                        next_frontier=self._exploration.Eval(context).goal
+                        if self._exploration.HasValue(context) else None)
         state.get_mutable_abstract_state(self._goal).set_value(goal)
         return EventStatus.Succeeded()
 
@@ -400,7 +406,7 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str, max_ticks: in
     # Every edge joins ports of the same name.
     for source, sink, name in ((verifier, planner, "nav_goal"), (verifier, follower, "nav_goal"),
                                (planner, follower, "path"), (planner, verifier, "planner_status"),
-                               (planner, verifier, "reachability"),
+                               (planner, verifier, "reachability"), (planner, verifier, "exploration"),
                                (follower, verifier, "follower_status"),
                                (follower, planner, "blocked_points")):
         builder.Connect(source.GetOutputPort(name), sink.GetInputPort(name))
