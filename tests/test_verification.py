@@ -579,3 +579,9 @@ def test_the_next_viewpoint_is_chosen_on_the_way_to_the_frontier():
         chosen[(weight, next_frontier is None)] = round(bearing_from_target(np.array([*goal.point, 0.0])))
     assert chosen[(1.0, True)] == chosen[(0.0, False)] == -120
     assert chosen[(1.0, False)] in (110, 120)
+    # A frontier in the wall's band (off the field's window of traversable cells) counts
+    # from the reachable cell nearest it.
+    nav.candidate.phase, nav.candidate.bearings = VerifyPhase.SEEK, [math.pi]
+    goal = nav.step(pose=pose, detections=[], reachability=lambda: field, geo=geo, frontier_available=True,
+                    next_frontier=[4.0, 7.97])
+    assert round(bearing_from_target(np.array([*goal.point, 0.0]))) in (110, 120)

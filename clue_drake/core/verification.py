@@ -27,9 +27,14 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   the agent drives towards the candidate ("seek", ``seek_timeout_ticks`` in all) and
   looks again every tick; only then are the views taken all there is (why:
   docs/verification.md). After one view with no viewpoint left, a second one is sought
-  at ``fallback_bearing_separation`` (a small room has no viewpoint 60 deg round), with
-  at least one more try. On the way to a viewpoint, a point the agent passes that is a
-  viewpoint itself (``views_on_the_way``) is where the view is taken.
+  at ``fallback_bearing_separation`` (a small room has no viewpoint 60 deg round), then,
+  failing that, at any bearing but a range from the candidate's centre at least
+  ``another_range_change`` from the first view's (out to ``another_range_radii``: the
+  same side at another scale), each with at least one more try. The nearest viewpoint
+  (by path length) goes first, or, with ``frontier_weight`` > 0, the one cheapest on
+  the way to the frontier the agent was heading to. On the way to a viewpoint, a point
+  the agent passes that is a viewpoint itself (``views_on_the_way``) is where the view
+  is taken.
 
   *A view*: the agent faces the candidate and, over the next ``observe_ticks`` ticks
   (after ``settle_ticks`` more), sweeping its heading by +-``observe_sweep`` so that
@@ -438,7 +443,10 @@ def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLaye
     bearings, points = np.asarray(bearings), np.asarray(points)
     cost = distance_field.cost_to(points, max_snap=distance_field.spec.resolution)
     if next_frontier is not None and params.frontier_weight > 0:
-        onward = compute_distance_field(distance_field.traversable, distance_field.spec, next_frontier)
+        # From the reachable cell nearest the frontier: a frontier may lie off the
+        # field's window (it ends at the last traversable cell).
+        onward = compute_distance_field(distance_field.traversable, distance_field.spec,
+                                        nearest_reachable(distance_field, next_frontier))
         onward = onward.cost_to(points, max_snap=distance_field.spec.resolution)
         # A frontier cut off from the viewpoints (the map changed) says nothing.
         cost = cost + params.frontier_weight * np.where(np.isfinite(onward), onward, 0.0)
