@@ -284,6 +284,26 @@ def test_a_verification_that_cannot_get_a_second_view_does_not_accept():
         assert nav.candidate is None
 
 
+def verify_from(geo, nav, pose, ticks=60, next_frontier=None, target=(6.0, 4.0)):
+    """Step ``nav`` (in VERIFY) with an ideal robot and a detector that agrees whenever
+    the target is in view; returns the goals."""
+    pose = np.array(pose, float)
+    goals = []
+    for _ in range(ticks):
+        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), geo.spec,
+                                       pose[:2])
+        goal = nav.step(pose=pose, detections=[det("toilet", target)] if seen(pose, target) else [],
+                        reachability=lambda: field, geo=geo, frontier_available=True, next_frontier=next_frontier)
+        goals.append(goal)
+        if goal.kind == GoalKind.ROTATE:
+            pose[2] = goal.heading
+        elif goal.kind == GoalKind.POINT:
+            pose[:2] = goal.point
+        if nav.mode != NavMode.VERIFY:
+            break
+    return goals
+
+
 def wedge_room():
     """Seen floor x in [1.0, 3.8), y in [2.5, 5.5) west of the 0.4 m box at (4, 4), the
     rest unknown: every viewpoint lies within 56 deg of due west (bearing 180 deg)."""
@@ -295,25 +315,11 @@ def wedge_room():
 
 
 def test_with_no_viewpoint_60_degrees_round_a_second_view_is_taken_30_degrees_round():
-    geo = wedge_room()
-    pose = np.array([2.0, 4.0, 0.0])
     nav = Navigator("toilet")
     nav.mode = NavMode.VERIFY
     nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[ViewOutcome.AGREE],
                               bearings=[math.pi], observed_bearings=[math.pi])
-    goals = []
-    for _ in range(30):
-        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), geo.spec,
-                                       pose[:2])
-        goal = nav.step(pose=pose, detections=[det("toilet", TARGET_XY)] if seen(pose) else [],
-                        reachability=lambda: field, geo=geo, frontier_available=True)
-        goals.append(goal)
-        if goal.kind == GoalKind.ROTATE:
-            pose[2] = goal.heading
-        elif goal.kind == GoalKind.POINT:
-            pose[:2] = goal.point
-        if nav.mode != NavMode.VERIFY:
-            break
+    goals = verify_from(wedge_room(), nav, (2.0, 4.0, 0.0), ticks=30, target=TARGET_XY)
     # None 60 deg round: one seek tick (to the seen cell nearest the box, where the
     # map does not grow), then the fallback viewpoint, whose view agrees: accepted on two.
     trips = [g.point for g in goals if g.kind == GoalKind.POINT and g.label.startswith("viewpoint")]
@@ -508,26 +514,6 @@ def dead_end(west_end: float):
     geo.data[70:90, int(round(west_end / 0.05)):130] = FREE
     geo.data[76:84, 116:124] = OCCUPIED
     return geo
-
-
-def verify_from(geo, nav, pose, ticks=60, next_frontier=None, target=(6.0, 4.0)):
-    """Step ``nav`` (in VERIFY) with an ideal robot and a detector that agrees whenever
-    the target is in view; returns the goals."""
-    pose = np.array(pose, float)
-    goals = []
-    for _ in range(ticks):
-        field = compute_distance_field(traversable_mask(geo, PlanningParams(), agent_xy=pose[:2]), geo.spec,
-                                       pose[:2])
-        goal = nav.step(pose=pose, detections=[det("toilet", target)] if seen(pose, target) else [],
-                        reachability=lambda: field, geo=geo, frontier_available=True, next_frontier=next_frontier)
-        goals.append(goal)
-        if goal.kind == GoalKind.ROTATE:
-            pose[2] = goal.heading
-        elif goal.kind == GoalKind.POINT:
-            pose[:2] = goal.point
-        if nav.mode != NavMode.VERIFY:
-            break
-    return goals
 
 
 @pytest.mark.parametrize("west_end, counted", [(0.1, True), (3.6, False)])

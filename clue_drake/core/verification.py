@@ -197,10 +197,12 @@ class VerificationParams:
     shows the object larger; 0.6 m is past the camera's 0.5 m minimum depth (the top of
     an object under 0.5 m is then below the lowest ray; a toilet's tank, a bed's head,
     a couch's back are not), 3.0 m where the error model's recall has fallen by 0.1."""
-    frontier_weight: float = 0.0
+    frontier_weight: float = 0.5
     """w: a viewpoint's cost is its path length from the agent plus w times its path
     length to the frontier the agent was heading to (0: the nearest viewpoint), so the
-    trip for a rejected candidate also brings the agent nearer its next goal."""
+    trip for a rejected candidate also brings the agent nearer its next goal. 0.5 on
+    the tuning set (houses 900-919, clue): SPL 0.295 -> 0.309, steps 159.9 -> 147.5,
+    SR 16/20 both, against 0.306, 158.8, 15/20 at 1.0 (docs/verification.md)."""
     views_on_the_way: bool = True
     """Take a view where the agent passes a point that is a viewpoint (within
     ``viewpoint_radii`` of the candidate's surface, a new bearing, in sight) on its way
