@@ -16,7 +16,7 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   apart.
 
   *Viewpoints* are chosen one at a time, on the map of that moment: where the agent
-  stands if that qualifies, else the nearest (by path length) reachable point whose
+  stands if that qualifies, else the cheapest (below) reachable point whose
   bearing is far enough from those already tried and that sees the candidate
   (:func:`sees`: seen floor up to the candidate, or to a solid support it stands on;
   an unknown cell may hide a wall). A viewpoint the agent cannot get to (the planner
