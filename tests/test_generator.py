@@ -13,12 +13,18 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from clue_drake.world import procthor_data as pt
-from clue_drake.world.categories import HM3D_TARGETS, PROCTHOR_TO_CATEGORY
+from clue_drake.world.categories import (
+    HM3D_TARGETS,
+    PROCTHOR_TO_CATEGORY,
+    SMALL_OBJECT_CATEGORIES,
+    SMALL_OBJECT_TO_CATEGORY,
+)
 from clue_drake.world.floor_plan import walls_from_rooms
 from clue_drake.world.generator import JACKAL_CIRCUMSCRIBED_RADIUS, HouseGeneratorConfig, generate_house, house_config
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig, supports_of
 from clue_drake.world.house import House, Room
 from clue_drake.world.occupancy import door_center, wall_frame, wall_pieces
+from clue_drake.world.small_objects import SURFACE_RECEPTACLES
 
 SEEDS = range(40)
 
@@ -38,6 +44,10 @@ def hm3d_houses():
 
 def _each(houses):
     return [houses[s] for s in SEEDS]
+
+
+# Every ProcTHOR type a generated object may come from.
+ALL_TYPES = {**PROCTHOR_TO_CATEGORY, **SMALL_OBJECT_TO_CATEGORY}
 
 
 def _area(a, b):
@@ -71,6 +81,12 @@ def test_asset_groups_and_sampler_constants():
     assert c["PRIORITY_ASSET_TYPES"]["Bathroom"] == ["Toilet", "Sink"]
     assert c["MARGIN"]["middle"] == 0.35
     assert pt.receptacle_probabilities()["DiningTable"]["HousePlant"] == pytest.approx(15 / 84)
+    # The small-object sampler's biases (ProcTHOR's defaultdicts and randomize_bias).
+    assert c["PARENT_BIAS"] == {"default": 0.2, "values": {"Chair": 0, "ArmChair": 0, "Countertop": 0.2,
+                                                           "ShelvingUnit": 0.4}}
+    assert c["CHILD_BIAS"]["default"] == 0 and c["CHILD_BIAS"]["values"]["SprayBottle"] == 0.2
+    assert c["MAX_OF_TYPE_ON_RECEPTACLE"] == 3
+    assert pt.small_object_house_bias() == (-0.3, 0.1, 3.5, 1.9)
 
 
 # ------------------------------------------------------------------------ plans
@@ -179,7 +195,7 @@ def test_objects_inside_their_room_with_real_asset_sizes(houses):
             assert fp[:, 0].min() >= x0 + 0.05 - 1e-6 and fp[:, 0].max() <= x1 - 0.05 + 1e-6, (h.seed, o.id)
             assert fp[:, 1].min() >= y0 + 0.05 - 1e-6 and fp[:, 1].max() <= y1 - 0.05 + 1e-6, (h.seed, o.id)
             a = pt.asset(o.asset)
-            assert PROCTHOR_TO_CATEGORY[a.object_type] == o.category
+            assert ALL_TYPES[a.object_type] == o.category
             assert o.size == [round(a.width, 4), round(a.depth, 4), round(a.height, 4)]
             assert o.position[2] + o.size[2] <= 2.5
 
@@ -195,7 +211,7 @@ def test_tvs_stand_on_stands_pictures_hang_and_small_objects_sit_on_tables(house
             elif o.category == "picture":
                 assert o.size[1] < 0.05 and 0.0 < o.position[2] and o.position[2] + o.size[2] <= 2.5
                 pictures.append(o.position[2] + o.size[2] / 2)
-            elif o.category in ("vase", "laptop", "microwave"):
+            elif o.category in ("vase", "laptop", "microwave") or o.category in SMALL_OBJECT_CATEGORIES:
                 assert o.position[2] > 0 and len(supports_of(h, o)) == 1
             elif o.position[2] > 0:
                 assert o.category == "potted plant" and len(supports_of(h, o)) == 1
@@ -230,10 +246,93 @@ def test_small_houses_are_those_of_before_the_size_presets():
     are of the houses generated before the hm3d preset existed."""
     before = {0: "c51f71df3416d0f6", 1: "3821043c32fd5cfd", 7: "4bf8084995bb9a2b"}
     for seed, digest in before.items():
-        house = generate_house(seed)
+        house = generate_house(seed, dataclasses.replace(HouseGeneratorConfig(), small_objects=False))
         assert "size" not in house.to_dict() and house.size == "small"
-        text = json.dumps(house.to_dict(), sort_keys=True).encode()
-        assert hashlib.sha256(text).hexdigest()[:16] == digest, seed
+        assert _digest(house) == digest, seed
+
+
+def _digest(house) -> str:
+    return hashlib.sha256(json.dumps(house.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
+
+
+# ------------------------------------------------------------- small objects
+
+# Digests of houses generated before small objects existed (commit db9464d).
+_BEFORE_SMALL_OBJECTS = {("small", 0): "c51f71df3416d0f6", ("small", 7): "4bf8084995bb9a2b",
+                         ("hm3d", 0): "b7946eb133c9ba6e", ("hm3d", 1): "6cec67e979fe49b2"}
+
+
+def test_small_objects_leave_the_floor_plan_and_furniture_as_before():
+    for (size, seed), digest in _BEFORE_SMALL_OBJECTS.items():
+        cfg = house_config(size)
+        bare = generate_house(seed, dataclasses.replace(cfg, small_objects=False))
+        assert _digest(bare) == digest, (size, seed)
+        full = generate_house(seed, cfg)
+        furniture = [o for o in full.objects if o.category not in SMALL_OBJECT_CATEGORIES]
+        assert furniture == bare.objects and len(full.objects) > len(bare.objects), (size, seed)
+        assert (full.rooms, full.walls, full.doors) == (bare.rooms, bare.walls, bare.doors)
+
+
+def _small_objects(h):
+    return [o for o in h.objects if o.category in SMALL_OBJECT_CATEGORIES]
+
+
+def test_small_objects_stand_on_a_surface_top_inside_its_footprint(houses, hm3d_houses):
+    n = 0
+    for h in _each(houses) + hm3d_houses:
+        for o in _small_objects(h):
+            n += 1
+            assert o.position[2] > 0.1, (h.seed, o.id)  # never on the floor
+            (support,) = supports_of(h, o)
+            assert pt.asset(support.asset).object_type in SURFACE_RECEPTACLES, (h.seed, o.id)
+            assert support.room == o.room
+            assert o.position[2] == pytest.approx(support.position[2] + support.size[2], abs=1e-4)
+            # Every corner inside the support's top, in the support's own frame.
+            c, s_ = math.cos(support.yaw), math.sin(support.yaw)
+            rel = o.footprint() - support.position[:2]
+            local = rel @ np.array([[c, -s_], [s_, c]])
+            assert (np.abs(local) <= np.array(support.size[:2]) / 2 + 1e-4).all(), (h.seed, o.id)
+            # A quarter-turn of the support's yaw.
+            turns = (o.yaw - support.yaw) / (math.pi / 2)
+            assert abs(turns - round(turns)) < 1e-4, (h.seed, o.id)
+    # ProcTHOR's receptacles.json clutters surfaces: dozens per house on average.
+    assert n / (len(SEEDS) + len(hm3d_houses)) > 20
+
+
+def test_small_objects_are_seeded_and_hm3d_generation_is_deterministic(houses, hm3d_houses):
+    assert _small_objects(generate_house(3)) == _small_objects(houses[3])
+    assert _small_objects(houses[3]) != _small_objects(houses[4])
+    again = generate_house(HM3D_SEEDS[1], house_config("hm3d"))
+    assert again.to_dict() == hm3d_houses[1].to_dict()
+    kinds = {o.category for h in _each(houses) + hm3d_houses for o in _small_objects(h)}
+    assert {"book", "table lamp", "remote control", "toilet paper", "plate"} <= kinds
+
+
+def test_a_small_object_draw_that_hides_a_target_is_drawn_again(monkeypatch):
+    """Small objects may occlude at camera height; a draw after which some target has no
+    reachable view point is replaced by the next stream's, and after three by none."""
+    from clue_drake.world import generator
+
+    streams = []
+    real_add = generator.add_small_objects
+
+    def add(house, cfg, furnished_as, stream=0):
+        streams.append(stream)
+        return real_add(house, cfg, furnished_as, stream)
+
+    real_valid = generator._valid
+    monkeypatch.setattr(generator, "add_small_objects", add)
+    # The first small-object draw "fails": stream 1's objects are kept.
+    monkeypatch.setattr(generator, "_valid", lambda h, c: real_valid(h, c) and (
+        not _small_objects(h) or streams[-1] >= 1))
+    house = generate_house(7)
+    assert streams == [0, 1] and _small_objects(house)
+    # Every draw fails: the house keeps its furniture only.
+    streams.clear()
+    monkeypatch.setattr(generator, "_valid", lambda h, c: real_valid(h, c) and not _small_objects(h))
+    house = generate_house(7)
+    assert streams == [0, 1, 2] and not _small_objects(house)
+    assert _digest(house) == _BEFORE_SMALL_OBJECTS[("small", 7)]
 
 
 def test_hm3d_houses_rooms_doors_and_jackal_reachability(hm3d_houses):
@@ -276,7 +375,7 @@ def test_hm3d_houses_no_overlaps_and_objects_from_procthor(hm3d_houses):
     _assert_no_overlaps(hm3d_houses)
     for h in hm3d_houses:
         assert h.furnishing_source == "procthor" and len(h.objects) >= 70
-        assert all(PROCTHOR_TO_CATEGORY[pt.asset(o.asset).object_type] == o.category for o in h.objects)
+        assert all(ALL_TYPES[pt.asset(o.asset).object_type] == o.category for o in h.objects)
         desks = [o for o in h.objects if o.category == "desk"]
         for r in h.rooms:
             if r.type == "office":  # furnished as min(bedroom, living room): a desk, no bed

@@ -84,7 +84,7 @@ def test_cli_check_summarises_the_fixture(capsys):
     assert out["rooms_by_type"] == {"bathroom": 1, "bedroom": 1, "living room": 1}
     assert out["objects_by_category"] == {"bed": 1, "chair": 1, "couch": 1, "potted plant": 1,
                                           "toilet": 1, "tv": 1, "tv stand": 1}
-    assert out["doors"] == 2
+    assert out["doors"] == 2 and out["small_objects"] == 0
     assert out["all_rooms_reachable"] is True
     assert out["room_reachability"] == {"living_room_0": True, "bedroom_0": True, "bathroom_0": True}
     assert out["furnishing_source"].startswith("hand-made")
@@ -121,6 +121,27 @@ def test_cli_generate_writes_the_seeded_house(tmp_path, capsys):
     assert load_house(out) == generate_house(7)
     assert "wrote" in capsys.readouterr().out
     assert main(["house", "generate", "--seed", "7", "--out", str(tmp_path / "h.txt")]) == 2
+
+
+def test_cli_check_counts_small_objects_and_generate_can_leave_them_out(tmp_path, capsys):
+    from dataclasses import replace
+
+    from clue_drake.world.categories import SMALL_OBJECT_CATEGORIES
+    from clue_drake.world.generator import HouseGeneratorConfig
+
+    house = generate_house(7)
+    small = [o for o in house.objects if o.category in SMALL_OBJECT_CATEGORIES]
+    path = tmp_path / "h.json"
+    save_house(house, path)
+    capsys.readouterr()
+    assert main(["house", "check", str(path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["small_objects"] == len(small) > 0 and out["objects"] == len(house.objects)
+    assert out["objects_by_category"]["book"] == sum(o.category == "book" for o in small)
+    bare = tmp_path / "bare.json"
+    assert main(["house", "generate", "--seed", "7", "--no-small-objects", "--out", str(bare)]) == 0
+    assert load_house(bare) == generate_house(7, replace(HouseGeneratorConfig(), small_objects=False))
+    assert len(load_house(bare).objects) == len(house.objects) - len(small)
 
 
 def test_cli_view_calls_show_house(monkeypatch):

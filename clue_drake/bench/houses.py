@@ -2,9 +2,11 @@
 beside ``small`` over the same seeds (docs/houses.md, "Sizes").
 
 Per size: rooms (in all and by type), navigable area for Habitat's 0.18 m disc, objects
-(in all and standing on other objects), which targets the houses hold, generation time,
-houses redrawn (by cause, see ``generate_house``), the geodesic start-to-goal distance
-of ``--per-house`` generated episodes per house (mean, p90), and the render time per
+(in all, small objects on surfaces, and the furnisher's own standing on other objects),
+which targets the houses hold, houses redrawn (by cause, see ``generate_house``),
+generation time (mean, median, p90, max; after one untimed warm-up house, so loading
+ProcTHOR's databases is not counted), the geodesic start-to-goal distance of
+``--per-house`` generated episodes per house (mean, p90), and the render time per
 640x480 depth + label frame in the first ``--render-houses`` houses, both sizes timed
 in the same run.
 """
@@ -41,11 +43,12 @@ def measure_size(size: str, seeds, *, per_house: int, render_houses: int, frames
     """The figures of one size preset over ``seeds``."""
     from clue_drake.bench.render import render_times
     from clue_drake.eval.episodes import generate_episodes
-    from clue_drake.world.categories import HM3D_TARGETS
+    from clue_drake.world.categories import HM3D_TARGETS, SMALL_OBJECT_CATEGORIES
     from clue_drake.world.generator import generate_house, house_config
     from clue_drake.world.ground_truth import GroundTruth
 
     cfg = house_config(size)
+    generate_house(max(seeds) + 1, cfg)  # a warm-up house: ProcTHOR's databases load once, untimed
     redraws: dict[str, int] = {}
     rows, times, render_ms = [], [], []
     for s in seeds:
@@ -57,7 +60,9 @@ def measure_size(size: str, seeds, *, per_house: int, render_houses: int, frames
             "rooms": len(house.rooms), "types": Counter(r.type for r in house.rooms),
             "ensuite": house.ensuite_bathrooms(),
             "navigable": GroundTruth(house).navigable_area, "objects": len(house.objects),
-            "on_objects": sum(o.position[2] > 0 and o.category != "picture" for o in house.objects),
+            "small": sum(o.category in SMALL_OBJECT_CATEGORIES for o in house.objects),
+            "on_objects": sum(o.position[2] > 0 and o.category != "picture"
+                              and o.category not in SMALL_OBJECT_CATEGORIES for o in house.objects),
             "targets": {c for c in HM3D_TARGETS if house.objects_of(c)},
             "redrawn": sum(redraws.values()) > before})
         if len(render_ms) < render_houses:
@@ -72,11 +77,13 @@ def measure_size(size: str, seeds, *, per_house: int, render_houses: int, frames
         "ensuite_bathrooms_mean": round(statistics.mean(r["ensuite"] for r in rows), 2),
         "navigable_area_m2": _stats([r["navigable"] for r in rows]),
         "objects": _stats([r["objects"] for r in rows]),
+        "small_objects": _stats([r["small"] for r in rows]),
         "objects_on_objects": _stats([r["on_objects"] for r in rows]),
         "houses_with_target": {c: sum(c in r["targets"] for r in rows) for c in HM3D_TARGETS},
         "houses_redrawn": sum(r["redrawn"] for r in rows),
         "redraws_by_cause": dict(sorted(redraws.items())),
-        "generation_s": {"median": round(statistics.median(times), 3), "max": round(max(times), 3)},
+        "generation_s": {"mean": round(statistics.mean(times), 3), "median": round(statistics.median(times), 3),
+                         "p90": round(float(np.percentile(times, 90)), 3), "max": round(max(times), 3)},
         "episodes": len(episodes),
         "start_distance_m": {"mean": round(statistics.mean(e.start_distance for e in episodes), 2),
                              "p90": round(float(np.percentile([e.start_distance for e in episodes], 90)), 2)},

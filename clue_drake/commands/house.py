@@ -1,15 +1,17 @@
 """``clue-drake house generate|check|view``: make, validate and look at house files.
 
 ``check`` prints a summary of a house file (size preset, rooms by type, objects by
-category and in all, navigable area, reachability of every room for the Habitat agent
-radius, where the furniture statistics came from) and exits 1 if some room is unreachable; a file that
-breaks the schema fails with one line naming the file and the field (exit 2).
+category and in all, small objects on surfaces, navigable area, reachability of every
+room for the Habitat agent radius, where the furniture statistics came from) and exits
+1 if some room is unreachable; a file that breaks the schema fails with one line naming
+the file and the field (exit 2).
 """
 
 from __future__ import annotations
 
 import json
 from collections import Counter
+from dataclasses import replace
 from pathlib import Path
 
 from clue_drake.util.args import float_at_least, int_at_least
@@ -27,6 +29,8 @@ def register(sub):
     g.add_argument("--out", type=Path, required=True, help="output file, .json or .yaml/.yml")
     g.add_argument("--size", choices=HOUSE_SIZES, default="small",
                    help="house size preset: small (4-7 rooms, the default) or hm3d (10-18 rooms)")
+    g.add_argument("--no-small-objects", dest="small_objects", action="store_false",
+                   help="leave out the small objects on surfaces: the house of before they existed")
     g.add_argument("--counterfactual", choices=COUNTERFACTUAL_RULES, default="",
                    help="furnish against ProcTHOR's room statistics on purpose: room-swap furnishes "
                         "two seeded pairs of room types each as the other (docs/houses.md)")
@@ -56,7 +60,8 @@ def _generate(args) -> int:
 
     if args.out.suffix.lower() not in (".json", ".yaml", ".yml"):
         raise ValueError(f"{args.out}: output must end in .json, .yaml or .yml")
-    house = generate_house(args.seed, house_config(args.size, args.counterfactual))
+    house = generate_house(args.seed, replace(house_config(args.size, args.counterfactual),
+                                              small_objects=args.small_objects))
     save_house(house, args.out)
     print(f"wrote {args.out}: {len(house.rooms)} rooms, {len(house.objects)} objects "
           f"(seed {args.seed}, size {args.size}, furnishing {house.furnishing_source})")
@@ -65,6 +70,7 @@ def _generate(args) -> int:
 
 def house_summary(house) -> dict:
     """The figures ``house check`` prints, as a dict."""
+    from clue_drake.world.categories import SMALL_OBJECT_CATEGORIES
     from clue_drake.world.ground_truth import GroundTruth
 
     gt = GroundTruth(house)
@@ -75,6 +81,8 @@ def house_summary(house) -> dict:
         "rooms_by_type": dict(sorted(Counter(r.type for r in house.rooms).items())),
         "ensuite_bathrooms": house.ensuite_bathrooms(),
         "objects": len(house.objects),
+        # Small objects on surfaces (world/small_objects.py), counted in "objects" too.
+        "small_objects": sum(o.category in SMALL_OBJECT_CATEGORIES for o in house.objects),
         "objects_by_category": dict(sorted(Counter(o.category for o in house.objects).items())),
         "doors": len(house.doors),
         "navigable_area_m2": round(gt.navigable_area, 3),

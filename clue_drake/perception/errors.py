@@ -40,6 +40,10 @@ EXTRA_CONFUSIONS: dict[str, dict[str, float]] = {
     "coffee table": {"side table": 0.08},
     "desk": {"dining table": 0.06},
     "dining table": {"desk": 0.06},
+    # Small objects on surfaces, only those ApexNav's list of a target's look-alikes
+    # names (docs/perception.md, "Small objects as look-alikes"); rates assumed.
+    "table lamp": {"potted plant": 0.03},
+    "teddy bear": {"potted plant": 0.03},
 }
 
 # Offset of a true positive's mean confidence per class: 0.4 x (its COCO AP - the six

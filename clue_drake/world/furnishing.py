@@ -37,7 +37,7 @@ from clue_drake.world.occupancy import door_center, fill_polygons, house_grid, r
 if TYPE_CHECKING:
     from clue_drake.world.generator import HouseGeneratorConfig
 
-_GAP = 0.01  # clearance kept between touching boxes (m), so overlaps are never ambiguous
+GAP = 0.01  # clearance kept between touching boxes (m), so overlaps are never ambiguous
 
 
 def furnish(house: House, rng, cfg: HouseGeneratorConfig,
@@ -94,7 +94,7 @@ class _Item:
     z1: float
 
 
-def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
+def polygons_overlap(a: np.ndarray, b: np.ndarray) -> bool:
     """Whether two convex polygons overlap by more than a sliver (OpenCV)."""
     # Bounds in plain Python: numpy's reductions cost more than the test on four points,
     # and this runs tens of thousands of times per house (the same float32 values).
@@ -114,7 +114,7 @@ def _rotate(xy: np.ndarray, yaw: float) -> np.ndarray:
     return xy @ np.array([[c, -s], [s, c]]).T
 
 
-def _weight(ptype: str, room_type: str) -> int:
+def type_weight(ptype: str, room_type: str) -> int:
     """ProcTHOR's 0/1/2 weight of a type for one of our room types. Room types ProcTHOR
     lacks take the minimum over the ProcTHOR rooms of ``pt.DERIVED_ROOMS`` (a dining
     room: the types common to kitchen and living room), less the types it drops."""
@@ -183,11 +183,11 @@ def _layout_group(group: pt.AssetGroup, rng, cfg) -> _Placeable | None:
                     # Push out of the parent along the anchor side.
                     if m.anchor in (0, 1, 2, 6, 7, 8):
                         sgn = -1.0 if m.anchor in (0, 1, 2) else 1.0
-                        need = (pz / 2 + ext[1] / 2 + _GAP) - sgn * (z - par["z"])
+                        need = (pz / 2 + ext[1] / 2 + GAP) - sgn * (z - par["z"])
                         z += sgn * max(need, 0.0)
                     elif m.anchor in (3, 5):
                         sgn = (x - par["x"]) / max(abs(x - par["x"]), 1e-9)
-                        need = (abs(px) / 2 + ext[0] / 2 + _GAP) - abs(x - par["x"])
+                        need = (abs(px) / 2 + ext[0] / 2 + GAP) - abs(x - par["x"])
                         x += sgn * max(need, 0.0)
             placed[m.instance_id] = {"x": x, "z": z, "ext": ext, "floor": floor, "height": box.height}
             if ptype in PROCTHOR_TO_CATEGORY:
@@ -199,7 +199,7 @@ def _layout_group(group: pt.AssetGroup, rng, cfg) -> _Placeable | None:
             for j in range(i + 1, len(members)):
                 a, b = members[i], members[j]
                 if a.z < b.z + b.asset.height - 1e-9 and b.z < a.z + a.asset.height - 1e-9:
-                    if _overlap(a.footprint().astype(np.float32), b.footprint().astype(np.float32)):
+                    if polygons_overlap(a.footprint().astype(np.float32), b.footprint().astype(np.float32)):
                         ok = False
         if ok:
             kinds = tuple(k for k, on in (("corner", group.in_corner), ("edge", group.on_edge),
@@ -263,14 +263,14 @@ class _RoomFurnisher:
 
     def _free(self, poly, z0, z1, *, floor: bool) -> bool:
         for zone, _ in self.door_zones:
-            if _overlap(poly, zone):
+            if polygons_overlap(poly, zone):
                 return False
         for it in self.items:
-            if z0 < it.z1 - 1e-9 and it.z0 < z1 - 1e-9 and _overlap(poly, it.poly):
+            if z0 < it.z1 - 1e-9 and it.z0 < z1 - 1e-9 and polygons_overlap(poly, it.poly):
                 return False
         if floor:
             for k in self.keepout:
-                if _overlap(poly, k):
+                if polygons_overlap(poly, k):
                     return False
         return True
 
@@ -347,7 +347,7 @@ class _RoomFurnisher:
             else:
                 ko_local = _rect(b[0], b[1], b[2], b[3] + consts["MARGIN"][kind]["front"])
             ko = (_rotate(ko_local.astype(float), yaw) + (x, y)).astype(np.float32)
-            if any(_overlap(ko, it.poly) for it in self.items if it.z0 < 1e-9):
+            if any(polygons_overlap(ko, it.poly) for it in self.items if it.z0 < 1e-9):
                 continue
             if not self._connected([it.poly for it in items]):
                 continue
@@ -367,7 +367,7 @@ class _RoomFurnisher:
         for _ in range(5):
             k = int(self.rng.integers(4))
             w, d = (box.width, box.depth) if k % 2 == 0 else (box.depth, box.width)
-            hx, hy = ro.size[0] / 2 - w / 2 - _GAP, ro.size[1] / 2 - d / 2 - _GAP
+            hx, hy = ro.size[0] / 2 - w / 2 - GAP, ro.size[1] / 2 - d / 2 - GAP
             if hx < 0 or hy < 0:
                 return False
             local = np.array([self.rng.uniform(-hx, hx), self.rng.uniform(-hy, hy)])
@@ -398,7 +398,7 @@ class _RoomFurnisher:
         below = below.astype(np.float32)
         bottom = 0.0
         for it in self.items:
-            if it.z0 < 1e-9 and _overlap(below, it.poly):
+            if it.z0 < 1e-9 and polygons_overlap(below, it.poly):
                 if it.z1 > consts["NO_PAINTINGS_ABOVE_ASSETS_OF_HEIGHT"]:
                     return False
                 bottom = max(bottom, it.z1)
@@ -497,7 +497,7 @@ def _furnish_room(rf: _RoomFurnisher, house: House) -> bool:
     if rng.random() >= consts["P_ALLOW_TV_GROUP"]:
         groups = [g for g in groups if g.name != "television"]
     standalone = [t for t, a in ann.items() if a.on_floor and t in PROCTHOR_TO_CATEGORY
-                  and _weight(t, rtype) > 0 and _assets(t, cfg)]
+                  and type_weight(t, rtype) > 0 and _assets(t, cfg)]
 
     def accepted(items, group):
         nonlocal groups, standalone
@@ -546,7 +546,7 @@ def _furnish_room(rf: _RoomFurnisher, house: House) -> bool:
                 continue
         cands = standalone
         if rng.random() <= consts["P_W1_ASSET_SKIPPED"]:
-            cands = [t for t in cands if _weight(t, rtype) != 1]
+            cands = [t for t in cands if type_weight(t, rtype) != 1]
         if cands:
             try_standalone(cands[int(rng.integers(len(cands)))])
     if any(t not in placed_types for t in _REQUIRED.get(rtype, ())):
@@ -556,7 +556,7 @@ def _furnish_room(rf: _RoomFurnisher, house: House) -> bool:
     for it in [i for i in rf.items if i.ptype in rec]:
         for t in _SMALL_TYPES:
             p = rec[it.ptype].get(t, 0.0)
-            if p <= 0 or _weight(t, rtype) == 0 or rng.random() >= p:
+            if p <= 0 or type_weight(t, rtype) == 0 or rng.random() >= p:
                 continue
             assets = [a for a in _assets(t, cfg)
                       if t != "HousePlant" or a.height < consts["HOUSE_PLANT_MAX_HEIGHT"]]
@@ -579,7 +579,7 @@ def _ensure_target(hf: _HouseFurnisher, furnishers, category: str, ptype: str) -
     order = rng.permutation(len(furnishers))
     for i in order:
         rf = furnishers[i]
-        if _weight(ptype, hf.statistics_type(rf.room)) == 0:
+        if type_weight(ptype, hf.statistics_type(rf.room)) == 0:
             continue
         for _ in range(3):
             if ptype == "HousePlant":

@@ -68,6 +68,23 @@ BOX_COLOURS: dict[str, tuple[float, float, float, float]] = {
     "laptop": (0.25, 0.25, 0.28, 1.0),
     "microwave": PLASTIC_BLACK,
     "safe": (0.25, 0.27, 0.30, 1.0),
+    # Small objects on surfaces (world/small_objects.py): plain boxes; the look-alikes of
+    # targets and the larger ones get their material, the rest stay grey.
+    "table lamp": LAMP_SHADE,
+    "teddy bear": (0.60, 0.42, 0.25, 1.0),
+    "pillow": LINEN,
+    "book": FABRIC_RED,
+    "statue": PORCELAIN,
+    "plate": PORCELAIN,
+    "bowl": PORCELAIN,
+    "toilet paper": PORCELAIN,
+    "computer": PLASTIC_BLACK,
+    "coffee maker": PLASTIC_BLACK,
+    "toaster": METAL,
+    "kettle": METAL,
+    "pot": METAL,
+    "pan": PLASTIC_BLACK,
+    "box": (0.70, 0.55, 0.35, 1.0),
 }
 DEFAULT_COLOUR = (0.60, 0.60, 0.60, 1.0)
 

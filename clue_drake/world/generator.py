@@ -13,6 +13,9 @@ parts that draw from the same generator in turn:
 2. The furniture (``world/furnishing.py``): a simplified ProcTHOR sampler, room by
    room, with every HM3D target present.
 
+Small objects on surfaces (``world/small_objects.py``) come last, from a generator of
+their own, so they move nothing of the above.
+
 The house is kept only if every room is reachable from the main navigable component
 and every target has a reachable goal view point (``GroundTruth``); else the
 furnishing is drawn again.
@@ -32,6 +35,7 @@ from clue_drake.world.floor_plan import floor_plan
 from clue_drake.world.furnishing import furnish
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
 from clue_drake.world.house import HOUSE_SIZES, House
+from clue_drake.world.small_objects import add_small_objects
 
 
 @dataclass
@@ -79,6 +83,9 @@ class HouseGeneratorConfig:
     agent_radius: float = 0.18  # r: the robot disc every room must stay reachable for (m)
     max_attempts: int = 30  # furnishings drawn before giving up on a seed
     counterfactual: str = ""  # a rule of world/counterfactual.py ("" = ProcTHOR's statistics)
+    # Small objects on surfaces (world/small_objects.py), from their own random stream:
+    # False gives the houses of before they existed, bit for bit.
+    small_objects: bool = True
 
 
 # Half the diagonal of the Jackal's 0.420 x 0.310 m chassis box (models/jackal.sdf),
@@ -161,6 +168,23 @@ def _valid(house: House, cfg) -> bool:
         for cat in present)
 
 
+# Small-object draws tried (streams 0, 1, ...) before a house keeps none: a lamp on a
+# nightstand can hide a target's last view point at camera height.
+_SMALL_OBJECT_DRAWS = 3
+
+
+def _with_small_objects(house: House, cfg, furnished_as: dict[str, str]) -> House:
+    """``house`` with its small objects, the first draw that keeps it valid."""
+    furniture = house.objects
+    for stream in range(_SMALL_OBJECT_DRAWS):
+        small = add_small_objects(house, cfg, furnished_as, stream)
+        house.objects = furniture + small
+        if _valid(house, cfg):
+            return house
+        house.objects = furniture
+    return house
+
+
 def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfig(),
                    redraws: dict | None = None) -> House:
     """A furnished house, the same for the same ``seed`` and ``config``. ``redraws``, if
@@ -180,7 +204,7 @@ def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfi
         if objects is not None:
             house.objects = objects
             if _valid(house, config):
-                return house
+                return _with_small_objects(house, config, furnished_as) if config.small_objects else house
         if redraws is not None:
             cause = "furnishing" if objects is None else "passability"
             redraws[cause] = redraws.get(cause, 0) + 1

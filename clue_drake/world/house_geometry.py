@@ -13,7 +13,7 @@ from __future__ import annotations
 from shapely import Point, Polygon, unary_union
 from shapely.validation import explain_validity
 
-from clue_drake.world.categories import CATEGORIES
+from clue_drake.world.categories import HOUSE_CATEGORIES
 
 MAX_HOUSE_EXTENT = 100.0
 """Largest side of the house's bounding box (m)."""
@@ -64,9 +64,9 @@ def check_house_geometry(house, source: str, fail) -> None:
 
     for i, obj in enumerate(house.objects):
         where = f"objects[{i}]"
-        if obj.category not in CATEGORIES:
+        if obj.category not in HOUSE_CATEGORIES:
             fail(source, f"{where}.category", f"unknown category {obj.category!r}; known: "
-                 f"{', '.join(CATEGORIES)}")
+                 f"{', '.join(HOUSE_CATEGORIES)}")
         if max(obj.size) > MAX_OBJECT_SIZE:
             fail(source, f"{where}.size", f"{obj.id!r} is {max(obj.size):.2f} m long, more than "
                  f"{MAX_OBJECT_SIZE:.0f} m")

@@ -231,8 +231,25 @@ _CONSTANT_FILES = {
     "generation/objects.py": ("P_ALLOW_HOUSE_PLANT_GROUP", "P_ALLOW_TV_GROUP"),
     "generation/wall_objects.py": ("PAINTINGS_PER_ROOM", "NO_PAINTINGS_ABOVE_ASSETS_OF_HEIGHT",
                                    "PAINTING_WALL_PADDING"),
-    "generation/small_objects.py": ("HOUSE_PLANT_MAX_HEIGHT", "MAX_OF_TYPE_ON_RECEPTACLE"),
+    "generation/small_objects.py": ("HOUSE_PLANT_MAX_HEIGHT", "MAX_OF_TYPE_ON_RECEPTACLE",
+                                    "PARENT_BIAS", "CHILD_BIAS"),
 }
+
+
+def _literal(node):
+    """A literal, or ProcTHOR's ``defaultdict(lambda: c, {...})`` as {"default": c, "values": {...}}."""
+    if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "defaultdict"
+            and len(node.args) == 2 and isinstance(node.args[0], ast.Lambda)):
+        return {"default": ast.literal_eval(node.args[0].body), "values": ast.literal_eval(node.args[1])}
+    return ast.literal_eval(node)
+
+
+def _parse(relative: str) -> ast.Module:
+    path = procthor_dir() / relative
+    try:
+        return ast.parse(path.read_text())
+    except (OSError, SyntaxError) as e:
+        raise ProcthorDataError(f"{path}: cannot read ProcTHOR constants: {e}") from e
 
 
 @cache
@@ -241,17 +258,33 @@ def sampler_constants() -> MappingProxyType:
     files, evaluated with :func:`ast.literal_eval`, never imported)."""
     out = {}
     for relative, names in _CONSTANT_FILES.items():
-        path = procthor_dir() / relative
-        try:
-            tree = ast.parse(path.read_text())
-        except (OSError, SyntaxError) as e:
-            raise ProcthorDataError(f"{path}: cannot read ProcTHOR constants: {e}") from e
-        for node in tree.body:
+        for node in _parse(relative).body:
             target = node.target if isinstance(node, ast.AnnAssign) else (
                 node.targets[0] if isinstance(node, ast.Assign) and len(node.targets) == 1 else None)
             if isinstance(target, ast.Name) and target.id in names and node.value is not None:
-                out[target.id] = ast.literal_eval(node.value)
+                out[target.id] = _literal(node.value)
         missing = [n for n in names if n not in out]
         if missing:
-            raise ProcthorDataError(f"{path}: constants {missing} not found")
+            raise ProcthorDataError(f"{procthor_dir() / relative}: constants {missing} not found")
     return MappingProxyType(out)
+
+
+@cache
+def small_object_house_bias() -> tuple[float, float, float, float]:
+    """(lower, upper, a, b) of ProcTHOR's ``randomize_bias``: one bias per house,
+    ``lower + (upper - lower) * Beta(a, b)``, added to every small object's spawn chance.
+    Read from the function's body (its ``lower``/``upper`` assignments and the keywords
+    of its ``beta`` call), never imported."""
+    relative = "generation/small_objects.py"
+    for fn in _parse(relative).body:
+        if isinstance(fn, ast.FunctionDef) and fn.name == "randomize_bias":
+            found = {}
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name):
+                    if node.targets[0].id in ("lower", "upper"):
+                        found[node.targets[0].id] = ast.literal_eval(node.value)
+                elif isinstance(node, ast.Call) and getattr(node.func, "attr", "") == "beta":
+                    found.update({k.arg: ast.literal_eval(k.value) for k in node.keywords})
+            if set(found) >= {"lower", "upper", "a", "b"}:
+                return (float(found["lower"]), float(found["upper"]), float(found["a"]), float(found["b"]))
+    raise ProcthorDataError(f"{procthor_dir() / relative}: randomize_bias's lower, upper, a, b not found")
