@@ -188,6 +188,25 @@ def test_house_labels():
     assert (sofa.category, sofa.room_id, sofa.room_type) == ("couch", "a", "living room")
 
 
+def test_a_small_object_on_a_desk_is_rendered_with_its_own_label():
+    """A 0.2 m table lamp on a 0.75 m desk spans the camera's 0.88 m: the centre ray, just
+    above the desk top, meets the lamp's near face 1.1 m ahead."""
+    from clue_drake.world.categories import SMALL_OBJECT_CATEGORIES
+    from clue_drake.world.scene import HouseRenderer
+
+    objects = [HouseObject("desk_0", "desk", "b", [6.0, 2.0, 0.0], 0.0, [1.2, 0.6, 0.75]),
+               HouseObject("table_lamp_0", "table lamp", "b", [6.0, 2.0, 0.75], 0.0, [0.2, 0.2, 0.4])]
+    assert "table lamp" in SMALL_OBJECT_CATEGORIES
+    renderer = HouseRenderer(small_house(objects))
+    frame = renderer.render(4.8, 2.0, 0.0)
+    info = renderer.lookup[int(frame.label[240, 320])]
+    assert (info.kind, info.category, info.instance_id) == ("object", "table lamp", "table_lamp_0")
+    assert frame.depth[240, 320] == pytest.approx(1.1, abs=1e-3)
+    # 60 px lower the ray falls 60.5 / 388 = 0.156 m per metre: it reaches the desk top
+    # (0.13 m below the camera) 0.83 m ahead, over the desk, before the lamp at 1.1 m.
+    assert renderer.lookup[int(frame.label[300, 320])].instance_id == "desk_0"
+
+
 # --- Jackal + camera + base in one diagram ------------------------------------------
 
 @pytest.fixture(scope="module")
