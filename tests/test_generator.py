@@ -237,6 +237,10 @@ def test_config_loads_from_yaml_and_bad_values_are_named():
         generate_house(0, HouseGeneratorConfig(p_hallway=1.5))
     with pytest.raises(ValueError, match=r"HouseGeneratorConfig.bathroom_area: expected \[low, high\]"):
         generate_house(0, HouseGeneratorConfig(bathroom_area=[7.0, 5.0]))
+    with pytest.raises(ValueError, match=r"HouseGeneratorConfig.small_objects: expected true or false, got 'no'"):
+        generate_house(0, HouseGeneratorConfig(small_objects="no"))
+    bare = yaml_load_typed(schema=HouseGeneratorConfig, data="small_objects: false\n")
+    assert not any(o.category in SMALL_OBJECT_CATEGORIES for o in generate_house(2, bare).objects)
 
 
 # ---------------------------------------------------------------------- sizes

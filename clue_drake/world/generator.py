@@ -152,6 +152,8 @@ def _check_config(cfg: HouseGeneratorConfig) -> None:
         counterfactual_module.check_rule(cfg.counterfactual)
     except ValueError as e:
         bad("counterfactual", str(e))
+    if not isinstance(cfg.small_objects, bool):
+        bad("small_objects", "expected true or false")
     if cfg.placement_tries < 1 or cfg.max_attempts < 1:
         bad("max_attempts" if cfg.max_attempts < 1 else "placement_tries", "must be >= 1")
 
