@@ -9,10 +9,11 @@ import pytest
 from clue_drake.core.verification import NavMode
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results, run_benchmark
 from clue_drake.eval.episodes import EpisodeSpec, load_episodes, save_episodes
-from clue_drake.sim.diagram import build_clue_diagram
+from clue_drake.sim.diagram import build_clue_diagram, scenario_house
 from clue_drake.sim.episode import run_episode, score_episode, simulate
 from clue_drake.sim.scenario import PRESETS, Scenario, load_scenario, preset_scenario
 from clue_drake.systems.schedule import TickSchedule
+from clue_drake.world.categories import SMALL_OBJECT_CATEGORIES
 
 REPO = Path(__file__).resolve().parents[1]
 TWO_ROOMS = REPO / "clue_drake" / "data" / "houses" / "two_rooms.json"
@@ -75,6 +76,23 @@ def test_scenario_text_overrides_the_file_as_hardware_sims_does(tmp_path):
         load_scenario(f, text="{mapping: {colour: red}}")
     # Paths in the text are the caller's (relative to the working directory).
     assert load_scenario(f, text="{house: {file: h.json}}").house.file == "h.json"
+
+
+def test_the_scenario_switches_small_objects_off_and_names_a_bad_value(tmp_path):
+    def generated(small_objects):
+        s = preset_scenario("clue")
+        s.house.seed, s.house.small_objects = 3, small_objects
+        return scenario_house(s)
+
+    with_small, bare = generated(True), generated(False)
+    small = [o for o in with_small.objects if o.category in SMALL_OBJECT_CATEGORIES]
+    assert len(small) > 0 and not any(o.category in SMALL_OBJECT_CATEGORIES for o in bare.objects)
+    # Only the small objects differ: the furniture is the same, object for object.
+    assert [o for o in with_small.objects if o not in small] == bare.objects
+    path = tmp_path / "bad.yaml"
+    path.write_text("house: {seed: 3, small_objects: maybe}\n")
+    with pytest.raises(ValueError, match=r"small_objects"):
+        load_scenario(str(path))
 
 
 def test_unknown_target_and_missing_category_fail_clearly():

@@ -92,7 +92,9 @@ class ClueDiagram:
 def scenario_house(scenario: Scenario) -> House:
     if scenario.house.file:
         return load_house(scenario.house.file)
-    return generate_house(scenario.house.seed, house_config(scenario.house.size, scenario.house.counterfactual))
+    config = replace(house_config(scenario.house.size, scenario.house.counterfactual),
+                     small_objects=scenario.house.small_objects)
+    return generate_house(scenario.house.seed, config)
 
 
 def prompted_rooms(knowledge: TargetKnowledge, adapt: bool) -> list[str]:

@@ -227,6 +227,7 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
         "collision": scenario.base.collision,
         "actions": scenario.base.actions,
         "furnishing_source": clue.house.furnishing_source,
+        "small_objects": scenario.house.small_objects if not scenario.house.file else None,
         "render_engine": clue.jackal.render_engine,
         "noise_scale": scenario.perception.noise_scale,
         "odometry_drift": scenario.perception.odometry.enabled,

@@ -73,6 +73,9 @@ class HouseSource:
     file: str = ""
     size: str = "small"  # the generator's size preset for ``seed`` (docs/houses.md)
     counterfactual: str = ""  # the generator's counterfactual rule for ``seed`` ("" = none; docs/houses.md)
+    small_objects: bool = True
+    """The generator's small objects on surfaces for ``seed`` (docs/houses.md); false: the
+    house as generated before they existed, furniture identical."""
 
 
 @dataclass
@@ -136,6 +139,8 @@ class Scenario:
             raise ValueError(f"Scenario.house.counterfactual: {self.house.counterfactual!r} applies to a "
                              f"generated house, not to the house file {self.house.file!r}")
         check_rule(self.house.counterfactual)
+        if not isinstance(self.house.small_objects, bool):
+            raise ValueError(f"Scenario.house.small_objects: expected true or false, got {self.house.small_objects!r}")
         if self.world.kind != "simulation" and self.perception.odometry.enabled:
             raise ValueError(f"Scenario.perception.odometry: drift is simulated; on world.kind "
                              f"{self.world.kind!r} the robot's own odometry drifts (set its rates to 0)")
