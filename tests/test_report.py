@@ -250,11 +250,12 @@ def test_paired_comparisons_use_only_the_shared_episodes(tmp_path):
 
 def test_verification_cost_and_the_issue_18_plots(tmp_path):
     cost = {"verify_views": 3, "verify_ticks": 20, "verify_metres": 4.0, "verify_accept": 1, "verify_reject": 1,
-            "verify_defer": 0, "verify_single_view": 0, "verify_view_on_the_way": 1, "verify_right": 1}
+            "verify_defer": 0, "verify_single_view": 0, "verify_view_on_the_way": 1,
+            "verify_view_another_range": 1, "verify_right": 1}
     rows = [_row("e0", "clue", start_distance=3.0, **cost),
             _row("e1", "clue", success=0.0, spl=0.0, start_distance=9.0, **{**cost, "verify_views": 1})]
     (tmp_path / RESULTS_FILE).write_text("".join(json.dumps(r) + "\n" for r in rows))
     report = write_report(tmp_path).read_text()
-    assert "| clue | 2 | 2.00 | 20.0 | 4.00 | 2 / 2 / 0 | 0 | 2 | 2 of 4 |" in report
+    assert "| clue | 2 | 2.00 | 20.0 | 4.00 | 2 / 2 / 0 | 0 | 2 | 2 | 2 of 4 |" in report
     for name in ("failures.png", "sr_vs_entropy.png", "spl_vs_distance.png"):
         assert (tmp_path / name).stat().st_size > 1000 and f"]({name})" in report

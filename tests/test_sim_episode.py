@@ -167,7 +167,8 @@ def test_whole_episode_finds_the_toilet_in_the_small_house_and_counts_its_verifi
     verify_ticks = sum(m == NavMode.VERIFY for m in modes.values())
     assert r["verify_ticks"] == events["accept"] - events["candidate"] == verify_ticks
     assert (r["verify_views"], r["verify_accept"], r["verify_reject"], r["verify_defer"],
-            r["verify_single_view"], r["verify_view_on_the_way"], r["verify_right"]) == (2, 1, 0, 0, 0, 0, 1)
+            r["verify_single_view"], r["verify_view_on_the_way"], r["verify_view_another_range"],
+            r["verify_right"]) == (2, 1, 0, 0, 0, 0, 0, 1)
     # Metres in VERIFY: the odometry of the moves commanded in VERIFY ticks (tick k's
     # command moves the base at tick k + 1, seen by the pose sample k + 2), at least
     # the straight chords between those logged poses, at most the whole path.

@@ -214,19 +214,22 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     if costed:
         lines += ["", "## Verification cost (mean per episode; decisions summed)", "",
                   "views: viewpoints a view was taken from; on the way: views taken where the way to a "
-                  "viewpoint passed another; single view: a lone agreeing view deferred for want of a "
+                  "viewpoint passed another; other range: second views from another range for want of "
+                  "another bearing; single view: a lone agreeing view deferred for want of a "
                   "second; right: accept/reject decisions the ground truth bears out.", "",
                   "| method | n | views | VERIFY ticks | VERIFY m | accept / reject / defer | single view "
-                  "| on the way | right |", "|---|---|---|---|---|---|---|---|---|"]
+                  "| on the way | other range | right |", "|---|---|---|---|---|---|---|---|---|---|"]
         for m in methods:
             rs = [r for r in costed if r["method"] == m]
             total = {k: sum(r.get(f"verify_{k}", 0) for r in rs)
-                     for k in ("accept", "reject", "defer", "single_view", "view_on_the_way", "right")}
+                     for k in ("accept", "reject", "defer", "single_view", "view_on_the_way", "view_another_range",
+                               "right")}
             lines.append(f"| {m} | {len(rs)} | {_num(bounded_mean([r['verify_views'] for r in rs]), 2)} "
                          f"| {_num(bounded_mean([r['verify_ticks'] for r in rs]), 1)} "
                          f"| {_num(bounded_mean([r['verify_metres'] for r in rs]), 2)} "
                          f"| {total['accept']} / {total['reject']} / {total['defer']} | {total['single_view']} "
-                         f"| {total['view_on_the_way']} | {total['right']} of {total['accept'] + total['reject']} |")
+                         f"| {total['view_on_the_way']} | {total['view_another_range']} "
+                         f"| {total['right']} of {total['accept'] + total['reject']} |")
 
     stages = sorted({k for r in rows for k in r.get("stage_ms", {})})
     if stages:

@@ -251,14 +251,15 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
 def verification_cost(out: dict, house, category: str, radius: float = 1.0) -> dict:
     """What verification cost and how well it judged, for the result row: ticks and
     metres in VERIFY, views taken ("view_on_the_way": those taken where the way to a
-    viewpoint passed another), decisions by kind ("single_view": an agreeing lone view
-    deferred for want of a second viewpoint, so also counted in "defer"), and how
+    viewpoint passed another; "view_another_range": second views taken from another
+    range for want of another bearing), decisions by kind ("single_view": an agreeing
+    lone view deferred for want of a second viewpoint, so also counted in "defer"), and how
     many accept/reject decisions were right by the house's ground truth (a candidate
     within ``radius`` of an instance of the target category is real; the 1.0 m of
     Habitat's goal view points). Evaluation only: the agent never reads it."""
     nav = out["navigator"]
     instances = [Polygon(o.footprint()) for o in house.objects_of(category)]
-    kinds = ("accept", "reject", "defer", "single_view", "view_on_the_way")
+    kinds = ("accept", "reject", "defer", "single_view", "view_on_the_way", "view_another_range")
     counts = dict.fromkeys(kinds, 0)
     right = 0
     for _, kind, position in nav.events:
