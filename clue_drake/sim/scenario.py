@@ -52,7 +52,6 @@ from clue_drake.core.exploration import ExplorationParams
 from clue_drake.core.fusion import FusionParams
 from clue_drake.core.knowledge_adaptation import KnowledgeAdaptationParams
 from clue_drake.core.object_cues import ObjectCueParams
-from clue_drake.core.path_following import FollowerParams
 from clue_drake.core.peer_stopping import PeerStoppingParams
 from clue_drake.core.planning import PlanningParams
 from clue_drake.core.value_map import ValueMapParams
@@ -110,16 +109,11 @@ class Scenario:
     """Online adaptation of P(room | target) and the contextual objects (preset
     ``clue_adaptive``; docs/knowledge.md, "Online adaptation")."""
     exploration: ExplorationSystemsConfig = field(default_factory=lambda: ExplorationSystemsConfig(
-        planning=PlanningParams(safety_margin=0.10),
-        follower=FollowerParams(turn_in_place_angle=0.3)))
+        planning=PlanningParams(safety_margin=0.10)))
     """The closed loop's margin is 0.10 m, not PlanningParams' 0.05: with 0.05 the agent
     grazed objects it had seen, whose mapped edge lies up to a cell short of the real
     one; 0.10 cut contacts per episode 2.4 -> 0.4 (clue), 1.3 -> 0.2 (vlfm), 1.3 -> 0
-    (apexnav) on the tuning set (docs/verification.md, "Contacts"). The follower turns
-    on the spot above 0.3 rad of heading error, not FollowerParams' 0.6: fewer arcs
-    sweeping the disc into walls; clue on tuning houses 900-911 SR 10/12 -> 11/12,
-    contacts 2.00 -> 0.33 per episode, 912-919 SR 4/8 -> 5/8, 5.25 -> 3.88
-    (docs/verification.md, "The follower's arcs")."""
+    (apexnav) on the tuning set (docs/verification.md, "Contacts")."""
     world: WorldConfig = field(default_factory=WorldConfig)
     """The world side: the simulator (default) or a robot over ROS (docs/hardware.md)."""
 
