@@ -209,8 +209,7 @@ def test_the_back_off_turns_instead_when_the_way_back_is_blocked():
     behind.data[38:42, 34] = OCCUPIED  # x 1.70-1.75: 0.25-0.3 m behind the centre
     beside = room()
     beside.data[44, 30:40] = OCCUPIED  # y 2.20-2.25, x 1.5-2.0: level with the side
-    # Reversing along the wall beside it (0.225 m away all along) does not close in.
-    for geo, backs in ((free, True), (behind, False), (beside, True), (None, True)):
+    for geo, backs in ((free, True), (behind, False), (beside, False), (None, True)):
         m = StuckMonitor(StuckParams(), TICK)
         out = [m.update(pose, want, c, geo) for c in (0, 1, 1, 1, 1)]
         expected = ([(-0.2, 0.0)] * 3 + [(0.0, 0.8)] if backs else [(0.0, 0.8), (0.0, 0.8), (0.5, 0.0), (0.5, 0.0)])

@@ -158,28 +158,20 @@ def follow_path(path, pose, params: FollowerParams, geo: GridLayer | None = None
 
 
 def _arc_closes_in(pose, v: float, omega: float, geo: GridLayer, params: FollowerParams) -> bool:
-    """Whether driving (v, omega) for ``guard_horizon`` closes in on an OCCUPIED cell
-    of ``geo`` below ``guard_clearance`` (:func:`closes_in`)."""
-    reach = abs(v) * params.guard_horizon + params.guard_clearance
-    return closes_in(pose, v, omega, params.guard_horizon,
-                     occupied_near(geo, pose[:2], reach), params.guard_clearance)
-
-
-def closes_in(pose, v: float, omega: float, duration: float, obstacles, clearance: float) -> bool:
-    """Whether driving (v, omega) for ``duration`` from ``pose`` brings the centre
-    nearer than ``clearance`` to one of ``obstacles`` (N, 2), and nearer than it is now:
-    a robot already that close may still drive away from it or along it."""
-    obstacles = np.asarray(obstacles, float).reshape(-1, 2)
-    if len(obstacles) == 0:
+    """Whether driving (v, omega) for ``guard_horizon`` brings the centre nearer than
+    ``guard_clearance`` to an OCCUPIED cell of ``geo``, and nearer than it is now (a
+    robot already that close may still drive away or along)."""
+    xy = np.asarray(pose[:2], float)
+    occupied = occupied_near(geo, xy, v * params.guard_horizon + params.guard_clearance)
+    if len(occupied) == 0:
         return False
     steps = 8
-    xy = np.asarray(pose[:2], float)
-    arc = np.array([integrate_unicycle(pose, v, omega, duration * k / steps)[:2]
+    arc = np.array([integrate_unicycle(pose, v, omega, params.guard_horizon * k / steps)[:2]
                     for k in range(1, steps + 1)])
-    now = float(np.min(np.linalg.norm(obstacles - xy, axis=1)))
-    ahead = float(np.min(np.linalg.norm(obstacles[None] - arc[:, None], axis=2)))
+    now = float(np.min(np.linalg.norm(occupied - xy, axis=1)))
+    ahead = float(np.min(np.linalg.norm(occupied[None] - arc[:, None], axis=2)))
     # A cell's worth of slack: driving along a wall, the nearest cell centre ripples.
-    return ahead < clearance and ahead < now - 0.01
+    return ahead < params.guard_clearance and ahead < now - 0.01
 
 
 def occupied_near(geo: GridLayer, xy, reach: float) -> np.ndarray:
@@ -229,10 +221,9 @@ class StuckParams:
     """(m) points along that segment (the planner blocks a disc of
     ``PlanningParams.virtual_obstacle_radius`` = 0.1 m round each: they join)."""
     backoff_clearance: float = 0.23
-    """(m) the back-off is blocked when it would bring the centre nearer than this to an
-    OCCUPIED cell of the map, or to a point run into before, and nearer than it is now
-    (the 0.18 m disc and one 0.05 m cell for the map's short edges); reversing along a
-    wall it is already that close to is not blocked."""
+    """(m) the back-off is blocked when an OCCUPIED cell of the map, or a point run into
+    before, lies within this of the line the centre would reverse along, behind the
+    robot (the 0.18 m disc and one 0.05 m cell for the map's short edges)."""
     max_blocked_points: int = 200
     """Keep at most this many reported points (oldest dropped; 28 segments)."""
     bumper: bool = True
@@ -329,26 +320,30 @@ class StuckMonitor:
             self.gave_up = True
         side = 1.0 if self.recoveries % 2 else -1.0
         turn = [Command(0.0, side * p.rotate_speed)] * p.rotate_ticks
-        back = -p.backoff_speed if forward else p.backoff_speed
-        if self._way_back_blocked(pose, back, geo):
+        back_distance = p.backoff_ticks * p.backoff_speed * self.tick_period
+        if self._way_back_blocked(xy, -ahead, back_distance, geo):
             self.turned_instead += 1
             self.recovery = turn
         else:
+            back = -p.backoff_speed if forward else p.backoff_speed
             self.recovery = [Command(back, 0.0)] * p.backoff_ticks + turn
         self.positions, self.commanded = [], []
         return self.recovery.pop(0)
 
-    def _way_back_blocked(self, pose, back_speed: float, geo: GridLayer | None) -> bool:
-        """Whether the back-off (``back_speed`` for ``backoff_ticks``) closes in below
-        ``backoff_clearance`` on an OCCUPIED cell of ``geo`` or a point run into
-        before (the latest bump's own segment left out: it lies ahead)."""
+    def _way_back_blocked(self, xy, back, distance: float, geo: GridLayer | None) -> bool:
+        """Whether an OCCUPIED cell of ``geo`` or a point run into before (the latest
+        bump's own segment left out: it lies ahead) lies in the strip the disc would
+        sweep reversing ``distance`` along the unit vector ``back``: behind the centre,
+        up to ``distance`` + the clearance along it, within the clearance across it."""
         p = self.params
-        duration = p.backoff_ticks * self.tick_period
-        latest = len(bump_segment(pose[:2], (1.0, 0.0), p))
+        latest = len(bump_segment(xy, back, p))
         points = [np.asarray(self.blocked_points[:-latest], float).reshape(-1, 2)]
         if geo is not None:
-            points.append(occupied_near(geo, pose[:2], abs(back_speed) * duration + p.backoff_clearance))
-        return closes_in(pose, back_speed, 0.0, duration, np.vstack(points), p.backoff_clearance)
+            points.append(occupied_near(geo, xy, distance + p.backoff_clearance))
+        d = np.vstack(points) - xy
+        along, across = d @ back, np.abs(d @ np.array([-back[1], back[0]]))
+        return bool(np.any((along > 0) & (along <= distance + p.backoff_clearance)
+                           & (across < p.backoff_clearance)))
 
 
 def bump_segment(xy, ahead, params: StuckParams) -> list[np.ndarray]:
