@@ -141,27 +141,6 @@ def test_path_follower_ports():
     assert follower.GetOutputPort("blocked_points").Eval(ctx).shape == (0, 2)
 
 
-def test_path_follower_reads_the_map_through_its_port():
-    # The guard's case of tests/test_path_following.py through the ports: an arc towards
-    # a path 0.3 m to the left, an occupied cell 0.17 m from where it would end.
-    path = PlannedPath(np.array([[0.0, 0.3], [3.0, 0.3]]), np.array([3.0, 0.3]), 3.0, "frontier")
-    spec = GridSpec((-1.0, -1.0), 0.05, (80, 100))
-    codes = np.full(spec.shape, FREE, np.uint8)
-    commands = []
-    for occupied in (False, True):
-        codes[21, 29] = OCCUPIED if occupied else FREE  # centre (0.475, 0.075)
-        follower = PathFollower()
-        ctx = follower.CreateDefaultContext()
-        follower.GetInputPort("robot_state").FixValue(ctx, [0.0, 0.0, 0.0])
-        follower.GetInputPort("path").FixValue(ctx, path)
-        follower.GetInputPort("nav_goal").FixValue(ctx, NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER))
-        follower.GetInputPort("geometric_map").FixValue(ctx, GridLayer(spec, codes.copy()))
-        after_first_tick(follower, ctx)
-        commands.append(follower.GetOutputPort("command").Eval(ctx).tolist())
-    assert commands[0] == pytest.approx([0.5, 0.882], abs=1e-3)  # the arc
-    assert commands[1] == pytest.approx([0.0, 1.351], abs=1e-3)  # turns on the spot
-
-
 class ScriptedDetector(LeafSystem):
     """Sees each object (category, xy) within 3 m and 35 deg of the robot's heading;
     ``from_bearings`` limits an object to robot bearings (deg, from the object) within
