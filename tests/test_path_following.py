@@ -30,39 +30,31 @@ def clearance(world: GridLayer, xy) -> float:
 
 def drive(pose, command, world, substeps=8):
     """Integrate a unicycle for one tick; a substep that would bring the base within
-    its radius of an occupied cell (half a cell's diagonal allowed) is not taken.
-    Returns the pose and whether a substep was blocked (a contact)."""
+    its radius of an occupied cell (half a cell's diagonal allowed) is not taken."""
     x, y, th = pose
     dt = TICK / substeps
-    blocked = False
     for _ in range(substeps):
         th = th + command.omega * dt
         nx, ny = x + command.v * dt * math.cos(th), y + command.v * dt * math.sin(th)
         if clearance(world, (nx, ny)) >= RADIUS - 0.035:
             x, y = nx, ny
-        else:
-            blocked = True
-    return np.array([x, y, math.atan2(math.sin(th), math.cos(th))]), blocked
+    return np.array([x, y, math.atan2(math.sin(th), math.cos(th))])
 
 
-def run(world, known, start, goal, ticks, monitor=None, bumper=False):
-    """Replan on ``known`` every tick and follow; returns the poses and the ticks used.
-    ``bumper``: the monitor also reads the contact count (and the follower and the
-    back-off look at ``known``)."""
+def run(world, known, start, goal, ticks, monitor=None):
+    """Replan on ``known`` every tick and follow; returns the poses and the ticks used."""
     params, follower = PlanningParams(), FollowerParams()
-    pose, poses, contacts = np.asarray(start, float), [np.asarray(start, float)], 0
-    geo = known if bumper else None
+    pose, poses = np.asarray(start, float), [np.asarray(start, float)]
     for tick in range(ticks):
         virtual = monitor.blocked_points if monitor else None
         t = traversable_mask(known, params, agent_xy=pose[:2], virtual_obstacles_xy=virtual)
         path = compute_distance_field(t, known.spec, pose[:2]).path_to(goal, 0.5)
-        command = follow_path(path.waypoints, pose, follower, geo)
+        command = follow_path(path.waypoints, pose, follower)
         if command.reached:
             return np.array(poses), tick
         if monitor:
-            command = monitor.update(pose, command, contacts if bumper else None, geo)
-        pose, blocked = drive(pose, command, world)
-        contacts += blocked
+            command = monitor.update(pose, command)
+        pose = drive(pose, command, world)
         poses.append(pose)
     return np.array(poses), None
 
@@ -118,9 +110,7 @@ def test_stuck_monitor_detects_backs_off_and_rotates():
     # Six ticks told to drive 6 * 0.5 * 0.4 = 1.2 m, moved 0: stuck on the 7th update.
     assert all(c is want for c in out[:6])
     assert (out[6].v, out[6].omega) == (-0.2, 0.0) and m.recovering
-    # A segment across the front, 0.28 m ahead, 0.3 m to either side, points 0.1 m apart.
-    assert np.allclose(m.blocked_points, [[1.28, 2.0], [1.28, 2.1], [1.28, 1.9], [1.28, 2.2],
-                                          [1.28, 1.8], [1.28, 2.3], [1.28, 1.7]])
+    assert np.allclose(m.blocked_points[-1], [1.28, 2.0])  # 0.28 m ahead
     rest = [m.update(pose, want) for _ in range(4)]
     assert [(c.v, c.omega) for c in rest] == [(-0.2, 0.0), (-0.2, 0.0), (0.0, 0.8), (0.0, 0.8)]
     assert not m.recovering and m.recoveries == 1 and not m.gave_up
@@ -135,8 +125,7 @@ def test_the_bumper_starts_the_recovery_at_the_first_contact():
         pose = np.array([1.0, 2.0, 0.0])
         out = [m.update(pose, want, contacts) for contacts in (0, 0, 1, 1, 1, 1, 1)]
         assert all(c is want for c in out[:backs_at]) and out[backs_at].v == -0.2
-        assert np.allclose(m.blocked_points[0], [1.28, 2.0]) and len(m.blocked_points) == 7
-        assert m.bumps == int(bumper)
+        assert np.allclose(m.blocked_points, [[1.28, 2.0]]) and m.bumps == int(bumper)
     # No bumper connected (contacts None): the stuck detection alone, as before.
     m = StuckMonitor(StuckParams(), TICK)
     assert [m.update(np.zeros(3), want, None) for _ in range(6)] == [want] * 6 and m.bumps == 0
@@ -172,74 +161,3 @@ def test_wedged_robot_recovers_and_progresses():
     assert contact <= 9
     backing = next(i for i in range(contact, len(poses) - 1) if poses[i + 1][0] < poses[i][0] - 1e-3)
     assert backing - contact <= 7
-
-
-def test_a_bump_blocks_a_segment_across_the_front_and_the_planner_goes_round_it():
-    # A 1.2 m edge across the way (x = 2.0, y 1.4-2.6) that the map does not show: the
-    # bump at its middle blocks 0.3 m either side (+ the 0.1 m point radius + the
-    # planner's 0.23 m inflation: 0.63 m; one cell's slack), so the next path passes the
-    # segment's centre 0.63 m to the side, not 0.33 m as for a single point: fewer bumps
-    # along the edge.
-    known, world = room(), room()
-    world.data[28:52, 40] = OCCUPIED
-    bumps, first = {}, {}
-    for half_width in (0.3, 0.0):
-        monitor = StuckMonitor(StuckParams(contact_half_width=half_width), TICK)
-        poses, ticks = run(world, known, start=(0.8, 2.0, 0.0), goal=(3.3, 2.0), ticks=80,
-                           monitor=monitor, bumper=True)
-        assert ticks is not None and not monitor.gave_up, half_width
-        assert min(clearance(world, p[:2]) for p in poses) >= RADIUS - 0.035
-        bumps[half_width] = monitor.bumps
-        first[half_width] = monitor.blocked_points[:7 if half_width else 1]
-    assert np.allclose(first[0.3][0], [2.14, 2.0], atol=0.05)  # 0.28 m ahead of a centre stopped at 1.86
-    for half_width, keeps in ((0.3, 0.63), (0.0, 0.33)):
-        t = traversable_mask(known, PlanningParams(), agent_xy=(0.8, 2.0), virtual_obstacles_xy=first[half_width])
-        path = compute_distance_field(t, known.spec, (0.8, 2.0)).path_to((3.3, 2.0), 0.5).waypoints
-        dense = np.vstack([np.linspace(a, b, 50) for a, b in zip(path[:-1], path[1:])])
-        crossing = dense[np.argmin(np.abs(dense[:, 0] - first[half_width][0][0]))]
-        assert keeps - 0.05 < abs(crossing[1] - first[half_width][0][1]) < keeps + 0.15, (half_width, crossing)
-    assert bumps[0.3] < bumps[0.0], bumps  # 3 against 4 here
-
-
-def test_the_back_off_turns_instead_when_the_way_back_is_blocked():
-    want = Command(0.5, 0.0)
-    pose = np.array([2.0, 2.0, 0.0])
-    free = room()
-    behind = room()
-    behind.data[38:42, 34] = OCCUPIED  # x 1.70-1.75: 0.25-0.3 m behind the centre
-    beside = room()
-    beside.data[44, 30:40] = OCCUPIED  # y 2.20-2.25, x 1.5-2.0: level with the side
-    for geo, backs in ((free, True), (behind, False), (beside, False), (None, True)):
-        m = StuckMonitor(StuckParams(), TICK)
-        out = [m.update(pose, want, c, geo) for c in (0, 1, 1, 1, 1)]
-        expected = ([(-0.2, 0.0)] * 3 + [(0.0, 0.8)] if backs else [(0.0, 0.8), (0.0, 0.8), (0.5, 0.0), (0.5, 0.0)])
-        assert [(c.v, c.omega) for c in out[1:]] == expected
-        assert m.turned_instead == int(not backs)
-    # What it ran into before counts as well: a bump from behind leaves a segment there.
-    m = StuckMonitor(StuckParams(), TICK)
-    m.update(pose, Command(-0.2, 0.0), 0)
-    assert m.update(pose, Command(-0.2, 0.0), 1).v == 0.2 and m.turned_instead == 0
-    for _ in range(4):
-        m.update(pose, want, 1)
-    assert m.update(pose, want, 1) is want
-    assert (m.update(pose, want, 2).v, m.turned_instead) == (0.0, 1)
-
-
-def test_the_guard_turns_on_the_spot_rather_than_sweep_an_arc_into_a_mapped_obstacle():
-    # Path 0.3 m to the left: the arc (0.5 m/s, 2 * 0.5 * sin(0.540) / 0.583 = 0.882 rad/s)
-    # ends 0.65 s on at (0.307, 0.090), 0.169 m from an occupied cell at (0.475, 0.075)
-    # that is 0.481 m away now: it turns on the spot (2.5 * 0.540 = 1.351 rad/s) instead.
-    path, pose = [[0, 0.3], [3, 0.3]], np.array([0.0, 0.0, 0.0])
-    geo = GridLayer(GridSpec((-1.0, -1.0), 0.05, (80, 100)), np.full((80, 100), FREE, np.uint8))
-    assert (follow_path(path, pose, FollowerParams(), geo).v,
-            follow_path(path, pose, FollowerParams(), geo).omega) == (0.5, pytest.approx(0.882, abs=1e-3))
-    geo.data[21, 29] = OCCUPIED  # centre (0.475, 0.075)
-    c = follow_path(path, pose, FollowerParams(), geo)
-    assert (c.v, c.omega) == (0.0, pytest.approx(1.351, abs=1e-3))
-    assert follow_path(path, pose, FollowerParams()).omega == pytest.approx(0.882, abs=1e-3)
-    # Facing the aim point (within 0.1 rad), it drives straight at it.
-    c = follow_path(path, [0.0, 0.0, 0.5], FollowerParams(), geo)
-    assert (c.v, c.omega) == (0.5, 0.0)
-    # Already that close but driving away: not held back.
-    c = follow_path([[0, 0], [-3, 0]], [0.3, 0.0, math.pi], FollowerParams(), geo)
-    assert (c.v, c.omega) == (0.5, pytest.approx(0.0, abs=1e-6))

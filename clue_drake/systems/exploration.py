@@ -8,7 +8,7 @@ within the same tick::
 
     verifier  NavigationVerifier  detections, pose, map, reachability  -> nav_goal, mode
     planner   FrontierPlanner     map, frontiers, v_sem, nav_goal      -> path, reachability
-    follower  PathFollower        path, nav_goal, pose, contacts, map  -> command [v, omega]
+    follower  PathFollower        path, nav_goal, pose, contacts       -> command [v, omega]
 
 Every output is read from state, so the loop through the base (command -> pose ->
 verifier) has no algebraic loop; the verifier reads the planner's and follower's status
@@ -294,7 +294,6 @@ class PathFollower(LeafSystem):
         - nav_goal
         - robot_state
         - contact_count
-        - geometric_map
         output_ports:
         - command
         - follower_status
@@ -304,9 +303,7 @@ class PathFollower(LeafSystem):
     NavigationVerifier's NavGoal (ROTATE: turn to its heading; STOP: stand still;
     FRONTIER/POINT: follow the path); ``robot_state`` [x, y, theta];
     ``contact_count`` [contacts] the bumper (DiffDriveBase's "contact_count"; optional:
-    unconnected, only the stuck detection acts); ``geometric_map`` GridLayer of codes,
-    which the recovery looks at before it backs off (optional: unconnected, it looks
-    only at what it ran into before).
+    unconnected, only the stuck detection acts).
 
     Outputs: ``command`` [v (m/s), omega (rad/s)], held for the whole tick (feed it to
     DiffDriveBase's "command"); ``follower_status`` :class:`FollowerStatus`;
@@ -328,7 +325,6 @@ class PathFollower(LeafSystem):
             "nav_goal", AbstractValue.Make(NavGoal(NavMode.INIT_SPIN, GoalKind.STOP)))
         self._pose = self.DeclareVectorInputPort("robot_state", 3)
         self._contacts = self.DeclareVectorInputPort("contact_count", 1)
-        self._geo = self.DeclareAbstractInputPort("geometric_map", AbstractValue.Make(None))
         self._command = self.DeclareDiscreteState(2)
         self._state = self.DeclareAbstractState(AbstractValue.Make(
             StuckMonitor(stuck, schedule.period)))
@@ -356,17 +352,14 @@ class PathFollower(LeafSystem):
         path: PlannedPath = self._path.Eval(context)
         monitor: StuckMonitor = state.get_mutable_abstract_state(self._state).get_mutable_value()
         contacts = int(self._contacts.Eval(context)[0]) if self._contacts.HasValue(context) else None
-        geo = _grid_layer(self, self._geo, context) if self._geo.HasValue(context) else None
         if goal.kind == GoalKind.STOP:
             command = Command(0.0, 0.0)
+        elif goal.kind == GoalKind.ROTATE:
+            command = monitor.update(pose, turn_towards(pose, goal.heading, self._params), contacts)
+        elif path.is_empty:
+            command = monitor.update(pose, Command(0.0, 0.0), contacts)
         else:
-            if goal.kind == GoalKind.ROTATE:
-                wanted = turn_towards(pose, goal.heading, self._params)
-            elif path.is_empty:
-                wanted = Command(0.0, 0.0)
-            else:
-                wanted = follow_path(path.waypoints, pose, self._params, geo)
-            command = monitor.update(pose, wanted, contacts, geo)
+            command = monitor.update(pose, follow_path(path.waypoints, pose, self._params), contacts)
         state.get_mutable_discrete_state(self._command).SetFromVector([command.v, command.omega])
         return EventStatus.Succeeded()
 
@@ -412,8 +405,7 @@ def AddExplorationSystems(*, builder: DiagramBuilder, target: str, max_ticks: in
                                (follower, planner, "blocked_points")):
         builder.Connect(source.GetOutputPort(name), sink.GetInputPort(name))
     for port, inputs in ((geometric_map, [planner.GetInputPort("geometric_map"),
-                                          verifier.GetInputPort("geometric_map"),
-                                          follower.GetInputPort("geometric_map")]),
+                                          verifier.GetInputPort("geometric_map")]),
                          (frontiers, [planner.GetInputPort("frontiers")]),
                          (v_sem, [planner.GetInputPort("v_sem")]),
                          (detections, [verifier.GetInputPort("detections")]),
