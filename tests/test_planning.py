@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
+import scipy.ndimage
 
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import (
     PlanningParams,
+    _descend,
     cells_within,
     coarsen,
     compute_distance_field,
@@ -154,6 +156,48 @@ def test_prune_straight_line_keeps_ends():
     assert prune_path(cells, t).tolist() == [0, 9]
 
 
+def _one_line_free(traversable, a, b):
+    """The segment test as one np.linspace per segment (the per-pair form the batched
+    pruning replaced): the specification the batches must match exactly."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n = int(np.ceil(4 * np.abs(b - a).max())) + 1
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    cells = np.floor(a + t * (b - a) + 0.5).astype(np.int64)
+    return bool(traversable[cells[:, 0], cells[:, 1]].all())
+
+
+def test_prune_corner_keeps_the_turn():
+    # An L-shaped corridor: row 0 then column 9; the inner block hides the far leg.
+    t = np.zeros((10, 10), bool)
+    t[0, :] = True
+    t[:, 9] = True
+    cells = np.array([[0, c] for c in range(10)] + [[r, 9] for r in range(1, 10)])
+    assert prune_path(cells, t).tolist() == [0, 9, 18]
+
+
+def test_batched_pruning_matches_the_segment_by_segment_one():
+    # Real descents on random rooms with pillars: the batched tests keep exactly the
+    # waypoints that skipping ahead one segment test at a time keeps.
+    rng = np.random.default_rng(3)
+    for trial in range(12):
+        geo = free_map(60, 90)
+        for r, c in rng.integers([5, 5], [55, 85], size=(25, 2)):
+            geo.data[r:r + 3, c:c + 3] = OCCUPIED
+        t = traversable_mask(geo, PlanningParams(safety_margin=0.0))
+        field = compute_distance_field(t, geo.spec, (0.3, 0.3))
+        goals = np.argwhere(field.reachable)[rng.integers(0, field.reachable.sum(), 5)]
+        for goal in goals:
+            cells = _descend(field.distance, tuple(goal))
+            keep, i = [0], 0
+            while i < len(cells) - 1:
+                j = i + 1
+                while j + 1 < len(cells) and _one_line_free(field.traversable, cells[i], cells[j + 1]):
+                    j += 1
+                keep.append(j)
+                i = j
+            assert prune_path(cells, field.traversable).tolist() == keep, (trial, goal)
+
+
 def test_bad_map_codes_raise():
     geo = free_map(5, 5)
     geo.data[2, 2] = 7
@@ -179,3 +223,25 @@ def test_traversable_mask_does_not_depend_on_the_unexplored_rest_of_the_map():
         assert t_big.sum() == t_small.sum() > 0
     # Nothing seen and no agent: nothing is traversable.
     assert not traversable_mask(GridLayer(big.spec, np.zeros((240, 360), np.uint8)), PlanningParams()).any()
+
+
+def test_snap_of_reachable_points_skips_the_transform_and_agrees_with_it():
+    # Points on reachable cells snap to their own cell without the distance transform;
+    # a later call with a blocked point computes it, and both agree with the transform.
+    geo = wall_with_gap()
+    field = compute_distance_field(traversable_mask(geo, PlanningParams()), geo.spec, (1.0, 1.0))
+    reachable = np.argwhere(field.reachable)[::97]
+    pts = field.spec.cell_to_world(reachable[:, 0], reachable[:, 1])
+    rows, cols, ok = field.snap(pts, 0.5)
+    assert field._nearest is None
+    assert ok.all() and rows.tolist() == reachable[:, 0].tolist() and cols.tolist() == reachable[:, 1].tolist()
+    wall = np.array([[3.0, 1.0]])  # on the wall: the transform is needed
+    r, c, ok_wall = field.snap(np.vstack([pts, wall]), 0.5)
+    assert field._nearest is not None and ok_wall.all()
+    assert r[:-1].tolist() == rows.tolist() and c[:-1].tolist() == cols.tolist()
+    # The wall point's stand-in: the transform's nearest reachable cell, 5 cells east of
+    # its cell (column 60, the wall's east one: r_a + margin = 0.23 m = 4.6 cells blocked).
+    _, (ir, ic) = scipy.ndimage.distance_transform_edt(~field.reachable, return_indices=True)
+    wr, wc = field.spec.world_to_cell(wall)
+    assert (r[-1], c[-1]) == (ir[wr[0], wc[0]], ic[wr[0], wc[0]])
+    assert np.hypot(r[-1] - wr[0], c[-1] - wc[0]) == 5

@@ -199,15 +199,19 @@ class DistanceField:
         """For world points ``xy`` (N, 2): (rows, cols, ok) of the nearest reachable cell
         to each; ``ok`` is False where none lies within ``max_distance`` (m)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        if self._nearest is None:
-            # One Euclidean distance transform gives every cell's nearest reachable cell.
-            self._nearest = scipy.ndimage.distance_transform_edt(
-                ~self.reachable, return_distances=False, return_indices=True)
         rows, cols = self.spec.world_to_cell(xy)
         rows = np.clip(rows, 0, self.spec.rows - 1)
         cols = np.clip(cols, 0, self.spec.cols - 1)
-        nr = self._nearest[0][rows, cols]
-        nc = self._nearest[1][rows, cols]
+        if self._nearest is None and self.reachable[rows, cols].all():
+            # A reachable cell is its own nearest (the transform's index there): no transform.
+            nr, nc = rows, cols
+        else:
+            if self._nearest is None:
+                # One Euclidean distance transform gives every cell's nearest reachable cell.
+                self._nearest = scipy.ndimage.distance_transform_edt(
+                    ~self.reachable, return_distances=False, return_indices=True)
+            nr = self._nearest[0][rows, cols]
+            nc = self._nearest[1][rows, cols]
         gap = np.linalg.norm(self.spec.cell_to_world(nr, nc) - xy, axis=-1)
         ok = self.reachable[nr, nc] & (gap <= max_distance + 1e-9)
         return nr, nc, ok
@@ -290,28 +294,43 @@ def _descend(distance: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
     return np.asarray(cells[::-1], dtype=np.int64)
 
 
-def _line_free(traversable: np.ndarray, a, b) -> bool:
-    """Whether the straight segment between the centres of cells ``a`` and ``b`` only
-    crosses traversable cells, sampled every quarter cell (a Bresenham line can skip a
-    corner that the driven segment clips)."""
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    n = int(np.ceil(4 * np.abs(b - a).max())) + 1
-    t = np.linspace(0.0, 1.0, n)[:, None]
-    cells = np.floor(a + t * (b - a) + 0.5).astype(np.int64)
-    return bool(traversable[cells[:, 0], cells[:, 1]].all())
+def _lines_free(traversable: np.ndarray, a, ends: np.ndarray) -> np.ndarray:
+    """For each cell of ``ends`` (M, 2): whether the straight segment between the centres
+    of cell ``a`` and that cell only crosses traversable cells, sampled every quarter
+    cell (a Bresenham line can skip a corner that the driven segment clips). The samples
+    of each segment are those of ``np.linspace(0, 1, n)`` (s * (1 / (n - 1)), the last
+    exactly 1), n = 4 x its longest axis + 1; shorter segments repeat their end cell up
+    to the longest one's count, which changes no answer."""
+    a = np.asarray(a, float)
+    delta = np.asarray(ends, float) - a
+    n = np.ceil(4 * np.abs(delta).max(axis=1)).astype(np.int64) + 1
+    s = np.arange(int(n.max()), dtype=float)
+    step = 1.0 / np.maximum(n - 1, 1).astype(float)  # n = 1 (a = end): every sample is a
+    t = s[None, :] * step[:, None]
+    t[s[None, :] >= (n - 1)[:, None]] = 1.0
+    cells = np.floor(a + t[:, :, None] * delta[:, None, :] + 0.5).astype(np.int64)
+    return traversable[cells[..., 0], cells[..., 1]].all(axis=1)
 
 
 def prune_path(cells: np.ndarray, traversable: np.ndarray) -> np.ndarray:
-    """Indices of the cells to keep as waypoints: from each kept cell, skip ahead to the
-    farthest later cell still in straight line of sight over ``traversable`` cells.
-    The first and last cells are always kept."""
+    """Indices of the cells to keep as waypoints: from each kept cell, skip ahead while
+    the next later cell is still in straight line of sight over ``traversable`` cells
+    (stopping at the first that is not). The first and last cells are always kept.
+    The later cells are tested in batches (8, 16, ... at once) instead of one by one."""
     n = len(cells)
     keep = [0]
     i = 0
     while i < n - 1:
-        j = i + 1
-        while j + 1 < n and _line_free(traversable, cells[i], cells[j + 1]):
-            j += 1
+        j = i + 1  # a neighbour cell: always kept in sight
+        batch = 8
+        while j + 1 < n:
+            ahead = cells[j + 1:min(j + 1 + batch, n)]
+            free = _lines_free(traversable, cells[i], ahead)
+            if not free.all():
+                j += int(np.argmin(free))  # the last free cell before the first blocked one
+                break
+            j += len(ahead)
+            batch *= 2
         keep.append(j)
         i = j
     return np.asarray(keep, dtype=np.int64)
