@@ -1,10 +1,10 @@
 """``clue-drake bench stages``: per-tick cost of each mapping stage (paper §III-B to
 §III-F) beside the render time of the same frame, measured in the same run.
 
-A generated house is rendered at 640x480 from the room-centre view that sees the most
-map cells; the frame then goes through the core of each stage on a 30 m x 30 m map at
-0.05 m (600 x 600 cells), ``--repeats`` times, keeping the maps between repeats as a
-running episode would:
+A generated house (``--house-size``: small or hm3d, docs/houses.md) is rendered at
+640x480 from the room-centre view that sees the most map cells; the frame then goes
+through the core of each stage on a 30 m x 30 m map at 0.05 m (600 x 600 cells),
+``--repeats`` times, keeping the maps between repeats as a running episode would:
 
 - depth_projection: depth -> world points, obstacle band, visible polygon, theta;
 - geometric_map: M_geo update + frontier extraction on the whole map;
@@ -35,6 +35,7 @@ from clue_drake.core.object_cues import ObjectCueMap
 from clue_drake.core.value_map import ValueMap
 from clue_drake.perception.types import Detection
 from clue_drake.util.args import float_at_least, int_at_least
+from clue_drake.world.house import HOUSE_SIZES
 
 STAGES = ("depth_projection", "geometric_map", "value_map_integrator", "object_cue_layer",
           "semantic_fusion")
@@ -42,6 +43,8 @@ STAGES = ("depth_projection", "geometric_map", "value_map_integrator", "object_c
 
 def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int_at_least(0), default=0, help="house generator seed")
+    parser.add_argument("--house-size", choices=HOUSE_SIZES, default="small",
+                        help="house size preset (docs/houses.md)")
     parser.add_argument("--repeats", type=int_at_least(1), default=20, help="ticks timed per stage")
     parser.add_argument("--size", type=float_at_least(0.0, inclusive=False), default=30.0, help="map side [m]")
     parser.add_argument("--resolution", type=float_at_least(0.0, inclusive=False), default=0.05, help="map cell [m]")
@@ -49,10 +52,10 @@ def add_arguments(parser) -> None:
 
 def run(args) -> dict:
     # Imported here so `clue-drake --help` does not build the Drake scene modules.
-    from clue_drake.world.generator import generate_house
+    from clue_drake.world.generator import generate_house, house_config
     from clue_drake.world.scene import HouseRenderer
 
-    house = generate_house(args.seed)
+    house = generate_house(args.seed, house_config(args.house_size))
     renderer = HouseRenderer(house)
     xmin, ymin, xmax, ymax = house.bounds
     params = MappingParams(resolution=args.resolution, size_m=args.size)
@@ -95,7 +98,8 @@ def run(args) -> dict:
     figures["stages_over_render"] = round(figures["stages_total_ms"] / render_ms, 3)
     figures["goal_below_half_render"] = figures["stages_total_ms"] < 0.5 * render_ms
     figures.update({
-        "seed": args.seed, "pose_xy_yaw": [round(x, 3), round(y, 3), round(yaw, 3)],
+        "seed": args.seed, "house_size": args.house_size,
+        "pose_xy_yaw": [round(x, 3), round(y, 3), round(yaw, 3)],
         "image": [frame.intrinsics.width, frame.intrinsics.height],
         "map_cells": list(spec.shape),
         "valid_depth_fraction": round(float(valid_depth(
