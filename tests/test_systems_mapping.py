@@ -276,9 +276,13 @@ def test_bench_stages_reports_every_stage():
     from argparse import Namespace
 
     from clue_drake.bench import stages
+    from clue_drake.world.generator import generate_house, house_config
 
-    fig = stages.run(Namespace(seed=0, repeats=1, size=30.0, resolution=0.05))
+    fig = stages.run(Namespace(seed=0, house_size="hm3d", repeats=1, size=30.0, resolution=0.05))
     assert fig["map_cells"] == [600, 600] and fig["image"] == [640, 480]
+    # The frame is seen from a room centre of the HM3D-size house of that seed.
+    assert fig["house_size"] == "hm3d"
+    assert any(r.contains(fig["pose_xy_yaw"][:2]) for r in generate_house(0, house_config("hm3d")).rooms)
     parts = [fig[f"{s}_ms"] for s in stages.STAGES]
     assert all(t > 0 for t in parts) and fig["render_ms"] > 0 and fig["visible_cells"] > 0
     assert fig["stages_total_ms"] == pytest.approx(sum(parts), rel=0.05)
