@@ -70,14 +70,15 @@ def depth_edges(depth: np.ndarray, jump: float, valid: np.ndarray | None = None)
     if valid is None:
         valid = np.isfinite(depth) & (depth > 0)
     far = np.where(valid, depth, np.float32(1e6))
-    # max - min over 3x3: MORPH_GRADIENT's dilate - erode, in place (the same bits at a
-    # third of the time: no temporaries).
+    # max - min over 3x3: MORPH_GRADIENT's dilate - erode, in place (the same bits, about
+    # 30 % less CPU: fewer temporaries).
     kernel = np.ones((3, 3), np.uint8)
     spread = cv2.dilate(far, kernel)
     low = cv2.erode(far, kernel)
     spread -= low
     # Off the valid pixels the comparison's value does not matter: they are masked out.
-    edges = np.greater(spread, np.multiply(depth, jump, out=low))
+    # float32(jump) x z: what jump * depth computes for a Python float jump.
+    edges = np.greater(spread, np.multiply(depth, np.float32(jump), out=low))
     edges &= valid
     return edges
 
