@@ -22,6 +22,7 @@ from clue_drake.core.knowledge_adaptation import (
     adapt_knowledge,
     evidence_weights,
     room_at,
+    room_scores,
 )
 from clue_drake.core.object_cues import ObjectNode
 from clue_drake.knowledge.loader import KnowledgeBase
@@ -113,6 +114,19 @@ def test_room_at_reads_the_room_channels_around_the_object():
     assert room_at((2.5, 1.0), values, SPEC, channels, 0.4) is None  # nothing observed within 0.4 m
     assert room_at((2.5, 1.0), values, SPEC, channels, 0.6) == "bathroom"  # 0.4 vs 0.35 on average
     assert room_at((9.0, 9.0), values, SPEC, channels, 0.5) is None  # off the map
+
+
+def test_room_scores_average_each_room_channel_over_the_observed_disc():
+    values, channels = room_maps()
+    # Within 0.6 m of (2.5, 1.0) only the columns at x = 1.95 m and 3.05 m are observed,
+    # four cells each (|dy| <= 0.24 m): bathroom (0.4 + 0.12) / 2, kitchen (0.12 + 0.35) / 2.
+    scores = room_scores((2.5, 1.0), values, SPEC, channels, 0.6)
+    expected = np.full(len(ROOM_TYPES), 0.12)
+    expected[ROOM_TYPES.index("bathroom")], expected[ROOM_TYPES.index("kitchen")] = 0.26, 0.235
+    np.testing.assert_allclose(scores, expected, rtol=1e-6)
+    assert room_scores((2.5, 1.0), values, SPEC, channels, 0.4) is None
+    with pytest.raises(ValueError, match=r"room_scores: values of shape \(20, 40\)"):
+        room_scores((1.0, 1.0), values[..., 0], SPEC, channels, 0.5)
 
 
 def adapter_diagram(nodes):

@@ -71,16 +71,16 @@ class RoomSighting:
     room: str
 
 
-def room_at(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict[str, int],
-            radius: float) -> str | None:
-    """The room type, of ``room_channels`` (room type -> its channel in ``values``, shape
-    (rows, cols, n)), whose value is highest on average over the observed cells within
+def room_scores(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict[str, int],
+                radius: float) -> np.ndarray | None:
+    """Each room type's value, in the order of ``room_channels`` (room type -> its channel
+    in ``values``, shape (rows, cols, n)), averaged over the observed cells within
     ``radius`` of ``position_xy``; None when no cell there was observed. A cell counts as
     observed when any room channel is > 0 (scores are > 0 wherever a frame wrote them, 0
     where none did)."""
     if values.ndim != 3 or values.shape[:2] != spec.shape:
-        raise ValueError(f"room_at: values of shape {values.shape}, expected {(*spec.shape, 'n')}")
-    rooms, channels = list(room_channels), list(room_channels.values())
+        raise ValueError(f"room_scores: values of shape {values.shape}, expected {(*spec.shape, 'n')}")
+    channels = list(room_channels.values())
     x, y = float(position_xy[0]), float(position_xy[1])
     res, (x0, y0) = spec.resolution, spec.origin
     c0, c1 = max(int(np.floor((x - radius - x0) / res)), 0), min(int(np.ceil((x + radius - x0) / res)), spec.cols)
@@ -93,7 +93,16 @@ def room_at(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict
     use = (dy[:, None] ** 2 + dx[None, :] ** 2 <= radius ** 2) & (window.max(axis=2) > 0)
     if not use.any():
         return None
-    return rooms[int(np.argmax(window[use].mean(axis=0)))]
+    return window[use].mean(axis=0)
+
+
+def room_at(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict[str, int],
+            radius: float) -> str | None:
+    """The room type whose :func:`room_scores` is highest (the raw reading: on the tuning
+    set it places 81 % of sightings right, every background-normalised reading fewer;
+    docs/knowledge.md, "Online adaptation"); None when no cell near was observed."""
+    scores = room_scores(position_xy, values, spec, room_channels, radius)
+    return None if scores is None else list(room_channels)[int(np.argmax(scores))]
 
 
 def evidence_weights(prior: TargetKnowledge, room_entropy: dict[str, float]) -> dict[str, float]:
