@@ -6,13 +6,16 @@ reads each object node that bears on the target (evidence weight > 0) the way th
 adapter does (:func:`room_scores`: each room channel's mean over the observed cells
 within ``room_radius``) and places it by each rule below; a placement is right when it
 names the room type of the house's room around the node (nodes outside every room are
-left out). Rules: ``raw`` (the adapter's :func:`room_at`), the channel mean minus the
-channel's mean over all observed cells (``minus_mean``), divided by it (``ratio_mean``),
-the z-score over observed cells (``zscore``), and ``raw`` abstaining when its best two
-channels are closer than a margin. Prints one JSON line per episode and the totals.
+left out). Rules: ``raw`` (the best channel), the channel mean minus the channel's mean
+over all observed cells (``minus_mean``), divided by it (``ratio_mean``), the z-score
+over observed cells (``zscore``), and the adapter's :func:`room_at` with each margin of
+MARGINS (``raw`` abstaining when its best two channels are closer). Prints one JSON line per episode and the totals.
 
-    bash scripts/with-display.sh .venv/bin/python scripts/room_placement_accuracy.py \\
-        benchmarks/adaptation_16/tuning_counterfactual_12.json benchmarks/tuning_12.json
+    bash scripts/with-display.sh .venv/bin/python scripts/room_placement_accuracy.py --room-margin 0 \\
+        benchmarks/adaptation_16/tuning_counterfactual_12.json
+
+(``--room-margin 0``: the agent runs the rule before the margin, as when the margin was
+chosen; the rules are compared on the same frames either way.)
 """
 
 import argparse
@@ -21,12 +24,12 @@ from collections import Counter
 
 import numpy as np
 
-from clue_drake.core.knowledge_adaptation import room_scores
+from clue_drake.core.knowledge_adaptation import room_at, room_scores
 from clue_drake.eval.episodes import load_episodes
 from clue_drake.sim.diagram import build_clue_diagram
 from clue_drake.sim.episode import episode_scenario, score_episode, simulate
 
-MARGINS = (0.01, 0.02, 0.04)  # raw score units (scores live in [0, 0.5])
+MARGINS = (0.02, 0.03, 0.04, 0.06, 0.08)  # raw score units (scores live in [0, 0.5])
 
 
 def readings(scores: np.ndarray, observed: np.ndarray) -> dict[str, np.ndarray]:
@@ -37,8 +40,11 @@ def readings(scores: np.ndarray, observed: np.ndarray) -> dict[str, np.ndarray]:
             "zscore": (scores - mean) / np.maximum(std, 1e-9)}
 
 
-def episode_counts(episode, every: int) -> tuple[Counter, dict]:
-    clue = build_clue_diagram(episode_scenario(episode, "clue_adaptive"))
+def episode_counts(episode, every: int, room_margin: float | None) -> tuple[Counter, dict]:
+    scenario = episode_scenario(episode, "clue_adaptive")
+    if room_margin is not None:
+        scenario.adaptation.room_margin = room_margin
+    clue = build_clue_diagram(scenario)
     adapter = clue.mapping.knowledge_adaptation
     spec, channels, radius = adapter._spec, adapter._room_channels, adapter._params.room_radius
     rooms, relevant = list(channels), {c for c, w in adapter._weights.items() if w > 0}
@@ -61,11 +67,11 @@ def episode_counts(episode, every: int) -> tuple[Counter, dict]:
             counts["sightings"] += 1
             for rule, values in readings(scores, observed).items():
                 counts[rule] += rooms[int(np.argmax(values))] == room.type
-            best, second = np.sort(scores)[-2:][::-1]
             for margin in MARGINS:
-                if best - second >= margin:
+                placed = room_at(node.position_W[:2], data, spec, channels, radius, margin)
+                if placed is not None:
                     counts[f"raw_placed_{margin}"] += 1
-                    counts[f"raw_right_{margin}"] += rooms[int(np.argmax(scores))] == room.type
+                    counts[f"raw_right_{margin}"] += placed == room.type
 
     row = score_episode(clue, simulate(clue, on_tick=on_tick))
     return counts, {"success": row["success"], "spl": round(row["spl"], 4), "end_reason": row["end_reason"]}
@@ -76,11 +82,13 @@ def main() -> None:
     parser.add_argument("episodes", nargs="+", help="episodes JSON files")
     parser.add_argument("--count", type=int, default=12, help="first N episodes of each file")
     parser.add_argument("--every", type=int, default=10, help="read the nodes every K ticks")
+    parser.add_argument("--room-margin", type=float, default=None,
+                        help="the agent's own room_margin (default: the preset's; 0: the rule before it)")
     args = parser.parse_args()
     total = Counter()
     for path in args.episodes:
         for episode in load_episodes(path)[:args.count]:
-            counts, outcome = episode_counts(episode, args.every)
+            counts, outcome = episode_counts(episode, args.every, args.room_margin)
             total += counts
             print(json.dumps({"episode": episode.episode_id, **outcome, **counts}), flush=True)
     n = max(total["sightings"], 1)
@@ -89,8 +97,10 @@ def main() -> None:
         placed = total[f"raw_placed_{margin}"]
         right = total[f"raw_right_{margin}"]
         summary[f"raw_margin_{margin}"] = {"placed_pct": round(100 * placed / n, 1),
-                                           "right_pct_of_placed": round(100 * right / max(placed, 1), 1)}
-    print(json.dumps({"sightings": total["sightings"], "right_pct": summary}))
+                                           "right_pct_of_placed": round(100 * right / max(placed, 1), 1),
+                                           "right_minus_wrong": 2 * right - placed}
+    print(json.dumps({"sightings": total["sightings"], "raw_right_minus_wrong": 2 * total["raw"] - n,
+                      "right_pct": summary}))
 
 
 if __name__ == "__main__":
