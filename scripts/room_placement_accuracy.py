@@ -11,11 +11,8 @@ over all observed cells (``minus_mean``), divided by it (``ratio_mean``), the z-
 over observed cells (``zscore``), and the adapter's :func:`room_at` with each margin of
 MARGINS (``raw`` abstaining when its best two channels are closer). Prints one JSON line per episode and the totals.
 
-    bash scripts/with-display.sh .venv/bin/python scripts/room_placement_accuracy.py --room-margin 0 \\
+    bash scripts/with-display.sh .venv/bin/python scripts/room_placement_accuracy.py \\
         benchmarks/adaptation_16/tuning_counterfactual_12.json
-
-(``--room-margin 0``: the agent runs the rule before the margin, as when the margin was
-chosen; the rules are compared on the same frames either way.)
 """
 
 import argparse
@@ -40,11 +37,8 @@ def readings(scores: np.ndarray, observed: np.ndarray) -> dict[str, np.ndarray]:
             "zscore": (scores - mean) / np.maximum(std, 1e-9)}
 
 
-def episode_counts(episode, every: int, room_margin: float | None) -> tuple[Counter, dict]:
-    scenario = episode_scenario(episode, "clue_adaptive")
-    if room_margin is not None:
-        scenario.adaptation.room_margin = room_margin
-    clue = build_clue_diagram(scenario)
+def episode_counts(episode, every: int) -> tuple[Counter, dict]:
+    clue = build_clue_diagram(episode_scenario(episode, "clue_adaptive"))
     adapter = clue.mapping.knowledge_adaptation
     spec, channels, radius = adapter._spec, adapter._room_channels, adapter._params.room_radius
     rooms, relevant = list(channels), {c for c, w in adapter._weights.items() if w > 0}
@@ -82,13 +76,11 @@ def main() -> None:
     parser.add_argument("episodes", nargs="+", help="episodes JSON files")
     parser.add_argument("--count", type=int, default=12, help="first N episodes of each file")
     parser.add_argument("--every", type=int, default=10, help="read the nodes every K ticks")
-    parser.add_argument("--room-margin", type=float, default=None,
-                        help="the agent's own room_margin (default: the preset's; 0: the rule before it)")
     args = parser.parse_args()
     total = Counter()
     for path in args.episodes:
         for episode in load_episodes(path)[:args.count]:
-            counts, outcome = episode_counts(episode, args.every, args.room_margin)
+            counts, outcome = episode_counts(episode, args.every)
             total += counts
             print(json.dumps({"episode": episode.episode_id, **outcome, **counts}), flush=True)
     n = max(total["sightings"], 1)

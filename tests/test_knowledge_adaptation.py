@@ -134,10 +134,7 @@ def test_room_at_abstains_when_the_best_room_leads_by_less_than_the_margin():
     # At (2.5, 1.0) within 0.6 m bathroom 0.26 leads kitchen 0.235 by 0.025.
     assert room_at((2.5, 1.0), values, SPEC, channels, 0.6, margin=0.02) == "bathroom"
     assert room_at((2.5, 1.0), values, SPEC, channels, 0.6, margin=0.03) is None
-    # The default margin (0.04) keeps a clear reading: 0.4 against 0.12.
-    assert room_at((1.0, 1.0), values, SPEC, channels, 0.5, KnowledgeAdaptationParams().room_margin) == "bathroom"
-    with pytest.raises(ValueError, match="KnowledgeAdaptationParams.room_margin"):
-        KnowledgeAdaptationParams(room_margin=-0.01)
+    assert room_at((1.0, 1.0), values, SPEC, channels, 0.5, margin=0.25) == "bathroom"  # 0.4 against 0.12
 
 
 def adapter_diagram(nodes):

@@ -4,8 +4,7 @@ work; docs/knowledge.md, "Online adaptation").
 The offline P(room | target) and cor(target, O_j) are the prior. While exploring, the
 agent's own object nodes (one per physical object it detected) are each placed in a room
 type by its own room value maps: the room type whose channel is highest, on average,
-over the observed map cells within ``room_radius`` of the node, unless the best leads the
-second by less than ``room_margin`` (the node then abstains). Each sighting of the
+over the observed map cells within ``room_radius`` of the node. Each sighting of the
 target, or of a contextual object O_j, is evidence about where the target is in *this*
 house, weighted by what it says about the target: 1 for the target itself, and
 ``w_j = cor(target, O_j) (1 - H(O_j))`` for a contextual object: the knowledge's own
@@ -46,14 +45,11 @@ from clue_drake.knowledge.schema import PROBABILITY_SUM_TOL, TargetKnowledge
 class KnowledgeAdaptationParams:
     """``enabled`` turns the adaptation on (preset ``clue_adaptive``); ``strength`` is
     s, the prior's weight in sightings; ``room_radius`` the disc of map cells whose room
-    scores place an object in a room type; ``room_margin`` how far the best room score
-    there must lead the second for the object to count (a closer reading abstains)."""
+    scores place an object in a room type."""
 
     enabled: bool = False
     strength: float = 4.0
     room_radius: float = 0.5  # m
-    # Most right-minus-wrong placements on the tuning set (docs/knowledge.md, "Online adaptation").
-    room_margin: float = 0.04  # room score units (scores live in [0, 0.5])
 
     def __post_init__(self):
         self.validate()
@@ -65,9 +61,6 @@ class KnowledgeAdaptationParams:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"KnowledgeAdaptationParams.{name} must be a finite number > 0, got {value!r}")
-        if not (np.isfinite(self.room_margin) and self.room_margin >= 0):
-            raise ValueError(f"KnowledgeAdaptationParams.room_margin must be a finite number >= 0, "
-                             f"got {self.room_margin!r}")
 
 
 @dataclass(frozen=True)
@@ -106,9 +99,10 @@ def room_scores(position_xy, values: np.ndarray, spec: GridSpec, room_channels: 
 def room_at(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict[str, int],
             radius: float, margin: float = 0.0) -> str | None:
     """The room type whose :func:`room_scores` is highest; None when no cell near was
-    observed or the best score leads the second by less than ``margin`` (an abstention:
-    the sighting weighs nothing). The raw scores, not background-normalised ones: on the
-    tuning set they place the most sightings right (docs/knowledge.md, "Online adaptation")."""
+    observed or the best score leads the second by less than ``margin``. The raw scores,
+    not background-normalised ones, and no margin in the agent: on the tuning set the raw
+    scores place the most sightings right, and a margin, though it raised that share,
+    cost episodes (docs/knowledge.md, "Online adaptation")."""
     scores = room_scores(position_xy, values, spec, room_channels, radius)
     if scores is None:
         return None

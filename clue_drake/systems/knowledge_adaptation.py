@@ -47,8 +47,7 @@ class KnowledgeAdaptation(LeafSystem):
     - knowledge: TargetKnowledge, the prior adapted to the sightings (the prior itself,
       equal field for field, before any sighting).
     - sightings: list[RoomSighting], each node of a category with weight > 0 placed in
-      a room type (nodes on no observed cell, or whose room reading is within
-      ``room_margin``, are left out until they are not).
+      a room type (nodes on no observed cell are left out until they are).
     - v_room: GridLayer float32, the channel of the adapted contextual room (the
       prior's contextual-room channel until the evidence moves it).
     """
@@ -99,7 +98,7 @@ class KnowledgeAdaptation(LeafSystem):
             if node.category not in relevant:
                 continue
             room = room_at(node.position_W[:2], layer.data, self._spec, self._room_channels,
-                           self._params.room_radius, self._params.room_margin)
+                           self._params.room_radius)
             if room is not None:
                 out.append(RoomSighting(node.category, room))
         return out
