@@ -91,7 +91,10 @@ def test_the_scenario_switches_small_objects_off_and_names_a_bad_value(tmp_path)
     assert [o for o in with_small.objects if o not in small] == bare.objects
     path = tmp_path / "bad.yaml"
     path.write_text("house: {seed: 3, small_objects: maybe}\n")
-    with pytest.raises(ValueError, match=r"small_objects"):
+    with pytest.raises(ValueError, match=r"bad.yaml: .*bool.*'small_objects'.*'maybe'"):
+        load_scenario(str(path))
+    path.write_text(f"house: {{file: {TWO_ROOMS}, small_objects: false}}\n")
+    with pytest.raises(ValueError, match=r"small_objects: false applies to a generated house, not to the house file"):
         load_scenario(str(path))
 
 

@@ -192,8 +192,9 @@ class VerificationParams:
     this (the same side seen at another scale, docs/verification.md); 1.0 m is the
     perception error model's range bin, within which a detector's errors repeat."""
     another_range_radii: list[float] = field(default_factory=lambda: [0.6, 0.9, 1.2, 1.5, 1.8, 2.1, 2.4, 2.7, 3.0])
-    """(m) distances out from the seen surface tried, in order, for that view (the
-    first far enough in range is taken on each bearing): near first, as a nearer view
+    """(m) distances out from the seen surface tried, in order, for that view after
+    ``viewpoint_radii`` (the first far enough in range is taken on each bearing): near
+    first, as a nearer view
     shows the object larger; 0.6 m is past the camera's 0.5 m minimum depth (the top of
     an object under 0.5 m is then below the lowest ray; a toilet's tank, a bed's head,
     a couch's back are not), 3.0 m where the error model's recall has fallen by 0.1."""
@@ -450,7 +451,8 @@ def select_viewpoints(candidate_xy, distance_field: DistanceField, geo: GridLaye
         onward = compute_distance_field(distance_field.traversable, distance_field.spec,
                                         nearest_reachable(distance_field, next_frontier))
         onward = onward.cost_to(points, max_snap=distance_field.spec.resolution)
-        # A frontier cut off from the viewpoints (the map changed) says nothing.
+        # Both fields are on the same traversable cells, so onward is infinite only where
+        # the viewpoint's own cost is (never chosen then); 0 keeps the sum finite there.
         cost = cost + params.frontier_weight * np.where(np.isfinite(onward), onward, 0.0)
     chosen = [int(np.argmin(cost))]
     while len(chosen) < params.num_viewpoints:
@@ -726,7 +728,8 @@ class Navigator:
 
     def _here_as_viewpoint(self, pose, geo, bearings) -> np.ndarray:
         """(1, 2) the agent's own position when it already is a viewpoint (its distance
-        to the candidate's surface within ``viewpoint_radii``, a bearing far enough from
+        to the candidate's surface within this stage's radii (at stage 2 at another range
+        than the views taken), a bearing far enough from
         ``bearings``, the candidate in sight), else (0, 2): a view taken where the agent
         stands saves a trip."""
         c, vp = self.candidate, self.params.verification

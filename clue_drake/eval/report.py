@@ -214,7 +214,7 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     if costed:
         lines += ["", "## Verification cost (mean per episode; decisions summed)", "",
                   "views: viewpoints a view was taken from; on the way: views taken where the way to a "
-                  "viewpoint passed another; other range: second views from another range for want of "
+                  "viewpoint passed another; other range: views taken at another range for want of "
                   "another bearing; single view: a lone agreeing view deferred for want of a "
                   "second; right: accept/reject decisions the ground truth bears out.", "",
                   "| method | n | views | VERIFY ticks | VERIFY m | accept / reject / defer | single view "

@@ -251,8 +251,8 @@ def score_episode(clue: ClueDiagram, out: dict) -> dict:
 def verification_cost(out: dict, house, category: str, radius: float = 1.0) -> dict:
     """What verification cost and how well it judged, for the result row: ticks and
     metres in VERIFY, views taken ("view_on_the_way": those taken where the way to a
-    viewpoint passed another; "view_another_range": second views taken from another
-    range for want of another bearing), decisions by kind ("single_view": an agreeing
+    viewpoint passed another; "view_another_range": views taken at another range for
+    want of another bearing, every view of that stage), decisions by kind ("single_view": an agreeing
     lone view deferred for want of a second viewpoint, so also counted in "defer"), and how
     many accept/reject decisions were right by the house's ground truth (a candidate
     within ``radius`` of an instance of the target category is real; the 1.0 m of

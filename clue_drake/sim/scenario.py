@@ -141,6 +141,9 @@ class Scenario:
         check_rule(self.house.counterfactual)
         if not isinstance(self.house.small_objects, bool):
             raise ValueError(f"Scenario.house.small_objects: expected true or false, got {self.house.small_objects!r}")
+        if not self.house.small_objects and self.house.file:
+            raise ValueError("Scenario.house.small_objects: false applies to a generated house, not to the "
+                             f"house file {self.house.file!r} (it holds what it holds)")
         if self.world.kind != "simulation" and self.perception.odometry.enabled:
             raise ValueError(f"Scenario.perception.odometry: drift is simulated; on world.kind "
                              f"{self.world.kind!r} the robot's own odometry drifts (set its rates to 0)")
