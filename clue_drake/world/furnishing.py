@@ -114,6 +114,26 @@ def _rotate(xy: np.ndarray, yaw: float) -> np.ndarray:
     return xy @ np.array([[c, -s], [s, c]]).T
 
 
+def surface_poses(rng, receptacle: HouseObject, box: pt.AssetBox, wall_height: float, tries: int = 5):
+    """Up to ``tries`` poses (xy, yaw, top height) for ``box`` standing on
+    ``receptacle``'s top: a quarter-turn of its yaw and a point inside its footprint,
+    ``GAP`` in from the edge, each drawn from ``rng`` as the caller asks for the next (so
+    a caller that stops at the first free one draws no more); none when the box would
+    reach within 0.1 m of the ceiling or does not fit on the top. Shared by furniture on
+    furniture and the small objects, so both draw alike."""
+    top = receptacle.position[2] + receptacle.size[2]
+    if top + box.height > wall_height - 0.1:
+        return
+    for _ in range(tries):
+        k = int(rng.integers(4))
+        w, d = (box.width, box.depth) if k % 2 == 0 else (box.depth, box.width)
+        hx, hy = receptacle.size[0] / 2 - w / 2 - GAP, receptacle.size[1] / 2 - d / 2 - GAP
+        if hx < 0 or hy < 0:
+            return
+        local = np.array([rng.uniform(-hx, hx), rng.uniform(-hy, hy)])
+        yield _rotate(local[None], receptacle.yaw)[0] + receptacle.position[:2], receptacle.yaw + k * math.pi / 2, top
+
+
 def type_weight(ptype: str, room_type: str) -> int:
     """ProcTHOR's 0/1/2 weight of a type for one of our room types. Room types ProcTHOR
     lacks take the minimum over the ProcTHOR rooms of ``pt.DERIVED_ROOMS`` (a dining
@@ -361,18 +381,8 @@ class _RoomFurnisher:
     def place_on(self, receptacle: _Item, ptype: str, box: pt.AssetBox) -> bool:
         """Stand ``box`` on ``receptacle``'s top, inside its footprint."""
         ro = receptacle.obj
-        top = ro.position[2] + ro.size[2]
-        if top + box.height > self.cfg.wall_height - 0.1:
-            return False
-        for _ in range(5):
-            k = int(self.rng.integers(4))
-            w, d = (box.width, box.depth) if k % 2 == 0 else (box.depth, box.width)
-            hx, hy = ro.size[0] / 2 - w / 2 - GAP, ro.size[1] / 2 - d / 2 - GAP
-            if hx < 0 or hy < 0:
-                return False
-            local = np.array([self.rng.uniform(-hx, hx), self.rng.uniform(-hy, hy)])
-            xy = _rotate(local[None], ro.yaw)[0] + ro.position[:2]
-            it = self.hf.make_item(self.room, ptype, box, xy, ro.yaw + k * math.pi / 2, top)
+        for xy, yaw, top in surface_poses(self.rng, ro, box, self.cfg.wall_height):
+            it = self.hf.make_item(self.room, ptype, box, xy, yaw, top)
             if self._free(it.poly, it.z0, it.z1, floor=False):
                 self.items.append(it)
                 self.hf.commit([it])

@@ -29,7 +29,7 @@ import numpy as np
 
 from clue_drake.world import procthor_data as pt
 from clue_drake.world.categories import SMALL_OBJECT_TO_CATEGORY
-from clue_drake.world.furnishing import GAP, polygons_overlap, type_weight
+from clue_drake.world.furnishing import polygons_overlap, surface_poses, type_weight
 from clue_drake.world.house import House, HouseObject
 
 if TYPE_CHECKING:
@@ -104,22 +104,9 @@ def _stand_on(receptacle: HouseObject, box: pt.AssetBox, rng, placed: list, wall
     """``box`` standing on ``receptacle``'s top inside its footprint, under the ceiling
     and clear of every box in ``placed`` that shares its height range (appended to
     ``placed`` on success); None when ``_POSES`` poses fail."""
-    top = receptacle.position[2] + receptacle.size[2]
-    if top + box.height > wall_height - 0.1:
-        return None
-    c, s = math.cos(receptacle.yaw), math.sin(receptacle.yaw)
-    for _ in range(_POSES):
-        quarter = int(rng.integers(4))
-        w, d = (box.width, box.depth) if quarter % 2 == 0 else (box.depth, box.width)
-        hx = receptacle.size[0] / 2 - w / 2 - GAP
-        hy = receptacle.size[1] / 2 - d / 2 - GAP
-        if hx < 0 or hy < 0:
-            return None
-        u, v = rng.uniform(-hx, hx), rng.uniform(-hy, hy)
-        x, y = receptacle.position[0] + c * u - s * v, receptacle.position[1] + s * u + c * v
-        yaw = receptacle.yaw + quarter * math.pi / 2
+    for xy, yaw, top in surface_poses(rng, receptacle, box, wall_height, _POSES):
         obj = HouseObject("", SMALL_OBJECT_TO_CATEGORY[box.object_type], receptacle.room,
-                          [round(x, 4), round(y, 4), round(top, 4)],
+                          [round(float(xy[0]), 4), round(float(xy[1]), 4), round(top, 4)],
                           round(math.atan2(math.sin(yaw), math.cos(yaw)), 6),
                           [round(box.width, 4), round(box.depth, 4), round(box.height, 4)], box.asset_id)
         poly = obj.footprint().astype(np.float32)
