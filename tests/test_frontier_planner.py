@@ -50,7 +50,7 @@ def test_relaxes_margin_and_learnt_points_when_nothing_is_reachable():
     assert not reachability(geo, PlanningParams(), pose[:2]).is_reachable([[6.0, 4.0]])[0]
     planner = GoalPlanner()
     planner.step(pose=pose, geo=geo, goal=EXPLORE, frontiers=np.array([[6.0, 4.0]]), v_sem=flat(geo))
-    assert planner.reachable_frontiers == 1
+    assert planner.reachable_frontiers == 1 and planner.relaxation == "no_margin"
     assert np.allclose(planner.path.goal, [6.025, 4.025]) and planner.path.length == pytest.approx(4.0, abs=0.1)
     # A wide-open door with learnt points in it: the same, for a point goal.
     geo.data[60:100, 80:82] = FREE
@@ -59,6 +59,9 @@ def test_relaxes_margin_and_learnt_points_when_nothing_is_reachable():
     planner.step(pose=pose, geo=geo, goal=viewpoint, frontiers=np.zeros((0, 2)), v_sem=flat(geo),
                  virtual_obstacles=blocked)
     assert planner.path.label == "viewpoint 1/3" and np.allclose(planner.path.goal, [6.025, 4.025])
+    assert planner.relaxation == "no_learnt"
+    planner.step(pose=pose, geo=geo, goal=viewpoint, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+    assert planner.relaxation == ""
     # The relaxation reads the shared reachability field when it is given one.
     calls = []
 
@@ -108,5 +111,5 @@ def test_finds_a_gap_too_narrow_for_the_mappings_frontiers():
     planner = GoalPlanner()
     planner.step(pose=np.array([2.0, 4.0, 0.0]), geo=geo, goal=EXPLORE, frontiers=np.zeros((0, 2)),
                  v_sem=flat(geo))
-    assert planner.reachable_frontiers == 1 and not planner.path.is_empty
+    assert planner.reachable_frontiers == 1 and not planner.path.is_empty and planner.relaxation == "any_size_no_margin"
     assert 4.4 <= planner.path.goal[0] <= 4.5 and abs(planner.path.goal[1] - 4.0) <= 0.05

@@ -58,6 +58,9 @@ class GoalPlanner:
     reachable_frontiers: int = 0
     given_up: list = field(default_factory=list)
     """Goal frontiers reached but still reported (world xy)."""
+    relaxation: str = ""
+    """Which relaxation gave this tick's plan: "" none, else "no_learnt", "no_margin",
+    "any_size" or "any_size_no_margin" (the frontiers of any length on the map)."""
 
     def __post_init__(self):
         self.planning.validate()
@@ -99,6 +102,7 @@ class GoalPlanner:
             unreachable = not np.isfinite(distances.cost_to(goal.point, pl.goal_snap_radius)[0])
         else:
             unreachable = not np.isfinite(costs).any() and (len(frontiers) or goal.kind == GoalKind.FRONTIER)
+        self.relaxation = ""
         if unreachable:
             # Nothing reachable: the learnt obstacles may have closed the only way on
             # (a door), the safety margin a gap just wider than the agent, or the gap
@@ -109,8 +113,9 @@ class GoalPlanner:
             fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2]),
                       reachability(geo, relaxed, pose[:2])]
             if goal.kind == GoalKind.POINT:
-                ok = [f for f in fields if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
-                distances = (ok or fields[-1:])[0]
+                ok = [i for i, f in enumerate(fields) if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
+                chosen = (ok or [1])[0]
+                distances, self.relaxation = fields[chosen], ("no_learnt", "no_margin")[chosen]
                 costs = distances.cost_to(frontiers, pl.goal_snap_radius)
             else:
                 any_size = self._without_given_up(extract_frontiers(
@@ -118,9 +123,11 @@ class GoalPlanner:
                 # A frontier point lies on a navigable cell, so it must be reachable
                 # itself (to within a few cells), not snapped across a wall from 1 m.
                 near = 3 * geo.spec.resolution
-                for pool, candidate in itertools.product((frontiers, any_size), fields):
+                for (p, pool), (f, candidate) in itertools.product(enumerate((frontiers, any_size)),
+                                                                    enumerate(fields)):
                     if np.isfinite(candidate.cost_to(pool, near)).any():
                         frontiers, costs, distances = pool, candidate.cost_to(pool, pl.goal_snap_radius), candidate
+                        self.relaxation = ("no_learnt", "no_margin", "any_size", "any_size_no_margin")[2 * p + f]
                         break
         path = PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
