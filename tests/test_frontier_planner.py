@@ -113,3 +113,30 @@ def test_finds_a_gap_too_narrow_for_the_mappings_frontiers():
                  v_sem=flat(geo))
     assert planner.reachable_frontiers == 1 and not planner.path.is_empty and planner.relaxation == "any_size_no_margin"
     assert 4.4 <= planner.path.goal[0] <= 4.5 and abs(planner.path.goal[1] - 4.0) <= 0.05
+
+
+def test_half_the_margin_is_tried_before_none():
+    # A wall at x in [4.0, 4.1) with a 0.5 m door at y in [3.5, 4.0) (rows 70-79): the
+    # jamb cells' centres are at y = 3.475 and 4.025. With r_a + margin = 0.28 m the
+    # door is closed; with half the margin (0.23 m) rows 74-75 are open (0.25 m from
+    # the jambs), without it rows 73-76. From (2, 2) to (6, 2), below the door, the plan
+    # without the margin would cross it in row 73, 0.20 m from the lower jamb.
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[70:80, 80:82] = FREE
+    pose = np.array([2.0, 2.0, 0.0])
+    goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 2.0]), label="viewpoint")
+
+    def crossing_row(path):
+        # The row where the path crosses the middle of the wall, x = 4.05.
+        wp = path.waypoints
+        i = int(np.flatnonzero(wp[:, 0] >= 4.05)[0])
+        t = (4.05 - wp[i - 1, 0]) / (wp[i, 0] - wp[i - 1, 0])
+        return int(np.floor((wp[i - 1, 1] + t * (wp[i, 1] - wp[i - 1, 1])) / 0.05))
+
+    none = reachability(geo, PlanningParams(safety_margin=0.0), pose[:2]).path_to(goal.point, 1.0)
+    assert crossing_row(none) == 73
+    planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10))
+    planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+    assert planner.relaxation == "half_margin" and np.allclose(planner.path.goal, [6.025, 2.025])
+    assert crossing_row(planner.path) in (74, 75)

@@ -8,7 +8,7 @@ on (it cannot be seen away from where the agent stands).
 
 Paths keep r_a + safety margin from obstacles and avoid the points the follower ran
 into. When that leaves no frontier (or the point goal) reachable, the planner plans for
-that tick without the learnt points, then also without the margin, and if still no
+that tick without the learnt points, then also with half the margin, then without it, and if still no
 frontier is reachable, to the frontiers of any length it finds on the map itself (a gap
 between two pieces of furniture just wider than the agent gives a frontier shorter than
 the mapping's minimum): one learnt point in a door, or one such gap, otherwise ends the
@@ -35,6 +35,10 @@ from clue_drake.core.planning import (
 )
 from clue_drake.core.verification import GoalKind, NavGoal
 
+RELAXATIONS = ("no_learnt", "half_margin", "no_margin")
+"""The planner's relaxations in the order tried: without the learnt points, then also
+with half the safety margin, then without it."""
+
 
 def reachability(geo: GridLayer, params: PlanningParams, agent_xy) -> DistanceField:
     """The distance field from the agent over the inflated map, without learnt
@@ -59,8 +63,8 @@ class GoalPlanner:
     given_up: list = field(default_factory=list)
     """Goal frontiers reached but still reported (world xy)."""
     relaxation: str = ""
-    """Which relaxation gave this tick's plan: "" none, else "no_learnt", "no_margin",
-    "any_size" or "any_size_no_margin" (the frontiers of any length on the map)."""
+    """Which relaxation gave this tick's plan: "" none, else one of RELAXATIONS, with
+    "any_size_" in front when it plans to the frontiers of any length on the map."""
 
     def __post_init__(self):
         self.planning.validate()
@@ -109,13 +113,15 @@ class GoalPlanner:
             # is too narrow to give a frontier of the mapping's minimum length. Relax
             # in that order, the margin last: the map's obstacles can lie a cell short
             # of the real ones, and paths without the margin graze them.
-            relaxed = dataclasses.replace(pl, safety_margin=0.0)
-            fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2]),
-                      reachability(geo, relaxed, pose[:2])]
+            # Half the margin before none: a path planned without it runs r_a from the
+            # mapped edges and grazes them (the contact diagnosis, docs/verification.md).
+            fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2])] + [
+                reachability(geo, dataclasses.replace(pl, safety_margin=m), pose[:2])
+                for m in (pl.safety_margin / 2, 0.0)]
             if goal.kind == GoalKind.POINT:
                 ok = [i for i, f in enumerate(fields) if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
-                chosen = (ok or [1])[0]
-                distances, self.relaxation = fields[chosen], ("no_learnt", "no_margin")[chosen]
+                chosen = (ok or [2])[0]
+                distances, self.relaxation = fields[chosen], RELAXATIONS[chosen]
                 costs = distances.cost_to(frontiers, pl.goal_snap_radius)
             else:
                 any_size = self._without_given_up(extract_frontiers(
@@ -127,7 +133,7 @@ class GoalPlanner:
                                                                     enumerate(fields)):
                     if np.isfinite(candidate.cost_to(pool, near)).any():
                         frontiers, costs, distances = pool, candidate.cost_to(pool, pl.goal_snap_radius), candidate
-                        self.relaxation = ("no_learnt", "no_margin", "any_size", "any_size_no_margin")[2 * p + f]
+                        self.relaxation = ("any_size_" if p else "") + RELAXATIONS[f]
                         break
         path = PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
