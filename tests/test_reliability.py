@@ -183,6 +183,26 @@ def test_broken_benchmark_exits_nonzero_and_rerun_runs_only_the_failed_pairs(
     assert (out / "results.jsonl").read_text().count('"end_reason": "error"') == 2
 
 
+def _pair_in_this_process(e, m, scenario_path):
+    # Module-level, so a spawned worker finds it by name: the row says which process ran it.
+    return _row(e["episode_id"], m, worker_pid=os.getpid(), run_s=0.0, machine={})
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_worker_process_runs_at_most_pairs_per_process_pairs(tmp_path, monkeypatch, workers):
+    """pydrake keeps every diagram a process built, so a long benchmark hands its pairs to
+    processes that are replaced after PAIRS_PER_PROCESS pairs, with 1 worker as with 2."""
+    monkeypatch.setattr(benchmark, "PAIRS_PER_PROCESS", 2)
+    monkeypatch.setattr(benchmark, "_timed_pair", _pair_in_this_process)
+    episodes = _episodes_file(tmp_path, *[_episode(episode_id=f"e{i}") for i in range(5)])
+    out = tmp_path / "bench"
+    assert main(["benchmark", "--episodes", episodes, "--methods", "clue", "--out", str(out),
+                 "--workers", str(workers), "--no-progress"]) == 0
+    pids = [r["worker_pid"] for r in benchmark.read_results(out)]
+    assert len(pids) == 5 and os.getpid() not in pids
+    assert max(pids.count(p) for p in set(pids)) <= 2 and len(set(pids)) >= 3
+
+
 def test_second_benchmark_on_the_same_folder_is_refused_naming_the_holder(
         tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(benchmark, "_run_pair", lambda e, m, s: _row(e["episode_id"], m))

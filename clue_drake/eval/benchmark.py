@@ -9,7 +9,9 @@ Every row carries this run's provenance (``eval/provenance.py``), and a folder h
 rows of another run is refused before anything runs. Ctrl-C ends the run with
 :class:`BenchmarkInterrupted`, which says how far it got.
 Work spreads over local processes, or over a Ray cluster when given ``ray_address``
-(the ``cluster`` extra).
+(the ``cluster`` extra). A process runs at most :data:`PAIRS_PER_PROCESS` pairs, then a
+fresh one takes over: pydrake never frees a diagram holding Python systems, about
+100 MB per hm3d pair (docs/cluster.md "Memory").
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ import signal
 import socket
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -34,6 +35,9 @@ from clue_drake.util.io import atomic_append_line
 RESULTS_FILE = "results.jsonl"
 LOCK_FILE = "benchmark.lock"
 RECORDINGS_DIR = "recordings"
+# Pairs one worker process runs before a fresh one replaces it: bounds each worker's
+# leaked diagrams to ~1 GB at hm3d size, for ~2 s of start-up per 10 pairs of ~15 s.
+PAIRS_PER_PROCESS = 10
 
 
 def pair_key(episode_id: str, method: str) -> str:
@@ -218,6 +222,11 @@ def record_pair(episode: EpisodeSpec, method: str, scenario_path: str | None, pa
                        meshcat=Meshcat(MeshcatParams(host="localhost")), record_path=path)
 
 
+def _call(task):
+    function, args = task
+    return function(*args)
+
+
 def _timed_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     t0 = time.perf_counter()
     row = _run_pair(episode, method, scenario_path)
@@ -329,25 +338,22 @@ def _run_todo(todo, workers, scenario_path, ray_address, record, bar) -> int:
     """Runs ``todo``, handing each row to ``record``; returns the workers it ran on."""
     if ray_address:
         workers = _run_on_ray(todo, scenario_path, ray_address, record, bar)
-    elif workers <= 1:
+    elif workers <= 1 and len(todo) <= PAIRS_PER_PROCESS:
+        # Short enough to run in this process without a fresh one.
         for e, m in todo:
             record(_timed_pair(e.__dict__, m, scenario_path))
             bar.update()
     else:
         # spawn: each worker starts clean (no forked VTK/EGL or Meshcat state).
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                 initializer=_ignore_sigint) as pool:
-            futures = [pool.submit(_timed_pair, e.__dict__, m, scenario_path) for e, m in todo]
-            try:
-                for f in as_completed(futures):
-                    record(f.result())
-                    bar.update()
-            except KeyboardInterrupt:
-                # Else leaving the pool would wait for the pairs in flight.
-                for worker in multiprocessing.active_children():
-                    worker.terminate()
-                raise
+        # multiprocessing.Pool, not ProcessPoolExecutor: on Python 3.11 the latter
+        # deadlocks with max_tasks_per_child.
+        tasks = [(_timed_pair, (e.__dict__, m, scenario_path)) for e, m in todo]
+        with multiprocessing.get_context("spawn").Pool(
+                workers, initializer=_ignore_sigint, maxtasksperchild=PAIRS_PER_PROCESS) as pool:
+            # Leaving the block terminates the pool: Ctrl-C does not wait for the pairs in flight.
+            for row in pool.imap_unordered(_call, tasks):
+                record(row)
+                bar.update()
     return workers
 
 
@@ -358,7 +364,9 @@ def _run_on_ray(todo, scenario_path, address, record, bar) -> int:
     except ImportError as e:
         raise RuntimeError("--ray needs Ray: pip install 'clue_drake[cluster]'") from e
     ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    remote = ray.remote(_timed_pair)  # one CPU per pair, Ray's default
+    # One CPU per pair, Ray's default; max_calls: a fresh worker process after as many
+    # pairs as a local one runs.
+    remote = ray.remote(max_calls=PAIRS_PER_PROCESS)(_timed_pair)
     pending = [remote.remote(e.__dict__, m, scenario_path) for e, m in todo]
     while pending:
         ready, pending = ray.wait(pending, num_returns=1)
