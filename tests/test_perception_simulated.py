@@ -282,3 +282,27 @@ def test_on_a_rendered_house_frame():
     assert 2.75 <= x <= 3.25 and abs(y - 2.0) < 0.1 and 0.2 < z < 0.9
     x, y, z = found["tv_0"]
     assert 3.9 <= x <= 4.05 and abs(y - 3.0) < 0.1 and 0.8 < z < 1.4
+
+
+def test_label_tallies_share_one_count_and_keep_the_pixel_order_sums():
+    # The scorer's centre-weighted sums and the detector's pixel counts come from one
+    # bincount per frame; the weighted sums are bit for bit the pixel-order running
+    # sums (what makes a tally's floats the same whichever way it is computed).
+    from clue_drake.perception.simulated import _label_sums, center_weights
+
+    values = np.array([FLOOR_BED, WALL_BED, FLOOR_BATH, CHAIR, COUCH, TOILET, TV])
+    label = np.random.default_rng(3).choice(values, size=(H, W))
+    frame = frame_of(label)
+    SimulatedScorer(LOOKUP, quiet()).score(frame, ["chair", "bedroom"])
+    counted = frame._derived["label_bincount"]
+    SimulatedDetector(LOOKUP, quiet()).detect(frame, ["chair", "toilet"])
+    assert frame._derived["label_bincount"] is counted
+    uniq, n = np.unique(label, return_counts=True)
+    assert frame._derived["label_counts"] == dict(zip(uniq.tolist(), n.tolist()))
+    w = center_weights(H, W, quiet().center_sigma)
+    running = dict.fromkeys(uniq.tolist(), 0.0)
+    for v, wv in zip(label.ravel().tolist(), w.ravel().tolist()):
+        running[v] += wv
+    weighted, total = frame._derived["center_weighted_sums", quiet().center_sigma]
+    assert weighted == running and total == float(w.sum())
+    assert _label_sums(label.astype(np.int32), w) == running  # without the frame's count

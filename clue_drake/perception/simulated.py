@@ -203,23 +203,37 @@ def _require_label(frame: Frame, who: str) -> np.ndarray:
     return frame.label
 
 
-def _label_sums(label: np.ndarray, weights: np.ndarray | None = None) -> dict[int, float]:
+def _label_sums(label: np.ndarray, weights: np.ndarray | None = None,
+                counts: np.ndarray | None = None) -> dict[int, float]:
     """Pixel count (or sum of ``weights``) per label value present, in one O(pixels)
-    pass (labels are Drake's non-negative RenderLabel values)."""
+    pass (labels are Drake's non-negative RenderLabel values). ``counts``:
+    ``_label_bincount(label)`` where the caller has it already."""
     # bincount works in intp; a frame's cached flat labels (_flat_labels) already are.
     flat = np.asarray(label).ravel().astype(np.intp, copy=False)
-    if flat.size and flat.min() < 0:
-        raise ValueError(f"label image has negative values (min {flat.min()}); expected "
-                         "RenderLabel values >= 0")
-    counts = np.bincount(flat)
+    if counts is None:
+        counts = _label_bincount(flat)
     present = np.flatnonzero(counts)
     sums = counts if weights is None else np.bincount(flat, weights=weights.ravel())
     return dict(zip(present.tolist(), sums[present].tolist()))
 
 
+def _label_bincount(flat: np.ndarray) -> np.ndarray:
+    """Pixels per label value (index) of intp labels ``flat``."""
+    if flat.size and flat.min() < 0:
+        raise ValueError(f"label image has negative values (min {flat.min()}); expected "
+                         "RenderLabel values >= 0")
+    return np.bincount(flat)
+
+
 def _flat_labels(frame: Frame) -> np.ndarray:
     """The frame's label image as one row of bincount's index type, once per frame."""
     return frame.cached("flat_labels", lambda: frame.label.ravel().astype(np.intp))
+
+
+def _frame_bincount(frame: Frame) -> np.ndarray:
+    """:func:`_label_bincount` of the frame's labels, once per frame: the scorer's
+    weighted sums and the detector's pixel counts both need it."""
+    return frame.cached("label_bincount", lambda: _label_bincount(_flat_labels(frame)))
 
 
 @lru_cache(maxsize=8)
@@ -304,7 +318,7 @@ class SimulatedScorer:
         label = _require_label(frame, "SimulatedScorer")
         sigma = self.params.center_sigma
         return frame.cached(("center_weighted_sums", sigma), lambda: (
-            _label_sums(_flat_labels(frame), center_weights(*label.shape[:2], sigma)),
+            _label_sums(_flat_labels(frame), center_weights(*label.shape[:2], sigma), _frame_bincount(frame)),
             float(center_weights(*label.shape[:2], sigma).sum())))
 
     def view_shares(self, frame: Frame, prompts: Sequence[str], sums=None) -> np.ndarray:
@@ -502,7 +516,8 @@ class SimulatedDetector:
         wanted = set(classes)
         frame_hash = _frame_hash(frame)
         instances = visible_instances(label, self.lookup, p.min_pixels,
-                                      frame.cached("label_counts", lambda: _label_sums(_flat_labels(frame))))
+                                      frame.cached("label_counts", lambda: _label_sums(
+                                          _flat_labels(frame), counts=_frame_bincount(frame))))
         points = {inst.instance_id: inst.point_W(frame.depth, frame.intrinsics, frame.X_WC)
                   if noisy else None for inst in instances}
         views = {iid: object_view_bin(point, frame.X_WC, e.viewpoint_sector_deg, e.viewpoint_range_m)
