@@ -5,6 +5,7 @@ import zlib
 
 import cv2
 import numpy as np
+import pytest
 
 from clue_drake.perception.depth_noise import DepthNoiseParams, add_depth_noise, depth_edges
 
@@ -43,3 +44,49 @@ def test_noise_seed_reads_the_image_bytes():
     assert zlib.crc32(np.ascontiguousarray(view)) == zlib.crc32(view.tobytes())
     np.testing.assert_array_equal(add_depth_noise(view, p, 1.0, seed=4),
                                   add_depth_noise(view.copy(), p, 1.0, seed=4))
+
+
+def _plain_noise(depth, p, scale, seed, shiny):
+    # The model written out with whole-array expressions and fresh arrays: what the
+    # in-place form must give bit for bit.
+    rng = np.random.default_rng([seed, zlib.crc32(depth.tobytes())])
+    valid = np.isfinite(depth) & (depth > 0)
+    bank = np.random.default_rng(12).standard_normal(1 << 21, dtype=np.float32)
+    start = int(rng.integers(0, bank.size - depth.size + 1))
+    z = np.where(valid, depth, np.float32(p.axial_z0))
+    sigma = np.float32(scale) * (np.float32(p.axial_a) + np.float32(p.axial_b) * np.square(z - np.float32(p.axial_z0)))
+    noisy = np.where(valid, depth + sigma * bank[start:start + depth.size].reshape(depth.shape), depth)
+    u = rng.random(depth.shape, dtype=np.float32)
+    dropped = (u < min(1.0, scale * p.random_dropout)) | (depth_edges(depth, p.edge_jump)
+                                                         & (u < min(1.0, scale * p.edge_dropout)))
+    if shiny is not None:
+        dropped |= shiny & (u < min(1.0, scale * p.shiny_dropout))
+    return np.where(dropped & valid, np.float32(0), noisy)
+
+
+def test_noise_with_kept_work_arrays_gives_the_plain_bits():
+    # One Scratch over a stream of frames (two sizes, with and without shiny pixels,
+    # two scales): every frame is what the plain expressions give, whatever the last
+    # frame left in the work arrays, and the result lands in `out`.
+    from clue_drake.util.scratch import Scratch
+
+    p, work = DepthNoiseParams(), Scratch()
+    for seed in range(6):
+        depth = _scene(seed) if seed % 3 else np.ascontiguousarray(_scene(seed)[:80, :100])
+        shiny = np.random.default_rng(seed).random(depth.shape) < 0.1 if seed % 2 else None
+        scale = 1.0 + seed % 2
+        out = np.full(depth.shape, np.nan, np.float32)
+        noisy = add_depth_noise(depth, p, scale, seed=seed, shiny=shiny, out=out, scratch=work)
+        assert noisy is out
+        expected = _plain_noise(depth, p, scale, seed, shiny)
+        assert np.count_nonzero(expected != depth) > depth.size // 2  # the noise acts
+        assert noisy.tobytes() == expected.tobytes()
+        assert noisy.tobytes() == add_depth_noise(depth, p, scale, seed=seed, shiny=shiny).tobytes()
+
+
+def test_noise_out_must_be_a_separate_float32_image():
+    depth, p = _scene(0), DepthNoiseParams()
+    for out, what in ((np.empty((10, 10), np.float32), r"float32 \(10, 10\)"),
+                      (np.empty(depth.shape), "float64"), (depth, r"float32 \(120, 160\)")):
+        with pytest.raises(ValueError, match="out must be .* got " + what):
+            add_depth_noise(depth, p, 1.0, seed=0, out=out)

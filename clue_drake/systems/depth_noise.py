@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I
 
 from clue_drake.perception.depth_noise import DepthNoiseParams, add_depth_noise
+from clue_drake.util.scratch import Scratch
 from clue_drake.util.timing import StageTimer, timed_stage
 from clue_drake.world.labels import LabelLookup
 
@@ -44,6 +45,7 @@ class DepthNoise(LeafSystem):
         # Label value -> shiny?, over every value a 16-bit label image holds: one lookup
         # per pixel instead of np.isin's sort.
         self._shiny = None
+        self._scratch = Scratch()  # the noise's image-size work arrays, kept frame to frame
         if shiny is not None:
             self._shiny = np.zeros(1 << 16, bool)
             self._shiny[shiny.astype(np.uint16)] = True
@@ -69,7 +71,8 @@ class DepthNoise(LeafSystem):
         if self._scale == 0:  # exactly the rendered image
             return image
         shiny = None if label is None else self._shiny[label.data[:, :, 0].view(np.uint16)]
-        noisy = add_depth_noise(image.data[:, :, 0], self._params, self._scale, self._seed, shiny)
         out = ImageDepth32F(image.width(), image.height())
-        out.mutable_data[:, :, 0] = noisy
+        # Straight into the output image's buffer: no copy of the noisy image.
+        add_depth_noise(image.data[:, :, 0], self._params, self._scale, self._seed, shiny,
+                        out=out.mutable_data[:, :, 0], scratch=self._scratch)
         return out
