@@ -223,3 +223,46 @@ def test_a_low_box_met_at_close_range_stays_mapped_and_the_path_avoids_it():
     assert np.linalg.norm(path[-1] - goal) < 0.05
     clearance = LineString(path).distance(rectangle(box[0], box[2], box[1], box[3]))
     assert clearance >= params.agent_radius  # around the box, not through it
+
+
+def _fields(proj):
+    return [proj.row0, proj.col0, proj.visible.tobytes(), proj.theta.tobytes(), proj.obstacles.tobytes(),
+            proj.camera_xy.tobytes(), proj.yaw, proj.visible.shape,
+            None if proj.value_visible is None else proj.value_visible.tobytes()]
+
+
+def test_kept_work_arrays_give_each_frame_its_own_projection():
+    # One Scratch over a stream of frames (boxes seen from several places, holes, NaN
+    # and inf, the column stride and the value cone changing between frames): each
+    # projection is field by field the one a fresh call gives, whatever the frame
+    # before left in the work arrays, and holds none of them.
+    from clue_drake.util.scratch import Scratch
+
+    work, rng, kept = Scratch(), np.random.default_rng(7), []
+    for k in range(8):
+        depth = box_scene(0.4 * k, (2.0 + 0.3 * k, 2.5 + 0.3 * k, -0.6, 0.1 * k, 0.2 + 0.2 * k))
+        depth[rng.random(depth.shape) < 0.05] = (0.0, np.nan, np.inf)[k % 3]
+        params = MappingParams(value_cone=("first_obstacle", "max_depth")[k % 2])
+        X = level_camera(0.4 * k, 0.1 * k, 0.05 * k)
+        proj = project_depth(depth, X, INTR, SPEC, params, work)
+        assert proj.obstacles.any() and proj.visible.any()
+        assert _fields(proj) == _fields(project_depth(depth, X, INTR, SPEC, params))
+        kept.append((proj, _fields(proj)))
+    assert all(_fields(proj) == fields for proj, fields in kept)  # later frames changed none
+
+
+def test_obstacle_cells_are_the_plain_points_in_the_band():
+    # The obstacle cells are the cells of depth_to_world's points (every column, kept
+    # as (H, W, 3)) that lie in the height band, NaN pixels left out.
+    depth = box_scene(0.0, (1.5, 1.9, -0.3, 0.3, 0.5))
+    depth[::7, ::5] = np.nan
+    X = level_camera(0.0, 0.0, 0.3)
+    proj = project_depth(depth, X, INTR, SPEC, PARAMS)
+    P = depth_to_world(depth, X, INTR)
+    lo, hi = PARAMS.obstacle_height_band
+    band = valid_depth(depth, PARAMS.min_depth, PARAMS.max_depth) & (P[..., 2] >= lo) & (P[..., 2] <= hi)
+    r, c = SPEC.world_to_cell(P[band][:, :2].astype(float))
+    expected = np.zeros(SPEC.shape, bool)
+    expected[r, c] = True
+    assert expected.sum() > 20
+    np.testing.assert_array_equal(full(proj, "obstacles"), expected)

@@ -38,6 +38,7 @@ import numpy as np
 
 from clue_drake.core.grid import GridSpec
 from clue_drake.perception.types import CameraIntrinsics
+from clue_drake.util.scratch import Scratch
 
 _SHIFT = 4  # fillPoly sub-cell precision: vertices in 1/16 of a cell
 
@@ -174,14 +175,16 @@ def depth_to_world(depth: np.ndarray, X_WC: np.ndarray,
 
 
 def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrinsics,
-                  spec: GridSpec, params: MappingParams) -> FrameProjection:
+                  spec: GridSpec, params: MappingParams, scratch: Scratch | None = None) -> FrameProjection:
     """Obstacle cells, visible cells and theta of one depth frame on ``spec``.
 
     The window is the bounding box of the camera, the visible polygon and the obstacle
-    cells, clipped to the grid, so later stages update only those cells.
+    cells, clipped to the grid, so later stages update only those cells. ``scratch``:
+    the image-size work arrays to reuse from frame to frame (the projection holds none).
     """
     depth = _check_depth(depth, intrinsics)
     X_WC = _check_pose(X_WC)
+    work = scratch or Scratch()
     R, cam = X_WC[:3, :3], X_WC[:3, 3]
     axis_xy = R[:2, 2]
     if np.hypot(*axis_xy) < 1e-6:
@@ -192,17 +195,29 @@ def project_depth(depth: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrins
     s = pixel_stride(intrinsics, params)
     u = np.unique(np.r_[np.arange(0, intrinsics.width, s), intrinsics.width - 1])
     v = np.arange(intrinsics.height)
-    depth = depth[:, u]
-    valid = valid_depth(depth, params.min_depth, params.max_depth)
-    X, Y, Z = _world_components(np.where(valid, depth, np.float32(0)), X_WC, intrinsics, u, v)
-    dx, dy = X - np.float32(cam[0]), Y - np.float32(cam[1])
-    d2 = dx * dx + dy * dy  # squared horizontal range; sqrt only per column below
+    shape = (len(v), len(u))
+    # The work arrays are written whole, in place, with the operations (and float32
+    # rounding) of the plain expressions in the comments: the same bits.
+    depth = np.take(depth, u, axis=1, out=work.get("depth", shape, np.float32), mode="clip")  # depth[:, u]
+    valid = np.greater_equal(depth, params.min_depth, out=work.get("valid", shape, bool))
+    valid &= np.less_equal(depth, params.max_depth, out=work.get("band", shape, bool))  # valid_depth()
+    z = work.get("z", shape, np.float32)  # np.where(valid, depth, 0)
+    np.copyto(z, depth)
+    np.copyto(z, np.float32(0), where=np.logical_not(valid, out=work.get("band", shape, bool)))
+    X, Y, Z = _world_components(z, X_WC, intrinsics, u, v, work)
+    dx = np.subtract(X, np.float32(cam[0]), out=work.get("dx", shape, np.float32))
+    dy = np.subtract(Y, np.float32(cam[1]), out=work.get("dy", shape, np.float32))
+    # d2 = dx * dx + dy * dy: squared horizontal range; sqrt only per column below
+    d2 = np.add(np.square(dx, out=dx), np.square(dy, out=dy), out=dx)
     lo, hi = params.obstacle_height_band
-    band = valid & (Z >= lo) & (Z <= hi)
+    band = np.greater_equal(Z, lo, out=work.get("band", shape, bool))
+    band &= valid
+    band &= np.less_equal(Z, hi, out=work.get("below", shape, bool))  # valid & (Z >= lo) & (Z <= hi)
 
-    # Each column's ray ends at its nearest obstacle point, else at its farthest return.
-    d_obs = np.where(band, d2, np.float32(np.inf)).min(axis=0)
-    d_far = np.where(valid, d2, np.float32(0)).max(axis=0)
+    # Each column's ray ends at its nearest obstacle point, else at its farthest return:
+    # the extremes of np.where(band, d2, inf) and np.where(valid, d2, 0) (d2 >= 0).
+    d_obs = np.min(d2, axis=0, where=band, initial=np.float32(np.inf))
+    d_far = np.max(d2, axis=0, where=valid, initial=np.float32(0))
     reach = np.sqrt(np.minimum(d_obs, d_far).astype(float))
     xn = (u - intrinsics.cx) / intrinsics.fx
     ray_W = R @ np.stack([xn, np.zeros_like(xn), np.ones_like(xn)])  # (3, W) column rays
@@ -282,18 +297,24 @@ def pixel_stride(intrinsics: CameraIntrinsics, params: MappingParams) -> int:
 
 
 def _world_components(z: np.ndarray, X_WC: np.ndarray, intrinsics: CameraIntrinsics,
-                      u: np.ndarray, v: np.ndarray):
+                      u: np.ndarray, v: np.ndarray, scratch: Scratch | None = None):
     """World X, Y, Z (each (len(v), len(u)) float32) of depth ``z`` (already cleaned of
     NaN/inf) at pixel columns ``u`` and rows ``v``: p_W = R (xn z, yn z, z) + t =
-    z (R0 xn + R1 yn + R2) + t, done per component so no (H, W, 3) temporaries are built."""
+    z (R0 xn + R1 yn + R2) + t, done per component so no (H, W, 3) temporaries are built
+    (with ``scratch``, into its arrays)."""
+    work = scratch or Scratch()
     xn = ((u - intrinsics.cx) / intrinsics.fx).astype(np.float32)
     yn = ((v - intrinsics.cy) / intrinsics.fy).astype(np.float32)
     R = X_WC[:3, :3].astype(np.float32)
     t = X_WC[:3, 3].astype(np.float32)
+    shape = (len(v), len(u))
+    ray = work.get("ray", shape, np.float32)
     out = []
-    for k in range(3):
-        ray = (R[k, 0] * xn)[None, :] + (R[k, 1] * yn + R[k, 2])[:, None]
-        out.append(z * ray + t[k])
+    for k, name in enumerate("XYZ"):
+        np.add((R[k, 0] * xn)[None, :], (R[k, 1] * yn + R[k, 2])[:, None], out=ray)
+        p = np.multiply(z, ray, out=work.get(name, shape, np.float32))
+        p += t[k]  # z * ray + t[k]
+        out.append(p)
     return out
 
 

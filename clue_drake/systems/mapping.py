@@ -40,6 +40,7 @@ from clue_drake.knowledge.schema import TargetKnowledge
 from clue_drake.perception.types import CameraIntrinsics
 from clue_drake.systems.knowledge_adaptation import KnowledgeAdaptation
 from clue_drake.systems.schedule import TickSchedule
+from clue_drake.util.scratch import Scratch
 from clue_drake.util.timing import StageTimer, timed_stage
 
 
@@ -92,6 +93,7 @@ class DepthProjection(LeafSystem):
         self._params = params or MappingParams()
         self._spec = self._params.grid_spec(center_xy)
         self._X_BD = (X_BD or RigidTransform()).GetAsMatrix4()
+        self._scratch = Scratch()  # the projection's image-size work arrays, kept frame to frame
 
         self._depth = self.DeclareAbstractInputPort(
             "depth_image", AbstractValue.Make(ImageDepth32F()))
@@ -148,7 +150,7 @@ class DepthProjection(LeafSystem):
         image = self._depth.Eval(context)
         X_WD = self._pose.Eval(context).GetAsMatrix4() @ self._X_BD
         output.set_value(project_depth(image.data[..., 0], X_WD, self._intrinsics,
-                                       self._spec, self._params))
+                                       self._spec, self._params, self._scratch))
 
     @timed_stage("frontiers")
     def _calc_frontiers(self, context, output) -> None:
