@@ -6,7 +6,7 @@ import pytest
 
 from clue_drake.core.frontier_planner import GoalPlanner, reachability
 from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
-from clue_drake.core.planning import PlanningParams
+from clue_drake.core.planning import PlanningParams, escape_path, traversable_mask
 from clue_drake.core.verification import GoalKind, NavGoal, NavMode
 
 EXPLORE = NavGoal(NavMode.EXPLORE, GoalKind.FRONTIER)
@@ -140,3 +140,62 @@ def test_half_the_margin_is_tried_before_none():
     planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
     assert planner.relaxation == "half_margin" and np.allclose(planner.path.goal, [6.025, 2.025])
     assert crossing_row(planner.path) in (74, 75)
+
+
+def test_an_agent_inside_its_margin_escapes_before_any_relaxed_plan():
+    # The wall and 0.5 m door of the test above (x in [4.0, 4.1), y in [3.5, 4.0)),
+    # closed at r_a + margin = 0.28 m. The agent stands in the door at (4.0, 3.75),
+    # 0.25 m from the left jamb corner (4.025, 3.475) + half a cell, i.e. inside its
+    # margin; its nearest cell with full clearance lies on the left, where the point
+    # goal (6, 2) is not reachable. The escape goes through the door to the right.
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[70:80, 80:82] = FREE
+    pose = np.array([4.0, 3.75, 0.0])
+    goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 2.0]), label="viewpoint")
+    params = PlanningParams(safety_margin=0.10)
+    full = traversable_mask(geo, params, agent_xy=pose[:2])
+    assert not full[geo.spec.world_to_cell(pose[:2])]
+    planner = GoalPlanner(planning=params)
+    planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+    assert planner.relaxation == "escape" and planner.path.label == "escape"
+    path = planner.path
+    # It ends at full clearance on the right of the wall, within escape_length.
+    end = geo.spec.world_to_cell(path.goal)
+    assert full[end] and path.goal[0] > 4.1 and path.length <= params.escape_length
+    occupied = np.argwhere(geo.data == OCCUPIED)
+    centres = geo.spec.cell_to_world(occupied[:, 0], occupied[:, 1])
+    assert np.min(np.linalg.norm(centres - path.goal, axis=1)) >= 0.28
+    # Driven, from the agent on, it crosses no occupied cell and keeps r_a from them
+    # (to within the half cell of the grid).
+    line = np.concatenate([np.linspace(a, b, 50) for a, b in zip(np.vstack([pose[:2], path.waypoints[:-1]]),
+                                                                   path.waypoints)])
+    assert not (geo.data[geo.spec.world_to_cell(line)] == OCCUPIED).any()
+    assert np.min(np.linalg.norm(line[:, None] - centres[None], axis=2)) >= 0.18 - 0.025
+    # From its end the normal plan, margin kept, reaches the goal.
+    planner.step(pose=np.array([*path.goal, 0.0]), geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+    assert planner.relaxation == "" and np.linalg.norm(planner.path.goal - goal.point) < 0.05
+
+
+def test_escape_path_only_for_an_agent_inside_its_margin_with_a_way_on_nearby():
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[70:80, 80:82] = FREE
+    params = PlanningParams(safety_margin=0.10)
+    targets = np.array([[6.0, 2.0], [1.0, 1.0]])
+    # Outside the margin (the half-margin test's start): no escape, the relaxations act.
+    path, reachable = escape_path(geo, params, [2.0, 2.0], targets)
+    assert path.is_empty and not reachable.any()
+    # Inside it, 0.025 m left of the wall: the nearer side that leads to a target is
+    # the left one, 0.15 m away (x = 3.875, the first cell centre outside the jambs'
+    # inflated discs); from there only the left target is reachable.
+    path, reachable = escape_path(geo, params, [4.0, 3.75], targets)
+    assert path.length == pytest.approx(0.15) and np.allclose(path.goal, [3.875, 3.775])
+    assert reachable.tolist() == [False, True]
+    # With the right target alone, the way on is through the door: 0.2 m to x = 4.225.
+    path, reachable = escape_path(geo, params, [4.0, 3.75], targets[:1])
+    assert path.length == pytest.approx(0.2) and np.allclose(path.goal, [4.225, 3.775]) and reachable.all()
+    # With escape_length below that, none.
+    short = PlanningParams(safety_margin=0.10, escape_length=0.1)
+    path, reachable = escape_path(geo, short, [4.0, 3.75], targets[:1])
+    assert path.is_empty and not reachable.any()

@@ -7,8 +7,10 @@ reported is given up: frontiers within ``goal_match_radius`` of it are ignored f
 on (it cannot be seen away from where the agent stands).
 
 Paths keep r_a + safety margin from obstacles and avoid the points the follower ran
-into. When that leaves no frontier (or the point goal) reachable, the planner plans for
-that tick without the learnt points, then also with half the margin, then without it, and if still no
+into. When that leaves no frontier (or the point goal) reachable and the agent stands
+inside its margin, it first drives the short way out of the margin to a cell with full
+clearance that leads on (:func:`~clue_drake.core.planning.escape_path`). Otherwise the
+planner plans for that tick without the learnt points, then also with half the margin, then without it, and if still no
 frontier is reachable, to the frontiers of any length it finds on the map itself (a gap
 between two pieces of furniture just wider than the agent gives a frontier shorter than
 the mapping's minimum): one learnt point in a door, or one such gap, otherwise ends the
@@ -30,6 +32,7 @@ from clue_drake.core.planning import (
     PlannedPath,
     PlanningParams,
     compute_distance_field,
+    escape_path,
     path_length_matrix,
     traversable_mask,
 )
@@ -63,8 +66,9 @@ class GoalPlanner:
     given_up: list = field(default_factory=list)
     """Goal frontiers reached but still reported (world xy)."""
     relaxation: str = ""
-    """Which relaxation gave this tick's plan: "" none, else one of RELAXATIONS, with
-    "any_size_" in front when it plans to the frontiers of any length on the map."""
+    """Which relaxation gave this tick's plan: "" none, "escape" the way out of the
+    margin, else one of RELAXATIONS, with "any_size_" in front when it plans to the
+    frontiers of any length on the map."""
 
     def __post_init__(self):
         self.planning.validate()
@@ -107,6 +111,19 @@ class GoalPlanner:
         else:
             unreachable = not np.isfinite(costs).any() and (len(frontiers) or goal.kind == GoalKind.FRONTIER)
         self.relaxation = ""
+        if unreachable and goal.kind in (GoalKind.FRONTIER, GoalKind.POINT):
+            # A robot inside its margin plans from the nearest cell with full clearance,
+            # which may lead nowhere; before giving up the margin, drive the short way
+            # out to a cell that leads on (the relaxed plans are driven with the robot
+            # inside its margin at most first contacts: docs/verification.md).
+            targets = goal.point[None] if goal.kind == GoalKind.POINT else frontiers
+            escape, reachable_targets = escape_path(geo, pl, pose[:2], targets,
+                                                    virtual_obstacles_xy=virtual_obstacles)
+            if not escape.is_empty:
+                self.path, self.relaxation = escape, "escape"
+                self.reachable_frontiers = int((np.isfinite(costs) if goal.kind == GoalKind.POINT
+                                                else reachable_targets).sum())
+                return
         if unreachable:
             # Nothing reachable: the learnt obstacles may have closed the only way on
             # (a door), the safety margin a gap just wider than the agent, or the gap

@@ -14,6 +14,7 @@ A goal that is itself blocked (a frontier in unknown space, an object's occupied
 footprint) is replaced by the nearest reachable cell within a snap radius.
 """
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import cv2
@@ -45,6 +46,10 @@ class PlanningParams:
     """A blocked goal is replaced by the nearest reachable cell within this (m)."""
     virtual_obstacle_radius: float = 0.1
     """Radius (m) of each point obstacle learnt from a stuck event (before inflation)."""
+    escape_length: float = 1.0
+    """(m) longest way out of the safety margin :func:`escape_path` plans: a robot inside
+    its margin first drives back to full clearance, if it lies this near, before any
+    plan that gives up the margin."""
 
     def __post_init__(self):
         self.validate()
@@ -53,7 +58,7 @@ class PlanningParams:
         """Raises ValueError on a bad field (also for values loaded from YAML, which
         bypass ``__post_init__``)."""
         for name in ("agent_radius", "safety_margin", "start_clearance", "goal_snap_radius",
-                     "virtual_obstacle_radius"):
+                     "virtual_obstacle_radius", "escape_length"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"PlanningParams.{name} must be finite and >= 0, got {value}")
@@ -273,6 +278,51 @@ def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy) -
         pass  # the source is walled in on every side: only it is reachable
     distance[src] = 0.0
     return DistanceField(window, trav, distance, src)
+
+
+def escape_path(geo: GridLayer, params: PlanningParams, agent_xy, targets_xy, *,
+                virtual_obstacles_xy=None, label: str = "escape") -> tuple[PlannedPath, np.ndarray]:
+    """The way out of the safety margin for an agent standing inside it, from where
+    nothing of ``targets_xy`` (N, 2) is reachable with the margin kept.
+
+    Returns (path, reachable): ``path`` the shortest path keeping r_a but not the margin
+    (learnt points blocked as usual) to the nearest cell with the full r_a + margin
+    from which a target is reachable with the margin (snapped within
+    ``goal_snap_radius``, as the normal plan does), at most ``escape_length`` long;
+    ``reachable`` (N,) bool, the targets reachable from that cell. The path is empty
+    (and ``reachable`` all False) when the agent stands outside the margin (its cell is
+    traversable), or no such cell lies within ``escape_length``.
+
+    The nearest cell with full clearance alone could lie in a pocket of the margin
+    that leads nowhere (the normal plan starts from it already), so the cells are
+    those of the margin's connected pieces that hold a target."""
+    targets = np.asarray(targets_xy, dtype=float).reshape(-1, 2)
+    none = PlannedPath.empty(label), np.zeros(len(targets), dtype=bool)
+    spec = geo.spec
+    full = traversable_mask(geo, params, agent_xy=agent_xy, virtual_obstacles_xy=virtual_obstacles_xy)
+    r, c = (int(v) for v in spec.world_to_cell(np.asarray(agent_xy, float)[:2]))
+    if not len(targets) or not spec.contains(r, c) or full[r, c]:
+        return none
+    pieces, _ = scipy.ndimage.label(full)
+    of_target = [np.unique(pieces[cells_within(spec, t, params.goal_snap_radius)]) for t in targets]
+    useful = np.setdiff1d(np.concatenate(of_target), [0])
+    if not useful.size:
+        return none
+    loose = traversable_mask(geo, dataclasses.replace(params, safety_margin=0.0), agent_xy=agent_xy,
+                             virtual_obstacles_xy=virtual_obstacles_xy)
+    field_ = compute_distance_field(loose, spec, agent_xy)
+    r0, c0 = (int(v) for v in spec.world_to_cell(np.asarray(field_.spec.origin) + 0.5 * spec.resolution))
+    window = (slice(r0, r0 + field_.spec.rows), slice(c0, c0 + field_.spec.cols))
+    cost = np.where(np.isin(pieces[window], useful), field_.distance, np.inf)
+    goal = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    if not cost[goal] <= params.escape_length:
+        return none
+    cells = _descend(field_.distance, goal)
+    keep = prune_path(cells, field_.traversable)
+    waypoints = field_.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
+    reached = pieces[window][goal]
+    reachable = np.array([reached in t for t in of_target], dtype=bool)
+    return PlannedPath(waypoints, waypoints[-1].copy(), float(cost[goal]), label), reachable
 
 
 def _descend(distance: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
