@@ -139,7 +139,6 @@ def test_half_the_margin_is_tried_before_none():
     planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10))
     planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
     assert planner.relaxation == "half_margin" and np.allclose(planner.path.goal, [6.025, 2.025])
-    assert planner.path.narrow  # driven slowly
     assert crossing_row(planner.path) in (74, 75)
 
 
@@ -159,7 +158,7 @@ def test_an_agent_inside_its_margin_escapes_before_any_relaxed_plan():
     assert not full[geo.spec.world_to_cell(pose[:2])]
     planner = GoalPlanner(planning=params)
     planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
-    assert planner.relaxation == "escape" and planner.path.label == "escape" and planner.path.narrow
+    assert planner.relaxation == "escape" and planner.path.label == "escape"
     path = planner.path
     # It ends at full clearance on the right of the wall, within escape_length.
     end = geo.spec.world_to_cell(path.goal)
@@ -176,7 +175,6 @@ def test_an_agent_inside_its_margin_escapes_before_any_relaxed_plan():
     # From its end the normal plan, margin kept, reaches the goal.
     planner.step(pose=np.array([*path.goal, 0.0]), geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
     assert planner.relaxation == "" and np.linalg.norm(planner.path.goal - goal.point) < 0.05
-    assert not planner.path.narrow
 
 
 def test_escape_path_only_for_an_agent_inside_its_margin_with_a_way_on_nearby():

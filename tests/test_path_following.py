@@ -91,16 +91,6 @@ def test_pure_pursuit_arc_and_slowdown():
     assert c.reached and (c.v, c.omega) == (0.0, 0.0)
 
 
-def test_a_narrow_path_is_driven_at_narrow_speed():
-    p = FollowerParams()
-    assert follow_path([[0, 0], [3, 0]], [0, 0, 0], p, narrow=True).v == pytest.approx(0.25)
-    # The same arc as above at the capped speed: omega = 2 * 0.25 * 0.5145 / 0.5831.
-    c = follow_path([[0, 0.3], [3, 0.3]], [0, 0, 0], p, narrow=True)
-    assert c.v == pytest.approx(0.25) and c.omega == pytest.approx(0.4412, abs=1e-4)
-    # The end's slowdown ramp scales from the cap: 0.25 * 0.2 / 0.5 = 0.1.
-    assert follow_path([[0, 0], [3, 0]], [2.8, 0, 0], p, narrow=True).v == pytest.approx(0.1)
-
-
 def test_reaches_a_goal_around_a_corner():
     world = room()
     world.data[30:, 30:] = OCCUPIED  # an L-shaped room: the north-east block is solid

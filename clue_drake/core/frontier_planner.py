@@ -167,7 +167,5 @@ class GoalPlanner:
                 path = distances.path_to(frontiers[self.choice.index], pl.goal_snap_radius, label="frontier")
         elif goal.kind == GoalKind.POINT:
             path = distances.path_to(goal.point, pl.goal_snap_radius, label=goal.label or "point")
-        # Without the learnt points the full margin is still kept.
-        path.narrow = self.relaxation not in ("", RELAXATIONS[0])
         self.path = path
         self.reachable_frontiers = int(np.isfinite(costs).sum())

@@ -16,7 +16,6 @@ planner can treat it as an obstacle. Too many recoveries without getting anywher
 it gives up (the navigator then stops with reason "stuck").
 """
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -47,10 +46,6 @@ class FollowerParams:
     sharp vertex."""
     min_linear_speed: float = 0.05
     """(m/s) floor of that ramp, so the robot does not creep forever."""
-    narrow_speed: float = 0.25
-    """(m/s) speed cap on a path planned with less than the full safety margin
-    (``PlannedPath.narrow``): it runs nearer the mapped edges than the base's tracking
-    error and its braking (0.125 m from 0.5 m/s) allow at full speed."""
 
     def __post_init__(self):
         self.validate()
@@ -59,7 +54,7 @@ class FollowerParams:
         """Raises ValueError on a bad field (also for values loaded from YAML, which
         bypass ``__post_init__``)."""
         for name in ("max_linear_speed", "max_angular_speed", "lookahead", "heading_gain",
-                     "goal_tolerance", "slowdown_distance", "narrow_speed"):
+                     "goal_tolerance", "slowdown_distance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"FollowerParams.{name} must be > 0, got {getattr(self, name)}")
 
@@ -109,11 +104,8 @@ def _carrot(path: np.ndarray, xy: np.ndarray, params: "FollowerParams") -> tuple
     return seg_a[j] + u * d[j], float(s_stop - s0)
 
 
-def follow_path(path, pose, params: FollowerParams, *, narrow: bool = False) -> Command:
-    """(v, omega) that follows ``path`` (K, 2) world xy from ``pose`` (x, y, theta);
-    ``narrow``: at most ``narrow_speed``."""
-    if narrow:
-        params = dataclasses.replace(params, max_linear_speed=min(params.max_linear_speed, params.narrow_speed))
+def follow_path(path, pose, params: FollowerParams) -> Command:
+    """(v, omega) that follows ``path`` (K, 2) world xy from ``pose`` (x, y, theta)."""
     path = np.asarray(path, dtype=float).reshape(-1, 2)
     if len(path) == 0:
         raise ValueError("follow_path: empty path")

@@ -162,9 +162,6 @@ class PlannedPath:
     goal: np.ndarray | None
     length: float
     label: str = ""
-    narrow: bool = False
-    """Planned keeping less than r_a + the full safety margin (the escape, a relaxed
-    plan): the follower drives it slowly."""
 
     @staticmethod
     def empty(label: str = "") -> "PlannedPath":
@@ -325,7 +322,7 @@ def escape_path(geo: GridLayer, params: PlanningParams, agent_xy, targets_xy, *,
     waypoints = field_.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
     reached = pieces[window][goal]
     reachable = np.array([reached in t for t in of_target], dtype=bool)
-    return PlannedPath(waypoints, waypoints[-1].copy(), float(cost[goal]), label, narrow=True), reachable
+    return PlannedPath(waypoints, waypoints[-1].copy(), float(cost[goal]), label), reachable
 
 
 def _descend(distance: np.ndarray, goal: tuple[int, int]) -> np.ndarray:

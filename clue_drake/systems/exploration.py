@@ -365,8 +365,7 @@ class PathFollower(LeafSystem):
         elif path.is_empty:
             command = monitor.update(pose, Command(0.0, 0.0), contacts)
         else:
-            command = monitor.update(pose, follow_path(path.waypoints, pose, self._params, narrow=path.narrow),
-                                     contacts)
+            command = monitor.update(pose, follow_path(path.waypoints, pose, self._params), contacts)
         state.get_mutable_discrete_state(self._command).SetFromVector([command.v, command.omega])
         return EventStatus.Succeeded()
 
