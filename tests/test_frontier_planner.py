@@ -115,15 +115,22 @@ def test_finds_a_gap_too_narrow_for_the_mappings_frontiers():
     assert 4.4 <= planner.path.goal[0] <= 4.5 and abs(planner.path.goal[1] - 4.0) <= 0.05
 
 
+def door_wall():
+    """The room with a wall at x in [4.0, 4.1) (columns 80-81) and a 0.5 m door in it at
+    y in [3.5, 4.0) (rows 70-79)."""
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[70:80, 80:82] = FREE
+    return geo
+
+
 def test_half_the_margin_is_tried_before_none():
     # A wall at x in [4.0, 4.1) with a 0.5 m door at y in [3.5, 4.0) (rows 70-79): the
     # jamb cells' centres are at y = 3.475 and 4.025. With r_a + margin = 0.28 m the
     # door is closed; with half the margin (0.23 m) rows 74-75 are open (0.25 m from
     # the jambs), without it rows 73-76. From (2, 2) to (6, 2), below the door, the plan
     # without the margin would cross it in row 73, 0.20 m from the lower jamb.
-    geo = room()
-    geo.data[:, 80:82] = OCCUPIED
-    geo.data[70:80, 80:82] = FREE
+    geo = door_wall()
     pose = np.array([2.0, 2.0, 0.0])
     goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 2.0]), label="viewpoint")
 
@@ -145,12 +152,10 @@ def test_half_the_margin_is_tried_before_none():
 def test_an_agent_inside_its_margin_escapes_before_any_relaxed_plan():
     # The wall and 0.5 m door of the test above (x in [4.0, 4.1), y in [3.5, 4.0)),
     # closed at r_a + margin = 0.28 m. The agent stands in the door at (4.0, 3.75),
-    # 0.25 m from the left jamb corner (4.025, 3.475) + half a cell, i.e. inside its
+    # 0.276 m from the lower jamb's cell centre (4.025, 3.475), i.e. inside its
     # margin; its nearest cell with full clearance lies on the left, where the point
     # goal (6, 2) is not reachable. The escape goes through the door to the right.
-    geo = room()
-    geo.data[:, 80:82] = OCCUPIED
-    geo.data[70:80, 80:82] = FREE
+    geo = door_wall()
     pose = np.array([4.0, 3.75, 0.0])
     goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 2.0]), label="viewpoint")
     params = PlanningParams(safety_margin=0.10)
@@ -178,9 +183,7 @@ def test_an_agent_inside_its_margin_escapes_before_any_relaxed_plan():
 
 
 def test_escape_path_only_for_an_agent_inside_its_margin_with_a_way_on_nearby():
-    geo = room()
-    geo.data[:, 80:82] = OCCUPIED
-    geo.data[70:80, 80:82] = FREE
+    geo = door_wall()
     params = PlanningParams(safety_margin=0.10)
     targets = np.array([[6.0, 2.0], [1.0, 1.0]])
     # Outside the margin (the half-margin test's start): no escape, the relaxations act.

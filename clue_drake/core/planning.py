@@ -11,7 +11,8 @@ which gives the geodesic length to every cell at once (so one field prices every
 frontier). A path is read off by descending that field from the goal to the agent,
 then pruned to the waypoints that keep a straight line of sight over the free cells.
 A goal that is itself blocked (a frontier in unknown space, an object's occupied
-footprint) is replaced by the nearest reachable cell within a snap radius.
+footprint) is replaced by the nearest reachable cell within a snap radius. An agent
+standing inside its margin gets a short way back out of it (:func:`escape_path`).
 """
 
 import dataclasses
