@@ -17,9 +17,12 @@ from clue_drake.eval import benchmark
 @pytest.mark.parametrize("workers", [1, 2])
 def test_ctrl_c_is_one_line_and_exit_130(tmp_path, workers):
     episodes = tmp_path / "episodes.json"
+    # Starts on the floor of houses 0 and 1 (from benchmarks/episodes_120.json): every
+    # pair drives, none ends at once as an error.
+    starts = [[7.125, 4.575, -0.8137], [3.525, 1.175, 2.0477]]
     episodes.write_text(json.dumps({"version": 1, "episodes": [
-        {"episode_id": f"e{i}", "house_seed": i, "target": "bed", "start": [1.0, 1.0, 0.0],
-         "seed": i, "start_distance": 4.0} for i in range(2)]}))
+        {"episode_id": f"e{i}", "house_seed": i, "target": "bed", "start": start,
+         "seed": i, "start_distance": 4.0} for i, start in enumerate(starts)]}))
     scenario = tmp_path / "s.yaml"
     scenario.write_text("method: clue\nmax_steps: 400\n")  # long enough to be interrupted
     out = tmp_path / "bench"
@@ -27,7 +30,10 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, workers):
         [sys.executable, "-m", "clue_drake.cli", "benchmark", "--episodes", str(episodes),
          "--methods", "clue,vlfm", "--scenario", str(scenario), "--out", str(out),
          "--workers", str(workers), "--no-progress"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # A shell's background job inherits SIGINT ignored, and Python then never raises
+        # KeyboardInterrupt: give the child the default, as a terminal would.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     # Once the pairs run (the lock names its holder), as a user would.
     deadline = time.time() + 120
     while not (out / benchmark.LOCK_FILE).is_file() or not (out / benchmark.LOCK_FILE).read_text():
