@@ -277,10 +277,9 @@ class RoomSighting(NamedTuple):
     confusions: dict[str, float]  # the classifier's row for it in this view
 
 
-class SimulatedScorer:
-    """:class:`~clue_drake.perception.types.ImageTextScorer` from the label image; with
-    ``noise_scale`` > 0 also the per-view noise, the per-instance/per-room bias and the
-    room classifier of :class:`~clue_drake.perception.errors.PerceptionErrorParams`."""
+class _SimulatedModel:
+    """What the scorer and the detector both start from: the label lookup, the checked
+    parameters, the seed, and the error model at ``noise_scale``."""
 
     def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
                  *, seed: int = 0, errors: PerceptionErrorParams | None = None,
@@ -291,6 +290,17 @@ class SimulatedScorer:
         self.seed = int(seed)
         self.noise_scale = float(noise_scale)
         self.errors = (errors or PerceptionErrorParams()).scaled(self.noise_scale)
+
+
+class SimulatedScorer(_SimulatedModel):
+    """:class:`~clue_drake.perception.types.ImageTextScorer` from the label image; with
+    ``noise_scale`` > 0 also the per-view noise, the per-instance/per-room bias and the
+    room classifier of :class:`~clue_drake.perception.errors.PerceptionErrorParams`."""
+
+    def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
+                 *, seed: int = 0, errors: PerceptionErrorParams | None = None,
+                 noise_scale: float = 0.0):
+        super().__init__(lookup, params, seed=seed, errors=errors, noise_scale=noise_scale)
         for true, row in self.errors.room_confusions.items():
             if sum(row.values()) > 1.0:
                 raise ValueError(f"room confusion rates of {true!r} sum past 1 at noise_scale "
@@ -477,7 +487,7 @@ def _overlap(a: tuple[slice, slice], b: tuple[slice, slice]) -> bool:
     return all(p.start < q.stop and q.start < p.stop for p, q in zip(a, b))
 
 
-class SimulatedDetector:
+class SimulatedDetector(_SimulatedModel):
     """:class:`~clue_drake.perception.types.ObjectDetector` from the label image, with
     the misses, confusions and false positives of :class:`SimulatedPerceptionParams`
     and, scaled by ``noise_scale`` (0: none), the correlated errors, mask and box errors
@@ -487,12 +497,7 @@ class SimulatedDetector:
     def __init__(self, lookup: LabelLookup, params: SimulatedPerceptionParams | None = None,
                  *, seed: int = 0, errors: PerceptionErrorParams | None = None,
                  noise_scale: float = 0.0):
-        self.lookup = lookup
-        self.params = params or SimulatedPerceptionParams()
-        self.params.validate()
-        self.seed = int(seed)
-        self.noise_scale = float(noise_scale)
-        self.errors = (errors or PerceptionErrorParams()).scaled(self.noise_scale)
+        super().__init__(lookup, params, seed=seed, errors=errors, noise_scale=noise_scale)
         self.confusions = merge_confusions(self.params.confusions, self.errors.extra_confusions)
 
     def detection_probability(self, inst: VisibleInstance, distance: float | None = None) -> float:
