@@ -202,3 +202,37 @@ def test_escape_path_only_for_an_agent_inside_its_margin_with_a_way_on_nearby():
     short = PlanningParams(safety_margin=0.10, escape_length=0.1)
     path, reachable = escape_path(geo, short, [4.0, 3.75], targets[:1])
     assert path.is_empty and not reachable.any()
+
+
+def test_a_relaxed_plan_keeps_to_the_middle_of_a_narrow_gap():
+    # A corridor 2 m long (x in [3.0, 5.0), columns 60-99) between walls whose nearest
+    # cells' centres lie at y = 3.575 (row 71) and 4.225 (row 84), 13 cells apart. With
+    # a 0.3 m margin (r_a + margin = 0.48 m, 9.6 cells; half of it 0.33 m, 6.6 cells) no
+    # cell of it has the clearance; without the margin (0.18 m, 3.6 cells) rows 75-80
+    # do. From (2, 2), below the corridor's west end, to (6, 5), above its east end,
+    # the shortest path cuts across it from the lower wall to the upper one, 0.23 m
+    # from each at x = 3.2 and 4.8; the relaxed plan keeps to the middle, y = 3.9.
+    geo = room()
+    geo.data[70:72, 60:100] = OCCUPIED
+    geo.data[84:86, 60:100] = OCCUPIED
+    geo.data[:70, 60:62] = OCCUPIED  # walls closing the ways round the corridor
+    geo.data[86:, 98:100] = OCCUPIED
+    pose = np.array([2.0, 2.0, 0.0])
+    goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 5.0]), label="viewpoint")
+    planner = GoalPlanner(planning=PlanningParams(safety_margin=0.3))
+    planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+    assert planner.relaxation == "no_margin" and np.allclose(planner.path.goal, [6.025, 5.025])
+
+    def clearances(path):
+        # Clearance (m) to the lower and to the upper wall's cell centres along the
+        # corridor, x = 3.2 ... 4.8.
+        wp = path.waypoints
+        assert np.all(np.diff(wp[:, 0]) > 0)
+        y = np.interp(np.arange(3.2, 4.85, 0.1), wp[:, 0], wp[:, 1])
+        return y - 3.575, 4.225 - y
+
+    below, above = clearances(planner.path)
+    assert np.all(np.abs(below - above) <= 0.05)  # within a cell of each other
+    below, above = clearances(reachability(geo, PlanningParams(safety_margin=0.0), pose[:2])
+                              .path_to(goal.point, 1.0))
+    assert np.abs(below - above).max() >= 0.15  # the shortest path cuts across, wall to wall

@@ -31,6 +31,7 @@ from clue_drake.core.planning import (
     DistanceField,
     PlannedPath,
     PlanningParams,
+    clearance_speed,
     compute_distance_field,
     escape_path,
     path_length_matrix,
@@ -132,8 +133,12 @@ class GoalPlanner:
             # of the real ones, and paths without the margin graze them.
             # Half the margin before none: a path planned without it runs r_a from the
             # mapped edges and grazes them (the contact diagnosis, docs/verification.md).
+            # The plans that give up margin keep to the middle of the gap they cross
+            # (a travel time slower near obstacles: docs/verification.md).
+            speed = clearance_speed(geo, pl)
             fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2])] + [
-                reachability(geo, dataclasses.replace(pl, safety_margin=m), pose[:2])
+                compute_distance_field(traversable_mask(geo, dataclasses.replace(pl, safety_margin=m),
+                                                        agent_xy=pose[:2]), geo.spec, pose[:2], speed)
                 for m in (pl.safety_margin / 2, 0.0)]
             if goal.kind == GoalKind.POINT:
                 ok = [i for i, f in enumerate(fields) if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]

@@ -13,6 +13,9 @@ then pruned to the waypoints that keep a straight line of sight over the free ce
 A goal that is itself blocked (a frontier in unknown space, an object's occupied
 footprint) is replaced by the nearest reachable cell within a snap radius. An agent
 standing inside its margin gets a short way back out of it (:func:`escape_path`).
+A field given a ``speed`` map (:func:`clearance_speed`, for the plans that give up
+part of the margin) gives the quickest paths under it instead, which keep to the
+middle of a gap narrower than the margin wants rather than hugging one side.
 """
 
 import dataclasses
@@ -22,6 +25,7 @@ import cv2
 import numpy as np
 import scipy.ndimage
 import skfmm
+import skimage.graph
 
 from clue_drake.core.grid import OCCUPIED, UNKNOWN, GridLayer, GridSpec
 
@@ -187,7 +191,12 @@ class DistanceField:
     traversable: np.ndarray
     distance: np.ndarray
     source: tuple[int, int]
+    speed: np.ndarray | None = None
+    """Speed map over the window (1 where full clearance holds): when set, paths
+    are the quickest under it rather than the shortest (``distance`` and every
+    cost stay geodesic metres)."""
     _nearest: np.ndarray | None = field(default=None, repr=False, compare=False)
+    _quickest: skimage.graph.MCP_Geometric | None = field(default=None, repr=False, compare=False)
 
     @property
     def reachable(self) -> np.ndarray:
@@ -237,18 +246,56 @@ class DistanceField:
         if not ok[0]:
             return PlannedPath.empty(label)
         goal = (int(rows[0]), int(cols[0]))
-        cells = _descend(self.distance, goal)
-        keep = prune_path(cells, self.traversable)
+        if self.speed is None:
+            cells = _descend(self.distance, goal)
+            keep = prune_path(cells, self.traversable)
+            waypoints = self.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
+            return PlannedPath(waypoints, waypoints[-1].copy(), float(self.distance[goal]), label)
+        if self._quickest is None:
+            # Dijkstra over 8-neighbours, each step costing its length over the speed
+            # (skimage's MCP): steepest descent of a fast-marching travel time over
+            # 8-neighbours drifts across a gap rather than to its middle (the
+            # contrast across it is small), an exact graph search does not.
+            self._quickest = skimage.graph.MCP_Geometric(np.where(self.traversable, 1.0 / self.speed, np.inf))
+            self._quickest.find_costs([self.source])
+        cells = np.asarray(self._quickest.traceback(goal), dtype=np.int64)
+        # Line-of-sight pruning over every traversable cell would pull the path back
+        # to the gap's side; over the cells as clear as the path's narrowest one it
+        # only straightens what keeps that clearance.
+        narrowest = self.speed[cells[:, 0], cells[:, 1]].min()
+        keep = prune_path(cells, self.traversable & (self.speed >= narrowest))
         waypoints = self.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
-        return PlannedPath(waypoints, waypoints[-1].copy(), float(self.distance[goal]), label)
+        length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
+        return PlannedPath(waypoints, waypoints[-1].copy(), length, label)
 
 
-def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy) -> DistanceField:
+def clearance_speed(geo: GridLayer, params: PlanningParams, floor: float = 0.1) -> np.ndarray:
+    """Speed map (rows, cols) for :func:`compute_distance_field`: clearance to the
+    nearest occupied cell over r_a + margin, clipped to [``floor``, 1]. Speed 1 where
+    the full margin holds leaves those stretches to the geodesic path; inside the
+    margin the time a stretch costs grows as its clearance falls, so across a gap
+    narrower than 2 (r_a + margin) the quickest way runs along its middle, the cells
+    of greatest clearance. (The floor only keeps the speed positive: cells closer than
+    r_a are blocked anyway.)"""
+    codes = _check_geometric_map(geo)
+    if not 0 < floor <= 1:
+        raise ValueError(f"clearance_speed: floor must lie in (0, 1], got {floor}")
+    free = (codes != OCCUPIED).astype(np.uint8)
+    clearance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * geo.spec.resolution
+    return np.clip(clearance / (params.agent_radius + params.safety_margin), floor, 1.0)
+
+
+def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy,
+                           speed: np.ndarray | None = None) -> DistanceField:
     """Fast-marching distance field from ``source_xy`` over the ``traversable`` cells
-    of the grid ``spec``. A blocked source starts from its nearest traversable cell."""
+    of the grid ``spec``. A blocked source starts from its nearest traversable cell.
+    ``speed`` (the grid's shape, e.g. :func:`clearance_speed`): paths are the
+    quickest under it (see :class:`DistanceField`)."""
     traversable = np.asarray(traversable, dtype=bool)
     if traversable.shape != tuple(spec.shape):
         raise ValueError(f"traversable mask shape {traversable.shape} != grid {spec.shape}")
+    if speed is not None and np.shape(speed) != tuple(spec.shape):
+        raise ValueError(f"speed map shape {np.shape(speed)} != grid {spec.shape}")
     src_r, src_c = (int(v) for v in spec.world_to_cell(np.asarray(source_xy, float)[:2]))
     if not spec.contains(src_r, src_c):
         raise ValueError(f"distance field source {tuple(np.asarray(source_xy)[:2])} lies "
@@ -278,7 +325,8 @@ def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy) -
     except ValueError:
         pass  # the source is walled in on every side: only it is reachable
     distance[src] = 0.0
-    return DistanceField(window, trav, distance, src)
+    window_speed = None if speed is None else np.asarray(speed, dtype=float)[r0:r1, c0:c1]
+    return DistanceField(window, trav, distance, src, window_speed)
 
 
 def escape_path(geo: GridLayer, params: PlanningParams, agent_xy, targets_xy, *,
