@@ -6,7 +6,11 @@ frontier of the tour.
 
 Solved with OR-Tools' routing solver (cheapest-arc start, guided local search). The
 search stops after a fixed number of solutions rather than a wall-clock limit, so the
-same costs always give the same tour; a generous time limit stays as a safety net.
+same costs always give the same tour. The time limit is only a safety net against a
+solver that never finishes, so it is far beyond any solve (milliseconds): at 2 s, one
+hm3d benchmark pair on a machine thrashing for memory got no tour at all (an error
+row; its rerun succeeded), and a limit that can bite makes the tour depend on the
+machine's load.
 """
 
 import itertools
@@ -34,7 +38,7 @@ def open_tour_cost(cost, order) -> float:
     return float(sum(cost[a, b] for a, b in zip(order[:-1], order[1:])))
 
 
-def solve_open_tsp(cost, *, solution_limit: int = 50, time_limit_s: float = 2.0) -> list[int]:
+def solve_open_tsp(cost, *, solution_limit: int = 50, time_limit_s: float = 60.0) -> list[int]:
     """Visiting order of every node, starting at node 0 (the agent), that minimises
     the open-tour cost. ``cost[i, j]`` is the cost from i to j (inf = no arc; such arcs
     are used only when nothing else connects)."""
