@@ -44,11 +44,12 @@ RELAXATIONS = ("no_learnt", "half_margin", "no_margin")
 with half the safety margin, then without it."""
 
 
-def reachability(geo: GridLayer, params: PlanningParams, agent_xy) -> DistanceField:
+def reachability(geo: GridLayer, params: PlanningParams, agent_xy, speed=None) -> DistanceField:
     """The distance field from the agent over the inflated map, without learnt
     obstacles: what the navigator checks viewpoints against, and the planner's first
-    relaxation."""
-    return compute_distance_field(traversable_mask(geo, params, agent_xy=agent_xy), geo.spec, agent_xy)
+    relaxation (``speed``: see :func:`~clue_drake.core.planning.compute_distance_field`)."""
+    return compute_distance_field(traversable_mask(geo, params, agent_xy=agent_xy), geo.spec, agent_xy,
+                                  speed)
 
 
 @dataclass
@@ -137,8 +138,7 @@ class GoalPlanner:
             # (a travel time slower near obstacles: docs/verification.md).
             speed = clearance_speed(geo, pl)
             fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2])] + [
-                compute_distance_field(traversable_mask(geo, dataclasses.replace(pl, safety_margin=m),
-                                                        agent_xy=pose[:2]), geo.spec, pose[:2], speed)
+                reachability(geo, dataclasses.replace(pl, safety_margin=m), pose[:2], speed)
                 for m in (pl.safety_margin / 2, 0.0)]
             if goal.kind == GoalKind.POINT:
                 ok = [i for i, f in enumerate(fields) if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]

@@ -366,12 +366,10 @@ def escape_path(geo: GridLayer, params: PlanningParams, agent_xy, targets_xy, *,
     goal = np.unravel_index(int(np.argmin(cost)), cost.shape)
     if not cost[goal] <= params.escape_length:
         return none
-    cells = _descend(field_.distance, goal)
-    keep = prune_path(cells, field_.traversable)
-    waypoints = field_.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
     reached = pieces[window][goal]
     reachable = np.array([reached in t for t in of_target], dtype=bool)
-    return PlannedPath(waypoints, waypoints[-1].copy(), float(cost[goal]), label), reachable
+    goal_xy = field_.spec.cell_to_world(np.array([goal[0]]), np.array([goal[1]]))
+    return field_.path_to(goal_xy, 0.0, label), reachable
 
 
 def _descend(distance: np.ndarray, goal: tuple[int, int]) -> np.ndarray:
