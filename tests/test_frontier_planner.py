@@ -97,6 +97,27 @@ def test_without_learnt_points_the_plan_uses_the_shared_field_and_is_the_same():
     np.testing.assert_array_equal(sharing.choice.costs, alone.choice.costs)
 
 
+def test_the_least_margin_is_tried_before_none():
+    # A wall at x in [4.0, 4.1) with a 0.45 m (9 cell) door, rows 76-84. With a 0.2 m
+    # margin (r_a + margin = 0.38 m, 7.6 cells; half of it 0.28 m, 5.6 cells) it is
+    # closed; with the least margin (0.205 m, 4.1 cells) row 80, 5 cells from both
+    # jambs' cells (0.225 m from their near edges), is open: r_a from the mapped cells'
+    # edges keeps the path out of reach of what they hold, so that plan is taken
+    # before one without any margin (rows 79-81, 4 cells from a jamb's cell).
+    geo = room()
+    geo.data[:, 80:82] = OCCUPIED
+    geo.data[76:85, 80:82] = FREE
+    pose = np.array([2.0, 4.0, 0.0])
+    planner = GoalPlanner(planning=PlanningParams(safety_margin=0.2))
+    planner.step(pose=pose, geo=geo, goal=EXPLORE, frontiers=np.array([[6.0, 4.0]]), v_sem=flat(geo))
+    assert planner.relaxation == "least_margin" and planner.reachable_frontiers == 1
+    rows, cols = geo.spec.world_to_cell(planner.path.waypoints)
+    in_door = (cols >= 80) & (cols <= 81)
+    crossing = np.interp([4.0, 4.1], planner.path.waypoints[:, 0], planner.path.waypoints[:, 1])
+    assert np.all(np.abs(crossing - 4.025) <= 0.026), crossing  # row 80's centre, y = 4.025
+    assert not in_door.any() or set(rows[in_door]) == {80}
+
+
 def test_finds_a_gap_too_narrow_for_the_mappings_frontiers():
     # Seen floor west of a wall at x in [4.0, 4.1) with a 0.4 m gap at y in [3.8, 4.2)
     # that leads to unseen floor (x >= 4.5). Its frontier, the 2 cells of the gap's
@@ -208,8 +229,9 @@ def test_a_relaxed_plan_keeps_to_the_middle_of_a_narrow_gap():
     # A corridor 2 m long (x in [3.0, 5.0), columns 60-99) between walls whose nearest
     # cells' centres lie at y = 3.575 (row 71) and 4.225 (row 84), 13 cells apart. With
     # a 0.3 m margin (r_a + margin = 0.48 m, 9.6 cells; half of it 0.33 m, 6.6 cells) no
-    # cell of it has the clearance; without the margin (0.18 m, 3.6 cells) rows 75-80
-    # do. From (2, 2), below the corridor's west end, to (6, 5), above its east end,
+    # cell of it has the clearance; with only the least margin (r_a from the cells' near
+    # edges, 0.205 m, 4.1 cells) rows 76-79 do. From (2, 2), below the corridor's west
+    # end, to (6, 5), above its east end,
     # the shortest path cuts across it from the lower wall to the upper one, 0.23 m
     # from each at x = 3.2 and 4.8; the relaxed plan keeps to the middle, y = 3.9.
     geo = room()
@@ -221,7 +243,7 @@ def test_a_relaxed_plan_keeps_to_the_middle_of_a_narrow_gap():
     goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 5.0]), label="viewpoint")
     planner = GoalPlanner(planning=PlanningParams(safety_margin=0.3))
     planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
-    assert planner.relaxation == "no_margin" and np.allclose(planner.path.goal, [6.025, 5.025])
+    assert planner.relaxation == "least_margin" and np.allclose(planner.path.goal, [6.025, 5.025])
 
     def clearances(path):
         # Clearance (m) to the lower and to the upper wall's cell centres along the

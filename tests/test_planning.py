@@ -11,6 +11,7 @@ from clue_drake.core.planning import (
     cells_within,
     coarsen,
     compute_distance_field,
+    least_margin,
     path_length_matrix,
     prune_path,
     traversable_mask,
@@ -245,3 +246,21 @@ def test_snap_of_reachable_points_skips_the_transform_and_agrees_with_it():
     wr, wc = field.spec.world_to_cell(wall)
     assert (r[-1], c[-1]) == (ir[wr[0], wc[0]], ic[wr[0], wc[0]])
     assert np.hypot(r[-1] - wr[0], c[-1] - wc[0]) == 5
+
+
+def test_least_margin_agrees_with_the_evaluations_navigable_rule():
+    # One OCCUPIED cell: with the least margin a cell is traversable exactly when its
+    # centre lies r_a = 0.18 m from the occupied cell's near edge (centre distance less
+    # half a cell, the ground truth's rule, docs/houses.md): offset (4, 1) cells
+    # (0.206 - 0.025 = 0.181 m) is, (4, 0) (0.175 m) is not; without any margin (4, 0)
+    # would be, half a cell inside it.
+    geo = free_map(41, 41)
+    geo.data[20, 20] = OCCUPIED
+    assert least_margin(geo.spec) == 0.025
+    params = PlanningParams(safety_margin=least_margin(geo.spec))
+    free = traversable_mask(geo, params, agent_xy=(1.025, 1.025))
+    rr, cc = np.mgrid[0:41, 0:41]
+    clearance = np.hypot(rr - 20, cc - 20) * 0.05 - 0.025
+    assert free.tolist() == (clearance >= 0.18 - 1e-9).tolist()
+    assert free[24, 21] and not free[24, 20]
+    assert traversable_mask(geo, PlanningParams(safety_margin=0.0), agent_xy=(1.025, 1.025))[24, 20]

@@ -10,7 +10,8 @@ Paths keep r_a + safety margin from obstacles and avoid the points the follower 
 into. When that leaves no frontier (or the point goal) reachable and the agent stands
 inside its margin, it first drives the short way out of the margin to a cell with full
 clearance that leads on (:func:`~clue_drake.core.planning.escape_path`). Otherwise the
-planner plans for that tick without the learnt points, then also with half the margin, then without it, and if still no
+planner plans for that tick without the learnt points, then also with half the margin, then with
+r_a from the near edges of the mapped cells, then without any margin, and if still no
 frontier is reachable, to the frontiers of any length it finds on the map itself (a gap
 between two pieces of furniture just wider than the agent gives a frontier shorter than
 the mapping's minimum): one learnt point in a door, or one such gap, otherwise ends the
@@ -34,14 +35,17 @@ from clue_drake.core.planning import (
     clearance_speed,
     compute_distance_field,
     escape_path,
+    least_margin,
     path_length_matrix,
     traversable_mask,
 )
 from clue_drake.core.verification import GoalKind, NavGoal
 
-RELAXATIONS = ("no_learnt", "half_margin", "no_margin")
+RELAXATIONS = ("no_learnt", "half_margin", "least_margin", "no_margin")
 """The planner's relaxations in the order tried: without the learnt points, then also
-with half the safety margin, then without it."""
+with half the safety margin, then with only the least margin (r_a from the near edges
+of the mapped cells, :func:`~clue_drake.core.planning.least_margin`), then without
+any."""
 
 
 def reachability(geo: GridLayer, params: PlanningParams, agent_xy, speed=None) -> DistanceField:
@@ -133,16 +137,18 @@ class GoalPlanner:
             # in that order, the margin last: the map's obstacles can lie a cell short
             # of the real ones, and paths without the margin graze them.
             # Half the margin before none: a path planned without it runs r_a from the
-            # mapped edges and grazes them (the contact diagnosis, docs/verification.md).
+            # mapped cells' centres, half a cell inside what the evaluation lets a disc
+            # reach, and grazes them (the contact diagnosis, docs/verification.md); r_a
+            # from their near edges comes in between.
             # The plans that give up margin keep to the middle of the gap they cross
             # (a travel time slower near obstacles: docs/verification.md).
             speed = clearance_speed(geo, pl)
             fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2])] + [
                 reachability(geo, dataclasses.replace(pl, safety_margin=m), pose[:2], speed)
-                for m in (pl.safety_margin / 2, 0.0)]
+                for m in (pl.safety_margin / 2, least_margin(geo.spec), 0.0)]
             if goal.kind == GoalKind.POINT:
                 ok = [i for i, f in enumerate(fields) if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
-                chosen = (ok or [2])[0]
+                chosen = (ok or [len(fields) - 1])[0]
                 distances, self.relaxation = fields[chosen], RELAXATIONS[chosen]
                 costs = distances.cost_to(frontiers, pl.goal_snap_radius)
             else:

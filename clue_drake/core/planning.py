@@ -69,6 +69,14 @@ class PlanningParams:
                 raise ValueError(f"PlanningParams.{name} must be finite and >= 0, got {value}")
 
 
+def least_margin(spec: GridSpec) -> float:
+    """The smallest safety margin (m) a plan keeps, half a cell: an OCCUPIED cell says
+    something lies in it, maybe at its near edge, so the disc keeps r_a from that edge
+    rather than from the cell's centre (the evaluation's navigable rule, docs/houses.md;
+    with no margin at all a path at r_a from the centres is half a cell inside it)."""
+    return 0.5 * spec.resolution
+
+
 def cells_within(spec: GridSpec, xy, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the grid cells whose centres lie within ``radius`` of the world
     point ``xy``, clipped to the grid (empty when the disc misses it)."""
@@ -334,8 +342,8 @@ def escape_path(geo: GridLayer, params: PlanningParams, agent_xy, targets_xy, *,
     """The way out of the safety margin for an agent standing inside it, from where
     nothing of ``targets_xy`` (N, 2) is reachable with the margin kept.
 
-    Returns (path, reachable): ``path`` the shortest path keeping r_a but not the margin
-    (learnt points blocked as usual) to the nearest cell with the full r_a + margin
+    Returns (path, reachable): ``path`` the shortest path keeping r_a and only the
+    :func:`least_margin` (learnt points blocked as usual) to the nearest cell with the full r_a + margin
     from which a target is reachable with the margin (snapped within
     ``goal_snap_radius``, as the normal plan does), at most ``escape_length`` long;
     ``reachable`` (N,) bool, the targets reachable from that cell. The path is empty
@@ -357,7 +365,7 @@ def escape_path(geo: GridLayer, params: PlanningParams, agent_xy, targets_xy, *,
     useful = np.setdiff1d(np.concatenate(of_target), [0])
     if not useful.size:
         return none
-    loose = traversable_mask(geo, dataclasses.replace(params, safety_margin=0.0), agent_xy=agent_xy,
+    loose = traversable_mask(geo, dataclasses.replace(params, safety_margin=least_margin(spec)), agent_xy=agent_xy,
                              virtual_obstacles_xy=virtual_obstacles_xy)
     field_ = compute_distance_field(loose, spec, agent_xy)
     r0, c0 = (int(v) for v in spec.world_to_cell(np.asarray(field_.spec.origin) + 0.5 * spec.resolution))
