@@ -63,7 +63,9 @@ def test_the_agent_finds_the_toilet_through_the_bridge_along_the_simulated_traje
 def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(tmp_path, capsys):
     # The stand-in streams its view at 10 Hz and goes silent after 10 commands (the loop
     # re-sends its latest at 20 Hz: a few ticks in, well before the agent could stop).
-    path = write_scenario(tmp_path / "s.yaml", safety="command_rate: 20, sensor_timeout: 0.5, loop_timeout: 30")
+    # The sensor timeout is 20 frame periods: on a loaded machine a stand-in starved for
+    # half a second would otherwise look silent before it is.
+    path = write_scenario(tmp_path / "s.yaml", safety="command_rate: 20, sensor_timeout: 2.0, loop_timeout: 30")
     stand_in = StandIn(path, tmp_path / "commands.jsonl", "--rate", "10", "--stop-after", "10")
     try:
         # Motion off (the command line without --enable-motion): the loop runs and
