@@ -19,7 +19,7 @@ episode with "no_frontier" in a half-seen house.
 """
 
 import dataclasses
-import itertools
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -142,27 +142,38 @@ class GoalPlanner:
             # from their near edges comes in between.
             # The plans that give up margin keep to the middle of the gap they cross
             # (a travel time slower near obstacles: docs/verification.md).
-            speed = clearance_speed(geo, pl)
-            fields = [reachable() if reachable is not None else reachability(geo, pl, pose[:2])] + [
-                reachability(geo, dataclasses.replace(pl, safety_margin=m), pose[:2], speed)
-                for m in (pl.safety_margin / 2, least_margin(geo.spec), 0.0)]
+            # Each relaxation's field (and the any-size frontiers) only once it is
+            # asked for: the first that reaches something ends the search.
+            margins = (pl.safety_margin / 2, least_margin(geo.spec), 0.0)
+            speed = functools.cache(lambda: clearance_speed(geo, pl))
+
+            @functools.cache
+            def field_of(i: int) -> DistanceField:
+                if i == 0:
+                    return reachable() if reachable is not None else reachability(geo, pl, pose[:2])
+                return reachability(geo, dataclasses.replace(pl, safety_margin=margins[i - 1]), pose[:2], speed())
+
             if goal.kind == GoalKind.POINT:
-                ok = [i for i, f in enumerate(fields) if np.isfinite(f.cost_to(goal.point, pl.goal_snap_radius)[0])]
-                chosen = (ok or [len(fields) - 1])[0]
-                distances, self.relaxation = fields[chosen], RELAXATIONS[chosen]
+                chosen = next((i for i in range(len(RELAXATIONS))
+                               if np.isfinite(field_of(i).cost_to(goal.point, pl.goal_snap_radius)[0])),
+                              len(RELAXATIONS) - 1)
+                distances, self.relaxation = field_of(chosen), RELAXATIONS[chosen]
                 costs = distances.cost_to(frontiers, pl.goal_snap_radius)
             else:
-                any_size = self._without_given_up(extract_frontiers(
-                    geo.data, geo.spec, agent_radius=pl.agent_radius, min_size=0.0).points)
+                def pools():
+                    yield frontiers
+                    yield self._without_given_up(extract_frontiers(
+                        geo.data, geo.spec, agent_radius=pl.agent_radius, min_size=0.0).points)
                 # A frontier point lies on a navigable cell, so it must be reachable
                 # itself (to within a few cells), not snapped across a wall from 1 m.
                 near = 3 * geo.spec.resolution
-                for (p, pool), (f, candidate) in itertools.product(enumerate((frontiers, any_size)),
-                                                                    enumerate(fields)):
-                    if np.isfinite(candidate.cost_to(pool, near)).any():
-                        frontiers, costs, distances = pool, candidate.cost_to(pool, pl.goal_snap_radius), candidate
-                        self.relaxation = ("any_size_" if p else "") + RELAXATIONS[f]
-                        break
+                found = next(((p, pool, f) for p, pool in enumerate(pools()) for f in range(len(RELAXATIONS))
+                              if np.isfinite(field_of(f).cost_to(pool, near)).any()), None)
+                if found is not None:
+                    p, frontiers, f = found
+                    distances = field_of(f)
+                    costs = distances.cost_to(frontiers, pl.goal_snap_radius)
+                    self.relaxation = ("any_size_" if p else "") + RELAXATIONS[f]
         path = PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             scores = frontier_scores(v_sem(), frontiers, radius=ex.score_radius, reduction=ex.score_reduction)
