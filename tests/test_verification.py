@@ -284,9 +284,9 @@ def test_a_verification_that_cannot_get_a_second_view_does_not_accept():
         assert nav.candidate is None
 
 
-def verify_from(geo, nav, pose, ticks=60, next_frontier=None, target=(6.0, 4.0)):
-    """Step ``nav`` (in VERIFY) with an ideal robot and a detector that agrees whenever
-    the target is in view; returns the goals."""
+def verify_from(geo, nav, pose, ticks=60, next_frontier=None, target=(6.0, 4.0), speed=math.inf):
+    """Step ``nav`` (in VERIFY) with an ideal robot (that drives at most ``speed`` m a
+    tick) and a detector that agrees whenever the target is in view; returns the goals."""
     pose = np.array(pose, float)
     goals = []
     for _ in range(ticks):
@@ -298,7 +298,8 @@ def verify_from(geo, nav, pose, ticks=60, next_frontier=None, target=(6.0, 4.0))
         if goal.kind == GoalKind.ROTATE:
             pose[2] = goal.heading
         elif goal.kind == GoalKind.POINT:
-            pose[:2] = goal.point
+            step = goal.point - pose[:2]
+            pose[:2] += step * min(1.0, speed / max(np.linalg.norm(step), 1e-12))
         if nav.mode != NavMode.VERIFY:
             break
     return goals
@@ -328,6 +329,26 @@ def test_with_no_viewpoint_60_degrees_round_a_second_view_is_taken_30_degrees_ro
     assert 30 - 1e-6 <= gap < 60
     assert [e for _, e, _ in nav.events] == ["accept"] and nav.views_taken == 1
     assert nav.mode == NavMode.APPROACH
+
+
+@pytest.mark.parametrize("fallback_seek_ticks, seeks", [(10, 10), (0, 0), (40, 26)])
+def test_after_one_view_the_fallback_is_taken_once_seeking_has_had_its_ticks(fallback_seek_ticks, seeks):
+    # The wedge room, viewed once from the west; the agent drives 0.05 m a tick. The seek
+    # point, the reachable cell nearest the box, is (3.575, 4.025), 1.575 m away: it is
+    # reached (within the 0.3 m viewpoint tolerance) after ceil(1.275 / 0.05) = 26 ticks.
+    # The agent seeks for fallback_seek_ticks, then heads for the viewpoint 30-60 deg
+    # round; with 40 (more than the trip) it seeks all the way before it falls back.
+    nav = Navigator("toilet", NavigationParams(
+        verification=VerificationParams(fallback_seek_ticks=fallback_seek_ticks)))
+    nav.mode = NavMode.VERIFY
+    nav.candidate = Candidate(TARGET_XY.copy(), 0.8, box_surface(TARGET_XY), outcomes=[ViewOutcome.AGREE],
+                              bearings=[math.pi], observed_bearings=[math.pi])
+    goals = verify_from(wedge_room(), nav, (2.0, 4.0, 0.0), ticks=120, target=TARGET_XY, speed=0.05)
+    labels = [g.label for g in goals if g.kind == GoalKind.POINT]
+    assert labels[:seeks + 1] == ["seek"] * seeks + ["viewpoint 2/3"]
+    fallback = next(g.point for g in goals if g.label == "viewpoint 2/3")
+    assert 30 - 1e-6 <= abs(bearing_from_target(np.array([*fallback, 0.0])) % 360 - 180) < 60
+    assert [e for _, e, _ in nav.events] == ["accept"]
 
 
 def test_a_view_is_taken_where_the_way_to_a_viewpoint_passes_one():

@@ -26,8 +26,9 @@ States (:class:`NavMode`): INIT_SPIN -> EXPLORE <-> VERIFY -> APPROACH -> STOPPE
   times. While none is reachable (a candidate seen from afar, across unseen floor),
   the agent drives towards the candidate ("seek", ``seek_timeout_ticks`` in all) and
   looks again every tick; only then are the views taken all there is (why:
-  docs/verification.md). After one view with no viewpoint left, a second one is sought
-  at ``fallback_bearing_separation`` (a small room has no viewpoint 60 deg round), then,
+  docs/verification.md). After one view with no viewpoint left, the seek lasts
+  ``fallback_seek_ticks`` before a second one is also looked for at
+  ``fallback_bearing_separation`` (a small room has no viewpoint 60 deg round), then,
   failing that, at any bearing but a range from the candidate's centre at least
   ``another_range_change`` from the first view's (out to ``another_range_radii``: the
   same side at another scale), each with at least one more try. The nearest viewpoint
@@ -204,6 +205,12 @@ class VerificationParams:
     trip for a rejected candidate also brings the agent nearer its next goal. 0.5 on
     the tuning set (houses 900-919, clue): SPL 0.295 -> 0.309, steps 159.9 -> 147.5,
     SR 16/20 both, against 0.306, 158.8, 15/20 at 1.0 (docs/verification.md)."""
+    fallback_seek_ticks: int = 10
+    """After one view, with no viewpoint ``min_bearing_separation`` round reachable,
+    the agent seeks one (drives towards the candidate, the map growing) for this many
+    ticks, then looks for the fallback second views (30 deg round, then another range)
+    on the map of each tick, seeking on only while none is found
+    (``seek_timeout_ticks`` or more: only once the seek has timed out)."""
     views_on_the_way: bool = True
     """Take a view where the agent passes a point that is a viewpoint (within
     ``viewpoint_radii`` of the candidate's surface, a new bearing, in sight) on its way
@@ -275,7 +282,8 @@ class VerificationParams:
         for name in ("another_range_change", "frontier_weight"):
             if getattr(self, name) < 0:
                 raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("max_viewpoint_failures", "seek_timeout_ticks", "defer_ticks", "min_reject_views"):
+        for name in ("max_viewpoint_failures", "seek_timeout_ticks", "fallback_seek_ticks", "defer_ticks",
+                     "min_reject_views"):
             if getattr(self, name) < 0:
                 raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -495,6 +503,8 @@ class Candidate:
     phase: VerifyPhase = VerifyPhase.SEEK
     phase_ticks: int = 0
     seek_ticks: int = 0
+    seek_ticks_at_view: int = 0
+    """``seek_ticks`` when the last view was taken."""
     stage: int = 0
     """Which second views are sought (module doc): 0 ``min_bearing_separation`` round,
     1 ``fallback_bearing_separation`` round (the first view left none at 0), 2 at
@@ -681,12 +691,17 @@ class Navigator:
         candidate while none is reachable; decide (or defer) once none is left."""
         c, vp = self.candidate, self.params.verification
         if c.failures <= vp.max_viewpoint_failures:
-            points = self._here_as_viewpoint(pose, geo, c.bearings)
+            stage = c.stage
+            points = self._viewpoints(pose, reachability, geo)
+            sought = c.seek_ticks - c.seek_ticks_at_view
+            while not len(points) and len(c.outcomes) == 1 and c.stage < 2 and sought >= vp.fallback_seek_ticks:
+                # One view, no viewpoint far enough round on this map, and seeking one
+                # has had its ticks: the next stage's second view (a trip to it costs
+                # less than driving about for the rest of the seek).
+                c.stage += 1
+                points = self._viewpoints(pose, reachability, geo)
             if not len(points):
-                points = select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
-                                           candidate_points=c.points, separation=self._separation(),
-                                           radii=self._radii(), avoid_ranges=self._avoid_ranges(),
-                                           next_frontier=self.next_frontier)
+                c.stage = stage  # seek for the strictest stage; each tick looks at all again
             if len(points):
                 c.viewpoints = np.vstack([c.viewpoints, points[:1]])
                 c.bearings.append(_bearing(c.position, points[0]))
@@ -713,6 +728,18 @@ class Navigator:
             self.events.append((self.tick, "single_view", c.position.tolist()))
             decision = None
         return self._decide(decision, pose, reachability)
+
+    def _viewpoints(self, pose, reachability, geo) -> np.ndarray:
+        """This stage's viewpoints on the current map, the agent's own position first
+        when it is one."""
+        c, vp = self.candidate, self.params.verification
+        points = self._here_as_viewpoint(pose, geo, c.bearings)
+        if len(points):
+            return points
+        return select_viewpoints(c.position, reachability(), geo, vp, avoid_bearings=c.bearings,
+                                 candidate_points=c.points, separation=self._separation(),
+                                 radii=self._radii(), avoid_ranges=self._avoid_ranges(),
+                                 next_frontier=self.next_frontier)
 
     def _separation(self) -> float:
         vp = self.params.verification
@@ -798,6 +825,7 @@ class Navigator:
                 self.views_taken += 1
                 c.observed_bearings.append(c.bearings[-1])
                 c.observed_ranges.append(float(np.linalg.norm(pose[:2] - c.position)))
+                c.seek_ticks_at_view = c.seek_ticks
                 if c.stage == 2:
                     self.events.append((self.tick, "view_another_range", c.position.tolist()))
                 decision = verification_decision(c.outcomes, vp.num_viewpoints, vp)
