@@ -61,11 +61,15 @@ class StandIn:
 
     def wait_until(self, logged, timeout: float = 20.0) -> None:
         """Until ``logged(commands)`` holds (a stop sent on the way out may still be in
-        flight when the client returns) or ``timeout`` seconds pass."""
+        flight when the client returns); AssertionError after ``timeout`` seconds,
+        naming how many commands the stand-in logged by then."""
         import time
 
         deadline = time.monotonic() + timeout
-        while not logged(self.commands()) and time.monotonic() < deadline:
+        while not logged(self.commands()):
+            if time.monotonic() >= deadline:
+                raise AssertionError(f"stand-in robot: the commands awaited were not logged within {timeout} s "
+                                     f"({len(self.commands())} logged, the last {self.commands()[-1:]})")
             time.sleep(0.05)
 
     def close(self) -> None:
