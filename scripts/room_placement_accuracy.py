@@ -41,7 +41,7 @@ def episode_counts(episode, every: int) -> tuple[Counter, dict]:
     clue = build_clue_diagram(episode_scenario(episode, "clue_adaptive"))
     adapter = clue.mapping.knowledge_adaptation
     spec, channels, radius = adapter._spec, adapter._room_channels, adapter._params.room_radius
-    rooms, relevant = list(channels), {c for c, w in adapter._weights.items() if w > 0}
+    rooms, relevant = list(channels), adapter.categories
     counts = Counter()
 
     def on_tick(k, root):

@@ -20,8 +20,10 @@ from clue_drake.core.knowledge_adaptation import (
     KnowledgeAdaptationParams,
     RoomSighting,
     adapt_knowledge,
-    evidence_weights,
+    is_sighting,
+    reading_model,
     room_at,
+    room_models,
     room_scores,
 )
 from clue_drake.core.object_cues import ObjectNode
@@ -40,56 +42,122 @@ def knowledge(p_room: dict, room: str, objects: dict) -> TargetKnowledge:
     return TargetKnowledge("toilet", {r: p_room.get(r, 0.0) for r in ROOM_TYPES}, room, objects)
 
 
+def vector(p_room: dict) -> np.ndarray:
+    return np.array([p_room.get(r, 0.0) for r in ROOM_TYPES])
+
+
 PRIOR = knowledge({"bathroom": 0.8, "kitchen": 0.2}, "bathroom", {"sink": 0.5, "towel": 0.25, "mirror": 1.0})
-WEIGHTS = {"toilet": 1.0, "sink": 0.5, "towel": 0.25, "mirror": 1.0}  # picture: 0
-SIGHTINGS = [RoomSighting("toilet", "kitchen"), RoomSighting("sink", "kitchen"),
-             RoomSighting("sink", "bathroom"), RoomSighting("towel", "garage"),
-             RoomSighting("picture", "kitchen")]  # a picture says nothing about toilets
+# Each category's own P(room | c); a picture, found anywhere (H = 1), weighs 0.
+MODELS = {"toilet": PRIOR.p_room_vector(), "sink": vector({"bathroom": 0.5, "kitchen": 0.5}),
+          "towel": vector({"bathroom": 1.0}), "picture": np.full(len(ROOM_TYPES), 0.1)}
+ACCURACY = 0.55  # L: 0.55 on the diagonal, 0.45 / 9 = 0.05 elsewhere
+W_SINK = 1 - math.log(2) / math.log(10)  # 1 - H(sink) = 0.699
+SIGHTINGS = [RoomSighting("towel", "kitchen"), RoomSighting("towel", "kitchen"),
+             RoomSighting("sink", "bathroom"), RoomSighting("picture", "garage")]
+
+
+def by_hand(strength=2.0):
+    """P'(kitchen), P'(bathroom) for SIGHTINGS. A towel (only ever in bathrooms) read in
+    the kitchen was furnished like a bathroom: N[kitchen, bathroom] = 2. The sink read
+    in the bathroom: L P = 0.55 * 0.5 for bathroom, 0.05 * 0.5 for kitchen, so 11/12 of
+    its weight goes to N[bathroom, bathroom] and 1/12 to N[bathroom, kitchen]."""
+    s = strength
+    col_bath, col_kitchen = 2 + W_SINK * 11 / 12, W_SINK / 12
+    r = {("kitchen", "bathroom"): 2 / (s + col_bath), ("bathroom", "bathroom"): (s + W_SINK * 11 / 12) / (s + col_bath),
+         ("kitchen", "kitchen"): s / (s + col_kitchen), ("bathroom", "kitchen"): (W_SINK / 12) / (s + col_kitchen)}
+    kitchen = r["kitchen", "bathroom"] * 0.8 + r["kitchen", "kitchen"] * 0.2
+    bathroom = r["bathroom", "bathroom"] * 0.8 + r["bathroom", "kitchen"] * 0.2
+    return kitchen, bathroom
 
 
 def test_update_rule_by_hand():
-    k = adapt_knowledge(PRIOR, SIGHTINGS, strength=2.0, weights=WEIGHTS)
-    # Weights: toilet 1, sinks 0.5 each, towel 0.25, picture 0; W = 2.25, s + W = 4.25.
-    assert k.p_room["bathroom"] == pytest.approx((2 * 0.8 + 0.5) / 4.25)  # 0.494
-    assert k.p_room["kitchen"] == pytest.approx((2 * 0.2 + 1.5) / 4.25)  # 0.447
-    assert k.p_room["garage"] == pytest.approx(0.25 / 4.25)
+    k = adapt_knowledge(PRIOR, SIGHTINGS, strength=2.0, models=MODELS, reading_accuracy=ACCURACY)
+    kitchen, bathroom = by_hand()
+    assert (kitchen, bathroom) == pytest.approx((0.5391, 0.4609), abs=1e-4)
+    assert k.p_room["kitchen"] == pytest.approx(kitchen) and k.p_room["bathroom"] == pytest.approx(bathroom)
+    assert k.p_room["garage"] == pytest.approx(0.0, abs=1e-15)  # the picture weighs nothing (H = 1)
     assert k.p_room["bedroom"] == 0.0
     assert math.fsum(k.p_room.values()) == pytest.approx(1.0)
-    assert k.contextual_room == "bathroom"
-    # cor: each sighting scores P'(its room) / max P'; the max is P'(bathroom) = 2.1 / 4.25.
-    assert k.contextual_objects["sink"] == pytest.approx((2 * 0.5 + 1.9 / 2.1 + 1.0) / (2 + 2))  # 0.726
-    assert k.contextual_objects["towel"] == pytest.approx((2 * 0.25 + 0.25 / 2.1) / (2 + 1))  # 0.206
+    assert k.contextual_room == "kitchen"
+    # cor: each sighting scores P'(its room) / max P'; the max is P'(kitchen).
+    assert k.contextual_objects["towel"] == pytest.approx((2 * 0.25 + 2 * 1.0) / (2 + 2))  # 0.625
+    assert k.contextual_objects["sink"] == pytest.approx((2 * 0.5 + bathroom / kitchen) / (2 + 1))
     assert k.contextual_objects["mirror"] == 1.0  # never seen
     k.validate()
     # H (eq. 7) of the adapted distribution, hence the weights, follow.
-    p = np.array([2.1, 1.9, 0.25]) / 4.25
+    p = np.array([kitchen, bathroom])
     assert normalized_entropy(k.p_room_vector()) == pytest.approx(-(p * np.log(p)).sum() / np.log(10))
-    # Two more toilets in the kitchen: s + W = 6.25, P'(kitchen) = 3.9 / 6.25 > P'(bathroom) = 2.1 / 6.25.
-    more = adapt_knowledge(PRIOR, SIGHTINGS + [RoomSighting("toilet", "kitchen")] * 2, 2.0, WEIGHTS)
-    assert more.p_room["kitchen"] == pytest.approx(0.624) and more.p_room["bathroom"] == pytest.approx(0.336)
-    assert more.contextual_room == "kitchen"
-    # A stronger prior moves less: s = 20 keeps P'(bathroom) = 16.5 / 22.25.
-    assert adapt_knowledge(PRIOR, SIGHTINGS, 20.0, WEIGHTS).p_room["bathroom"] == pytest.approx(16.5 / 22.25)
+    # A stronger prior moves less: s = 20 keeps the bathroom.
+    strong = adapt_knowledge(PRIOR, SIGHTINGS, 20.0, MODELS, ACCURACY)
+    assert strong.p_room["bathroom"] == pytest.approx(by_hand(20.0)[1]) and strong.contextual_room == "bathroom"
+
+
+def test_a_sighting_its_own_room_explains_confirms_the_prior():
+    # A sink in the bathroom: 11/12 of 0.699 on the diagonal, 1/12 says kitchens read as bathrooms.
+    k = adapt_knowledge(PRIOR, [RoomSighting("sink", "bathroom")], 2.0, MODELS, ACCURACY)
+    assert k.p_room["bathroom"] == pytest.approx(0.8 + 0.2 * (W_SINK / 12) / (2 + W_SINK / 12))
+    # The target itself in the kitchen, where the prior puts 0.2 of it: L P = 0.05 * 0.8
+    # for bathroom, 0.55 * 0.2 for kitchen, so 4/15 of its weight 1 - H(0.8, 0.2) says so.
+    w = 1 - normalized_entropy(PRIOR.p_room_vector())
+    k = adapt_knowledge(PRIOR, [RoomSighting("toilet", "kitchen")], 2.0, MODELS, ACCURACY)
+    col_bath, col_kitchen = w * 4 / 15, w * 11 / 15
+    assert k.p_room["kitchen"] == pytest.approx(0.8 * col_bath / (2 + col_bath) + 0.2)
+    assert k.p_room["bathroom"] == pytest.approx(0.8 * 2 / (2 + col_bath))
+
+
+def test_commonsense_sightings_keep_the_bed_in_the_bedroom_and_swapped_ones_move_it():
+    """With the knowledge base: pillows on a living-room sofa are what P(room | pillow)
+    expects, nightstands read as a bathroom are not."""
+    kb = KnowledgeBase.load()
+    bed = kb.target("bed")
+    models = room_models(bed, [kb.entry(c) for c in bed.contextual_objects if c in kb])
+    pillows = adapt_knowledge(bed, [RoomSighting("pillow", "living room")] * 5, 4.0, models, 0.8)
+    assert pillows.contextual_room == "bedroom"
+    assert pillows.p_room["bedroom"] > 0.8 * bed.p_room["bedroom"]
+    nightstands = adapt_knowledge(bed, [RoomSighting("nightstand", "bathroom")] * 5, 4.0, models, 0.8)
+    assert nightstands.contextual_room == "bathroom"
 
 
 def test_no_evidence_gives_the_prior_exactly():
     kb = KnowledgeBase.load()
     for name in kb.categories:
         prior = kb.target(name)
+        models = room_models(prior, [kb.entry(c) for c in prior.contextual_objects if c in kb])
         for sightings in ([], [RoomSighting("xyzzy", "garage")]):  # none, or none that bears on it
-            weights = evidence_weights(prior, {c: kb.entropy(c) for c in prior.contextual_objects if c in kb})
-            adapted = adapt_knowledge(prior, sightings, strength=4.0, weights=weights)
+            adapted = adapt_knowledge(prior, sightings, strength=4.0, models=models, reading_accuracy=0.8)
             assert adapted == prior and adapted is not prior
             assert adapted.p_room is not prior.p_room
 
 
+def test_room_and_reading_models():
+    kb = KnowledgeBase.load()
+    models = room_models(PRIOR, [kb.entry("sink"), kb.entry("toilet")])
+    np.testing.assert_array_equal(models["toilet"], PRIOR.p_room_vector())  # the target's own prior wins
+    np.testing.assert_array_equal(models["sink"], kb.entry("sink").p_room_vector())
+    reading = reading_model(ACCURACY)
+    assert reading[0, 0] == ACCURACY and reading[0, 1] == pytest.approx(0.05)
+    np.testing.assert_allclose(reading.sum(axis=0), 1.0)
+
+
+def test_a_node_is_a_sighting_once_seen_often_and_confidently_enough():
+    params = KnowledgeAdaptationParams(min_views=3, min_confidence=0.6)
+    for views, confidence, expected in ((3, 0.6, True), (5, 0.9, True), (2, 0.9, False), (3, 0.59, False)):
+        assert is_sighting(ObjectNode("sink", np.zeros(3), confidence, [None] * views), params) is expected
+
+
 def test_bad_input_is_named():
     with pytest.raises(ValueError, match="strength"):
-        adapt_knowledge(PRIOR, [], strength=0.0, weights=WEIGHTS)
+        adapt_knowledge(PRIOR, [], strength=0.0, models=MODELS, reading_accuracy=ACCURACY)
     with pytest.raises(ValueError, match="attic"):
-        adapt_knowledge(PRIOR, [RoomSighting("sink", "attic")], strength=1.0, weights=WEIGHTS)
+        adapt_knowledge(PRIOR, [RoomSighting("sink", "attic")], 1.0, MODELS, ACCURACY)
     with pytest.raises(ValueError, match="KnowledgeAdaptationParams.strength"):
         KnowledgeAdaptationParams(strength=-1.0)
+    with pytest.raises(ValueError, match="KnowledgeAdaptationParams.min_views.*0"):
+        KnowledgeAdaptationParams(min_views=0)
+    with pytest.raises(ValueError, match="KnowledgeAdaptationParams.min_confidence.*1.5"):
+        KnowledgeAdaptationParams(min_confidence=1.5)
+    with pytest.raises(ValueError, match="KnowledgeAdaptationParams.reading_accuracy.*1.0"):
+        KnowledgeAdaptationParams(reading_accuracy=1.0)
 
 
 SPEC = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(20, 40))  # 4 m x 2 m
@@ -140,8 +208,8 @@ def test_room_at_abstains_when_the_best_room_leads_by_less_than_the_margin():
 def adapter_diagram(nodes):
     values, channels = room_maps()
     builder = DiagramBuilder()
-    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, weights=WEIGHTS,
-                                                    params=KnowledgeAdaptationParams(True, strength=2.0)))
+    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, models=MODELS,
+                                                    params=KnowledgeAdaptationParams(True, 2.0, reading_accuracy=ACCURACY)))
     for name, value in (("object_nodes", nodes), ("value_maps", GridLayer(SPEC, values))):
         src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(value)))
         builder.Connect(src.get_output_port(), adapter.GetInputPort(name))
@@ -150,24 +218,29 @@ def adapter_diagram(nodes):
 
 
 def test_system_ports_from_nodes_and_room_maps():
-    def node(category, x):
-        return ObjectNode(category, np.array([x, 1.0, 0.5]), 0.9)
+    def node(category, x, views=3, confidence=0.9):
+        return ObjectNode(category, np.array([x, 1.0, 0.5]), confidence, [None] * views)
 
     diagram, adapter, values, channels = adapter_diagram([])
     ctx = adapter.GetMyContextFromRoot(diagram.CreateDefaultContext())
     assert adapter.GetOutputPort("knowledge").Eval(ctx) == PRIOR
     np.testing.assert_array_equal(adapter.GetOutputPort("v_room").Eval(ctx).data, values[..., channels["bathroom"]])
 
-    # Toilets and sinks in the kitchen (x = 3.5 m), a sink in the bathroom, one node on
-    # unobserved cells and a chair that bears on nothing: the rule's second case by hand.
-    nodes = ([node("toilet", 3.5)] * 3 + [node("sink", 3.5), node("sink", 1.0), node("sink", 2.5),
-                                          node("chair", 1.0)])
+    # Towels and a sink in the kitchen (x = 3.5 m), a sink in the bathroom, one node on
+    # unobserved cells, a chair that bears on nothing, and two towels too rarely or too
+    # weakly detected to count.
+    nodes = ([node("towel", 3.5)] * 3 + [node("sink", 3.5), node("sink", 1.0), node("sink", 2.5),
+                                         node("chair", 1.0), node("towel", 1.0, views=2),
+                                         node("towel", 1.0, confidence=0.59)])
     diagram, adapter, values, channels = adapter_diagram(nodes)
     ctx = adapter.GetMyContextFromRoot(diagram.CreateDefaultContext())
-    assert adapter.GetOutputPort("sightings").Eval(ctx) == [RoomSighting("toilet", "kitchen")] * 3 + [
+    assert adapter.GetOutputPort("sightings").Eval(ctx) == [RoomSighting("towel", "kitchen")] * 3 + [
         RoomSighting("sink", "kitchen"), RoomSighting("sink", "bathroom")]
     k = adapter.GetOutputPort("knowledge").Eval(ctx)
-    assert k.p_room["kitchen"] == pytest.approx((0.4 + 3.5) / 6.0)  # s + W = 2 + 4
+    # N[kitchen, bathroom] = 3 + w/12, N[kitchen, kitchen] = 11 w/12; N[bathroom, bathroom] = 11 w/12,
+    # N[bathroom, kitchen] = w/12: the bathroom column sums to 3 + w, the kitchen one to w.
+    w = W_SINK
+    assert k.p_room["kitchen"] == pytest.approx(0.8 * (3 + w / 12) / (5 + w) + 0.2 * (2 + 11 * w / 12) / (2 + w))
     assert k.contextual_room == "kitchen"
     np.testing.assert_array_equal(adapter.GetOutputPort("v_room").Eval(ctx).data, values[..., channels["kitchen"]])
 
@@ -177,8 +250,8 @@ def test_fusion_and_object_cues_read_the_adapted_knowledge_after_scripted_detect
     values, channels = room_maps()
     builder = DiagramBuilder()
     oc = builder.AddSystem(ObjectCueLayer(spec=SPEC, knowledge=PRIOR))
-    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, weights=WEIGHTS,
-                                                    params=KnowledgeAdaptationParams(True, strength=2.0)))
+    adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, models=MODELS,
+                                                    params=KnowledgeAdaptationParams(True, 2.0, reading_accuracy=ACCURACY)))
     fu = builder.AddSystem(SemanticFusion(spec=SPEC, knowledge=PRIOR, params=FusionParams("adaptive")))
     dets = [Detection("toilet", 0.9, (0, 0, 1, 1), position_W=np.array([3.5, 1.0, 0.4])),
             Detection("sink", 0.8, (0, 0, 1, 1), position_W=np.array([3.5, 0.4, 0.8])),
@@ -199,13 +272,21 @@ def test_fusion_and_object_cues_read_the_adapted_knowledge_after_scripted_detect
     # Before the first tick: no node, the prior's weights (1 - H, H) of (0.8, 0.2).
     h0 = normalized_entropy(PRIOR.p_room_vector())
     np.testing.assert_allclose(fu.GetOutputPort("weights").Eval(fu_ctx), [1 - h0, h0])
-    sim.AdvanceTo(1e-3)  # the mapping tick at t = 0
-    # Toilet 1 + sink 0.5 in the kitchen, sink 0.5 in the bathroom: W = 2, s + W = 4.
-    p = np.array([2 * 0.8 + 0.5, 2 * 0.2 + 1.5]) / 4.0
+    sim.AdvanceTo(0.4 + 1e-3)  # two mapping ticks: each node seen in two images, not yet a sighting
+    np.testing.assert_allclose(fu.GetOutputPort("weights").Eval(fu_ctx), [1 - h0, h0])
+    sim.AdvanceTo(0.8 + 1e-3)  # the third image of each
+    # The toilet in the kitchen: 4/15 of w_t = 1 - H(0.8, 0.2) to N[kitchen, bathroom], 11/15 to
+    # N[kitchen, kitchen]; the sinks: 1/12 of w_s off the diagonal (kitchen sink: N[kitchen,
+    # bathroom]; bathroom sink: N[bathroom, kitchen]), 11/12 on it.
+    wt, ws = 1 - h0, W_SINK
+    n_kb, n_kk, n_bb, n_bk = wt * 4 / 15 + ws / 12, wt * 11 / 15 + ws * 11 / 12, ws * 11 / 12, ws / 12
+    kitchen = 0.8 * n_kb / (2 + n_kb + n_bb) + 0.2 * (2 + n_kk) / (2 + n_kk + n_bk)
+    bathroom = 0.8 * (2 + n_bb) / (2 + n_kb + n_bb) + 0.2 * n_bk / (2 + n_kk + n_bk)
+    p = np.array([kitchen, bathroom])
     h = -(p * np.log(p)).sum() / np.log(10)
     np.testing.assert_allclose(fu.GetOutputPort("weights").Eval(fu_ctx), [1 - h, h], rtol=1e-9)
-    # The kitchen sink's bump now has the adapted cor (sightings score 1.9/2.1 and 1).
-    cor = (2 * 0.5 + 1.9 / 2.1 + 1.0) / 4.0
+    # The kitchen sink's bump now has the adapted cor (sightings score P'(k) / P'(bathroom)).
+    cor = (2 * 0.5 + kitchen / bathroom + 1.0) / 4.0
     oc_ctx = oc.GetMyContextFromRoot(sim.get_context())
     v = oc.GetOutputPort("v_object").Eval(oc_ctx)
     assert v.value_at([3.55, 0.45]) == pytest.approx(0.3 * cor, rel=2e-2)  # A = A0 cor, at its cell
@@ -288,11 +369,6 @@ def test_counterfactual_episodes_carry_the_rule_into_the_scenario(tmp_path):
         load_episodes(tmp_path / "bad.json")
 
 
-def test_evidence_weights_by_hand():
-    w = evidence_weights(PRIOR, {"sink": 0.4, "towel": 0.8})  # mirror's own H unknown
-    assert w == {"toilet": 1.0, "sink": pytest.approx(0.5 * 0.6), "towel": pytest.approx(0.25 * 0.2), "mirror": 0.0}
-
-
 def test_meshcat_view_draws_prior_and_adapted_bars():
     from pydrake.geometry import Meshcat, MeshcatParams
     from test_viz_recording import _commands
@@ -300,7 +376,8 @@ def test_meshcat_view_draws_prior_and_adapted_bars():
     from clue_drake.viz.meshcat_views import AddKnowledgeView
 
     meshcat = Meshcat(MeshcatParams(host="localhost", port=None))
-    adapted = adapt_knowledge(PRIOR, SIGHTINGS + [RoomSighting("toilet", "kitchen")] * 2, 2.0, WEIGHTS)
+    adapted = adapt_knowledge(PRIOR, SIGHTINGS, 2.0, MODELS, ACCURACY)
+    kitchen_p, bathroom_p = by_hand()
     builder = DiagramBuilder()
     src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(adapted)))
     AddKnowledgeView(builder=builder, meshcat=meshcat, knowledge=src.get_output_port(), prior=PRIOR)
@@ -313,8 +390,8 @@ def test_meshcat_view_draws_prior_and_adapted_bars():
     for c in _commands(meshcat.StaticHtml()):
         if c.get("type") == "set_property":
             last[(c["path"], c["property"])] = c["value"]
-    # Bars 2 m tall at P = 1: the kitchen (now the contextual room) in yellow, at 2 * 0.624.
-    assert last[(f"/clue/knowledge/contextual/{kitchen}", "scale")] == pytest.approx([1, 1, 2 * 0.624])
+    # Bars 2 m tall at P = 1: the kitchen (now the contextual room) in yellow, at 2 * 0.539.
+    assert last[(f"/clue/knowledge/contextual/{kitchen}", "scale")] == pytest.approx([1, 1, 2 * kitchen_p])
     assert last[(f"/clue/knowledge/contextual/{kitchen}", "visible")] is True
     assert last[(f"/clue/knowledge/adapted/{kitchen}", "visible")] is False
-    assert last[(f"/clue/knowledge/adapted/{bathroom}", "scale")] == pytest.approx([1, 1, 2 * 0.336])
+    assert last[(f"/clue/knowledge/adapted/{bathroom}", "scale")] == pytest.approx([1, 1, 2 * bathroom_p])

@@ -2,31 +2,41 @@
 work; docs/knowledge.md, "Online adaptation").
 
 The offline P(room | target) and cor(target, O_j) are the prior. While exploring, the
-agent's own object nodes (one per physical object it detected) are each placed in a room
-type by its own room value maps: the room type whose channel is highest, on average,
-over the observed map cells within ``room_radius`` of the node. Each sighting of the
-target, or of a contextual object O_j, is evidence about where the target is in *this*
-house, weighted by what it says about the target: 1 for the target itself, and
-``w_j = cor(target, O_j) (1 - H(O_j))`` for a contextual object: the knowledge's own
-statement of how often the two stand together, times how much O_j's room says at all
-(H(O_j) the normalised entropy of the knowledge's own P(room | O_j); a trash can, H =
-0.78, found in every room, says little; a nightstand, H = 0.07, a lot). With ``s`` the
-one strength parameter (how many sightings the prior is worth), W the summed weight and
-n_k the weight seen in room type k::
+agent's own object nodes (one per physical object it detected) that it has detected in
+at least ``min_views`` images, once at least ``min_confidence`` confident, are each placed
+in a room type by its own room value maps: the room type whose channel is highest, on
+average, over the observed map cells within ``room_radius`` of the node (a *sighting*).
+Most of a detector's nodes in a big house are one-off false positives, which say nothing
+about its rooms; a real object is detected again from the next frames.
 
-    P'(k | target) = (s P(k | target) + n_k) / (s + W)
+What a sighting says is read against the knowledge's own P(room | c) of its category c:
+a house may furnish a room that reads as type k like a room of type j (a kitchen that
+holds the sofa and the TV), and the reading itself is wrong a fifth of the time. With
+L[k, j] = P(read k | furnished like j), ``reading_accuracy`` a on the diagonal and
+(1 - a) / (n - 1) elsewhere (n room types), a sighting of c read as k was furnished like
+j with probability r_j = L[k, j] P(j | c) / sum_j' L[k, j'] P(j' | c), and counts
+``1 - H(c)`` (H the normalised entropy of P(. | c): a trash can, found in every room,
+says little; a nightstand a lot). N[k, j] sums those counts. Each room type's readings
+are a Dirichlet with all s pseudo-counts on reading as itself (s the one strength
+parameter, how many sightings the prior is worth)::
 
-the posterior mean of a Dirichlet with pseudo-counts s P(. | target). The contextual
-room becomes the most likely room of P', and H (eq. 7), hence the fusion weights (1 - H,
-H) of eq. (9), are those of P'. Each contextual object's correlation is a Beta-style
-mean in the same strength: its m_j sightings each score a_i = P'(room_i) / max_k P'(k)
-(1 where the target is most likely to be, 0 where it is never), and::
+    R[k, j] = (s [k = j] + N[k, j]) / (s + sum_k' N[k', j])
+    P'(k | target) = sum_j R[k, j] P(j | target)
+
+so a pillow on the living room's sofa (P(living room | pillow) well above 0) says the
+living room is furnished as one, and moves nothing, while nightstands read in a
+"bathroom" say that bedrooms read as bathrooms here, and move the bed there. Without
+sightings R is the identity and P' the prior, bit for bit. The contextual room becomes
+the most likely room of P', and H (eq. 7), hence the fusion weights (1 - H, H) of eq.
+(9), are those of P'. Each contextual object's correlation is a Beta-style mean in the
+same strength: its m_j sightings each score a_i = P'(room_i) / max_k P'(k) (1 where the
+target is most likely to be, 0 where it is never), and::
 
     cor'_j = (s cor_j + sum_i a_i) / (s + m_j)
 
-so a class seen only where the target is not loses its pull. Both rules are written as
-``prior + (evidence - weight * prior) / (s + weight)``, which is the prior bit for bit
-when nothing was seen: without sightings the adapted knowledge *is* the prior.
+so a class seen only where the target is not loses its pull. That rule is written as
+``prior + (evidence - weight * prior) / (s + weight)``, the prior bit for bit when
+nothing was seen.
 """
 
 # No `from __future__ import annotations`: yaml_load_typed needs real field types.
@@ -36,7 +46,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from clue_drake.core.entropy import normalized_entropy
 from clue_drake.core.grid import GridSpec
+from clue_drake.core.object_cues import ObjectNode
 from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.knowledge.schema import PROBABILITY_SUM_TOL, TargetKnowledge
 
@@ -45,11 +57,17 @@ from clue_drake.knowledge.schema import PROBABILITY_SUM_TOL, TargetKnowledge
 class KnowledgeAdaptationParams:
     """``enabled`` turns the adaptation on (preset ``clue_adaptive``); ``strength`` is
     s, the prior's weight in sightings; ``room_radius`` the disc of map cells whose room
-    scores place an object in a room type."""
+    scores place an object in a room type; ``reading_accuracy`` a, how often that
+    placement names the room's true type (measured, not tuned: 78-81 % on the tuning
+    houses, docs/knowledge.md, "The room reading"); ``min_views`` and ``min_confidence``
+    which nodes are sightings (:func:`is_sighting`)."""
 
     enabled: bool = False
     strength: float = 4.0
     room_radius: float = 0.5  # m
+    reading_accuracy: float = 0.8
+    min_views: int = 3
+    min_confidence: float = 0.6
 
     def __post_init__(self):
         self.validate()
@@ -61,6 +79,14 @@ class KnowledgeAdaptationParams:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"KnowledgeAdaptationParams.{name} must be a finite number > 0, got {value!r}")
+        if not (isinstance(self.min_views, int) and self.min_views >= 1):
+            raise ValueError(f"KnowledgeAdaptationParams.min_views must be an integer >= 1, got {self.min_views!r}")
+        if not 0 <= self.min_confidence <= 1:
+            raise ValueError(f"KnowledgeAdaptationParams.min_confidence must lie in [0, 1], got {self.min_confidence!r}")
+        if not 0 < self.reading_accuracy < 1:
+            # At 1 no sighting could ever be furnished unlike its reading: no adaptation.
+            raise ValueError("KnowledgeAdaptationParams.reading_accuracy must lie in (0, 1), "
+                             f"got {self.reading_accuracy!r}")
 
 
 @dataclass(frozen=True)
@@ -69,6 +95,12 @@ class RoomSighting:
 
     category: str
     room: str
+
+
+def is_sighting(node: ObjectNode, params: KnowledgeAdaptationParams) -> bool:
+    """Whether an object node is evidence: detected in ``min_views`` images and once at
+    least ``min_confidence`` confident (docs/knowledge.md, "False detections")."""
+    return node.n_observations >= params.min_views and node.confidence >= params.min_confidence
 
 
 def room_scores(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict[str, int],
@@ -111,32 +143,53 @@ def room_at(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict
     return list(room_channels)[int(np.argmax(scores))] if lead >= margin else None
 
 
-def evidence_weights(prior: TargetKnowledge, room_entropy: dict[str, float]) -> dict[str, float]:
-    """What one sighting of each category says about where the target is: 1 for the
-    target, cor(target, O_j) (1 - H(O_j)) for each contextual object O_j whose own
-    H(O_j) is in ``room_entropy`` (from the knowledge base), 0 for the others."""
-    weights = {obj: cor * (1.0 - room_entropy[obj]) if obj in room_entropy else 0.0
-               for obj, cor in prior.contextual_objects.items()}
-    return {**weights, prior.category: 1.0}
+def room_models(prior: TargetKnowledge, entries: Sequence[TargetKnowledge]) -> dict[str, np.ndarray]:
+    """Each category's own P(room | c) over ROOM_TYPES, the sightings' yardstick: the
+    target's from ``prior``, the others' from their knowledge ``entries``."""
+    return {**{e.category: e.p_room_vector() for e in entries}, prior.category: prior.p_room_vector()}
+
+
+def reading_model(accuracy: float) -> np.ndarray:
+    """L[k, j] = P(a room furnished like type j is read as type k), over ROOM_TYPES:
+    ``accuracy`` on the diagonal, the rest spread evenly."""
+    n = len(ROOM_TYPES)
+    reading = np.full((n, n), (1.0 - accuracy) / (n - 1))
+    np.fill_diagonal(reading, accuracy)
+    return reading
+
+
+def furnishing_counts(sightings: Sequence[RoomSighting], models: dict[str, np.ndarray],
+                      reading_accuracy: float) -> np.ndarray:
+    """N[k, j]: the summed weight 1 - H(c) of the sightings read as room type k, each
+    shared over the types j it may have been furnished like, in proportion to
+    L[k, j] P(j | c) (``models``: P(. | c) per category; others count 0)."""
+    reading = reading_model(reading_accuracy)
+    counts = np.zeros_like(reading)
+    for s in sightings:
+        model = models.get(s.category)
+        if model is None:
+            continue
+        k = ROOM_TYPES.index(s.room)
+        joint = reading[k] * model
+        counts[k] += (1.0 - normalized_entropy(model)) * joint / joint.sum()
+    return counts
 
 
 def adapt_knowledge(prior: TargetKnowledge, sightings: Sequence[RoomSighting], strength: float,
-                    weights: dict[str, float]) -> TargetKnowledge:
+                    models: dict[str, np.ndarray], reading_accuracy: float) -> TargetKnowledge:
     """The module's update rule: ``prior`` with P(room | target), the contextual room
-    and the contextual objects' cor adapted to ``sightings``, each weighing ``weights``
-    of its category (:func:`evidence_weights`; unlisted: 0); ``prior`` itself (a copy)
-    when no sighting carries weight."""
+    and the contextual objects' cor adapted to ``sightings``, each read against
+    ``models`` (:func:`room_models`); ``prior`` itself (a copy) when no sighting
+    carries weight."""
     if not (np.isfinite(strength) and strength > 0):
         raise ValueError(f"adapt_knowledge: strength must be a finite number > 0, got {strength!r}")
     unknown = sorted({s.room for s in sightings} - set(ROOM_TYPES))
     if unknown:
         raise ValueError(f"adapt_knowledge: sightings name rooms outside ROOM_TYPES: {unknown}")
-    p0 = prior.p_room_vector()
-    counts = np.zeros(len(ROOM_TYPES))
-    for s in sightings:
-        counts[ROOM_TYPES.index(s.room)] += weights.get(s.category, 0.0)
-    weight = float(counts.sum())
-    p = p0 + (counts - weight * p0) / (strength + weight)
+    counts = furnishing_counts(sightings, models, reading_accuracy)
+    readings = (strength * np.eye(len(ROOM_TYPES)) + counts) / (strength + counts.sum(axis=0))
+    # The identity times P is P exactly (adding zeros), so no sighting leaves the prior.
+    p = readings @ prior.p_room_vector()
     p_room = {r: float(v) for r, v in zip(ROOM_TYPES, p)}
     best = float(p.max())
     # Near-ties keep the prior's contextual room (the schema's own tolerance), so the room

@@ -32,7 +32,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, Output
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from clue_drake.core.grid import GridLayer
-from clue_drake.core.knowledge_adaptation import evidence_weights
+from clue_drake.core.knowledge_adaptation import room_models
 from clue_drake.knowledge.loader import KnowledgeBase
 from clue_drake.knowledge.rooms import ROOM_TYPES
 from clue_drake.knowledge.schema import TargetKnowledge
@@ -247,8 +247,8 @@ def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge
     interface in clue_drake/hardware/systems.py), its ``camera_pose`` (X_W of the optical
     frame) and ``intrinsics``, the base's ``robot_state`` [x, y, θ], its ``command``
     input [v, ω] and, where it has a bumper, its ``contact_count``. ``knowledge_base``
-    gives the contextual objects' entropies that weigh their sightings when the
-    knowledge adapts online. ``lookup`` is the label lookup the simulated perception
+    gives each detected category's own P(room | c), which its sightings are read
+    against when the knowledge adapts online. ``lookup`` is the label lookup the simulated perception
     backend reads; the maps are centred on ``center_xy``. The simulator and the robot
     call this one function, so they run the same systems (docs/hardware.md)."""
     schedule = scenario.schedule
@@ -262,13 +262,13 @@ def AddNavigationStack(*, builder: DiagramBuilder, scenario: Scenario, knowledge
         prompts=[target_prompt(category)] + [room_prompt(r) for r in rooms],
         classes=classes, lookup=lookup, schedule=schedule, timer=timer, seed=scenario.seed,
         camera_pose=camera_pose)
-    contextual_entropy = {c: knowledge_base.entropy(c) for c in knowledge.contextual_objects if c in knowledge_base}
+    known = [knowledge_base.entry(c) for c in classes if c != category and c in knowledge_base]
     mapping = AddMappingSystems(
         builder=builder, intrinsics=intrinsics, mapping_params=scenario.mapping,
         center_xy=center_xy, value_map_params=scenario.value_map, object_cue_params=scenario.object_cues,
         fusion_params=scenario.fusion, schedule=schedule, timer=timer,
         adaptation_params=scenario.adaptation, room_channels={r: 1 + i for i, r in enumerate(rooms)},
-        n_channels=1 + len(rooms), evidence_weights=evidence_weights(knowledge, contextual_entropy),
+        n_channels=1 + len(rooms), room_models=room_models(knowledge, known),
         # Perception's frame, not the camera: one render per tick (docs/architecture.md).
         depth_image=perception.GetOutputPort("depth_image"), camera_pose=camera_pose,
         scores=perception.GetOutputPort("scores"),

@@ -16,6 +16,7 @@ from clue_drake.core.knowledge_adaptation import (
     KnowledgeAdaptationParams,
     RoomSighting,
     adapt_knowledge,
+    is_sighting,
     room_at,
 )
 from clue_drake.knowledge.rooms import ROOM_TYPES
@@ -25,8 +26,9 @@ from clue_drake.util.timing import StageTimer, timed_stage
 
 class KnowledgeAdaptation(LeafSystem):
     """Object nodes + room value maps -> adapted TargetKnowledge and the adapted
-    contextual room's value map. ``weights``: each category's evidence weight
-    (:func:`~clue_drake.core.knowledge_adaptation.evidence_weights`). Stateless: both
+    contextual room's value map. ``models``: each category's own P(room | c), which
+    its sightings are read against (:func:`~clue_drake.core.knowledge_adaptation.room_models`;
+    the nodes of other categories are not sightings). Stateless: both
     are functions of the two inputs, which are state read-outs upstream, so caching
     computes them once per tick.
 
@@ -46,14 +48,14 @@ class KnowledgeAdaptation(LeafSystem):
       names the channel of each room type of ROOM_TYPES.
     - knowledge: TargetKnowledge, the prior adapted to the sightings (the prior itself,
       equal field for field, before any sighting).
-    - sightings: list[RoomSighting], each node of a category with weight > 0 placed in
-      a room type (nodes on no observed cell are left out until they are).
+    - sightings: list[RoomSighting], each node of a category in ``models`` seen often
+      and confidently enough, placed in a room type (nodes on no observed cell are left out until they are).
     - v_room: GridLayer float32, the channel of the adapted contextual room (the
       prior's contextual-room channel until the evidence moves it).
     """
 
     def __init__(self, *, spec: GridSpec, prior: TargetKnowledge, room_channels: dict[str, int],
-                 weights: dict[str, float], params: KnowledgeAdaptationParams | None = None,
+                 models: dict[str, np.ndarray], params: KnowledgeAdaptationParams | None = None,
                  timer: StageTimer | None = None):
         super().__init__()
         missing = [r for r in ROOM_TYPES if r not in room_channels]
@@ -62,7 +64,7 @@ class KnowledgeAdaptation(LeafSystem):
         self._timer = timer
         self._spec = spec
         self._prior = prior
-        self._weights = dict(weights)
+        self._models = dict(models)
         self._params = params or KnowledgeAdaptationParams()
         self._params.validate()
         self._room_channels = {r: room_channels[r] for r in ROOM_TYPES}
@@ -88,14 +90,19 @@ class KnowledgeAdaptation(LeafSystem):
     def prior(self) -> TargetKnowledge:
         return self._prior
 
+    @property
+    def categories(self) -> set[str]:
+        """The categories whose nodes are sightings."""
+        return set(self._models)
+
     def sightings(self, nodes: Sequence, layer: GridLayer) -> list[RoomSighting]:
-        """Each node of a category that bears on the target, placed in its room type."""
+        """Each node of a category in ``models`` that is a sighting
+        (:func:`~clue_drake.core.knowledge_adaptation.is_sighting`), placed in its room type."""
         if layer.spec != self._spec:
             raise ValueError(f"KnowledgeAdaptation: input value_maps is on grid {layer.spec}, expected {self._spec}")
-        relevant = {c for c, w in self._weights.items() if w > 0}
         out = []
         for node in nodes:
-            if node.category not in relevant:
+            if node.category not in self._models or not is_sighting(node, self._params):
                 continue
             room = room_at(node.position_W[:2], layer.data, self._spec, self._room_channels,
                            self._params.room_radius)
@@ -106,7 +113,8 @@ class KnowledgeAdaptation(LeafSystem):
     @timed_stage("knowledge_adaptation")
     def _calc_adapted(self, context, output) -> None:
         sightings = self.sightings(self._nodes.Eval(context), self._maps.Eval(context))
-        output.set_value((adapt_knowledge(self._prior, sightings, self._params.strength, self._weights), sightings))
+        output.set_value((adapt_knowledge(self._prior, sightings, self._params.strength, self._models,
+                                         self._params.reading_accuracy), sightings))
 
     def _calc_v_room(self, context, output) -> None:
         room = self._adapted.Eval(context)[0].contextual_room

@@ -398,7 +398,7 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
                       fusion_params: FusionParams | None = None,
                       adaptation_params: KnowledgeAdaptationParams | None = None,
                       room_channels: dict[str, int] | None = None,
-                      evidence_weights: dict[str, float] | None = None,
+                      room_models: dict[str, np.ndarray] | None = None,
                       n_channels: int = 2, schedule: TickSchedule | None = None,
                       timer: StageTimer | None = None,
                       X_BD: RigidTransform | None = None,
@@ -414,8 +414,8 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     ``knowledge`` is the target's TargetKnowledge; the map is centred on ``center_xy``.
 
     With ``adaptation_params.enabled`` it also adds ``{prefix}knowledge_adaptation``
-    (``room_channels``: each room type's value-map channel; ``evidence_weights``: each
-    category's weight as evidence about the target), which reads the object nodes
+    (``room_channels``: each room type's value-map channel; ``room_models``: each
+    sighted category's own P(room | c)), which reads the object nodes
     and value maps and feeds the object-cue layer and the fusion its adapted knowledge,
     and the fusion its adapted contextual room's channel as v_room."""
     mapping_params = mapping_params or MappingParams()
@@ -434,7 +434,7 @@ def AddMappingSystems(*, builder: DiagramBuilder, intrinsics: CameraIntrinsics,
     adapter = None
     if adaptation_params is not None and adaptation_params.enabled:
         adapter = builder.AddNamedSystem(f"{prefix}knowledge_adaptation", KnowledgeAdaptation(
-            spec=spec, prior=knowledge, room_channels=room_channels or {}, weights=evidence_weights or {},
+            spec=spec, prior=knowledge, room_channels=room_channels or {}, models=room_models or {},
             params=adaptation_params, timer=timer))
         builder.Connect(oc.GetOutputPort("object_nodes"), adapter.GetInputPort("object_nodes"))
         builder.Connect(vm.GetOutputPort("value_maps"), adapter.GetInputPort("value_maps"))
