@@ -2,7 +2,7 @@
 "Online adaptation"; evaluation only, the agent never reads the house).
 
 Runs ``clue_adaptive`` on the first N episodes of each episodes file and, every K ticks,
-reads each object node that bears on the target (evidence weight > 0) the way the
+reads each object node of a category the adapter reads (one with a knowledge entry) the way the
 adapter does (:func:`room_scores`: each room channel's mean over the observed cells
 within ``room_radius``) and places it by each rule below; a placement is right when it
 names the room type of the house's room around the node (nodes outside every room are
