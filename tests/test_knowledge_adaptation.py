@@ -52,6 +52,7 @@ MODELS = {"toilet": PRIOR.p_room_vector(), "sink": vector({"bathroom": 0.5, "kit
           "towel": vector({"bathroom": 1.0}), "picture": np.full(len(ROOM_TYPES), 0.1)}
 ACCURACY = 0.55  # L: 0.55 on the diagonal, 0.45 / 9 = 0.05 elsewhere
 W_SINK = 1 - math.log(2) / math.log(10)  # 1 - H(sink) = 0.699
+ADAPTATION = KnowledgeAdaptationParams(True, 2.0, reading_accuracy=ACCURACY)
 SIGHTINGS = [RoomSighting("towel", "kitchen"), RoomSighting("towel", "kitchen"),
              RoomSighting("sink", "bathroom"), RoomSighting("picture", "garage")]
 
@@ -100,7 +101,7 @@ def test_a_sighting_its_own_room_explains_confirms_the_prior():
     # for bathroom, 0.55 * 0.2 for kitchen, so 4/15 of its weight 1 - H(0.8, 0.2) says so.
     w = 1 - normalized_entropy(PRIOR.p_room_vector())
     k = adapt_knowledge(PRIOR, [RoomSighting("toilet", "kitchen")], 2.0, MODELS, ACCURACY)
-    col_bath, col_kitchen = w * 4 / 15, w * 11 / 15
+    col_bath = w * 4 / 15  # the other 11/15 sit on the kitchen column's diagonal: R[kitchen, kitchen] = 1
     assert k.p_room["kitchen"] == pytest.approx(0.8 * col_bath / (2 + col_bath) + 0.2)
     assert k.p_room["bathroom"] == pytest.approx(0.8 * 2 / (2 + col_bath))
 
@@ -209,7 +210,7 @@ def adapter_diagram(nodes):
     values, channels = room_maps()
     builder = DiagramBuilder()
     adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, models=MODELS,
-                                                    params=KnowledgeAdaptationParams(True, 2.0, reading_accuracy=ACCURACY)))
+                                                    params=ADAPTATION))
     for name, value in (("object_nodes", nodes), ("value_maps", GridLayer(SPEC, values))):
         src = builder.AddSystem(ConstantValueSource(AbstractValue.Make(value)))
         builder.Connect(src.get_output_port(), adapter.GetInputPort(name))
@@ -251,7 +252,7 @@ def test_fusion_and_object_cues_read_the_adapted_knowledge_after_scripted_detect
     builder = DiagramBuilder()
     oc = builder.AddSystem(ObjectCueLayer(spec=SPEC, knowledge=PRIOR))
     adapter = builder.AddSystem(KnowledgeAdaptation(spec=SPEC, prior=PRIOR, room_channels=channels, models=MODELS,
-                                                    params=KnowledgeAdaptationParams(True, 2.0, reading_accuracy=ACCURACY)))
+                                                    params=ADAPTATION))
     fu = builder.AddSystem(SemanticFusion(spec=SPEC, knowledge=PRIOR, params=FusionParams("adaptive")))
     dets = [Detection("toilet", 0.9, (0, 0, 1, 1), position_W=np.array([3.5, 1.0, 0.4])),
             Detection("sink", 0.8, (0, 0, 1, 1), position_W=np.array([3.5, 0.4, 0.8])),

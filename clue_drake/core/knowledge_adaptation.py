@@ -82,7 +82,8 @@ class KnowledgeAdaptationParams:
         if not (isinstance(self.min_views, int) and self.min_views >= 1):
             raise ValueError(f"KnowledgeAdaptationParams.min_views must be an integer >= 1, got {self.min_views!r}")
         if not 0 <= self.min_confidence <= 1:
-            raise ValueError(f"KnowledgeAdaptationParams.min_confidence must lie in [0, 1], got {self.min_confidence!r}")
+            raise ValueError("KnowledgeAdaptationParams.min_confidence must lie in [0, 1], "
+                             f"got {self.min_confidence!r}")
         if not 0 < self.reading_accuracy < 1:
             # At 1 no sighting could ever be furnished unlike its reading: no adaptation.
             raise ValueError("KnowledgeAdaptationParams.reading_accuracy must lie in (0, 1), "
