@@ -5,8 +5,8 @@ the agent never reads the house).
 Runs ``clue_adaptive`` on the first N episodes of each episodes file and, at the last
 tick, takes each object node of a category the adapter reads (one with a knowledge
 entry); a node is *real* when an object of its category stands within ``--radius`` of
-it in the house. Counts real and false nodes for each threshold pair (images the node
-was detected in >= VIEWS, best confidence >= CONFIDENCE), the rule of
+it in the house. Counts real and false nodes for each threshold pair (detections merged
+into the node >= VIEWS, best confidence >= CONFIDENCE), the rule of
 :func:`~clue_drake.core.knowledge_adaptation.is_sighting`. Prints one JSON line per
 episode and the totals.
 

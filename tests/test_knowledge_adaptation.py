@@ -76,8 +76,7 @@ def test_update_rule_by_hand():
     kitchen, bathroom = by_hand()
     assert (kitchen, bathroom) == pytest.approx((0.5391, 0.4609), abs=1e-4)
     assert k.p_room["kitchen"] == pytest.approx(kitchen) and k.p_room["bathroom"] == pytest.approx(bathroom)
-    assert k.p_room["garage"] == pytest.approx(0.0, abs=1e-15)  # the picture weighs nothing (H = 1)
-    assert k.p_room["bedroom"] == 0.0
+    assert k.p_room["garage"] == 0.0 and k.p_room["bedroom"] == 0.0  # the picture weighs nothing (H = 1)
     assert math.fsum(k.p_room.values()) == pytest.approx(1.0)
     assert k.contextual_room == "kitchen"
     # cor: each sighting scores P'(its room) / max P'; the max is P'(kitchen).
@@ -124,8 +123,12 @@ def test_no_evidence_gives_the_prior_exactly():
     for name in kb.categories:
         prior = kb.target(name)
         models = room_models(prior, [kb.entry(c) for c in prior.contextual_objects if c in kb])
-        for sightings in ([], [RoomSighting("xyzzy", "garage")]):  # none, or none that bears on it
-            adapted = adapt_knowledge(prior, sightings, strength=4.0, models=models, reading_accuracy=0.8)
+        # None, one of a category without a model, one of a category found everywhere alike.
+        # (A contextual object's sighting moves its cor whatever its H, so "anything" is none.)
+        for sightings in ([], [RoomSighting("xyzzy", "garage")], [RoomSighting("anything", "garage")]):
+            uniform = {"anything": np.full(len(ROOM_TYPES), 0.1)}
+            adapted = adapt_knowledge(prior, sightings, strength=4.0, models={**models, **uniform},
+                                      reading_accuracy=0.8)
             assert adapted == prior and adapted is not prior
             assert adapted.p_room is not prior.p_room
 
@@ -141,7 +144,7 @@ def test_room_and_reading_models():
 
 
 def test_a_node_is_a_sighting_once_seen_often_and_confidently_enough():
-    params = KnowledgeAdaptationParams(min_views=3, min_confidence=0.6)
+    params = KnowledgeAdaptationParams(min_detections=3, min_confidence=0.6)
     for views, confidence, expected in ((3, 0.6, True), (5, 0.9, True), (2, 0.9, False), (3, 0.59, False)):
         assert is_sighting(ObjectNode("sink", np.zeros(3), confidence, [None] * views), params) is expected
 
@@ -153,12 +156,14 @@ def test_bad_input_is_named():
         adapt_knowledge(PRIOR, [RoomSighting("sink", "attic")], 1.0, MODELS, ACCURACY)
     with pytest.raises(ValueError, match="KnowledgeAdaptationParams.strength"):
         KnowledgeAdaptationParams(strength=-1.0)
-    with pytest.raises(ValueError, match="KnowledgeAdaptationParams.min_views.*0"):
-        KnowledgeAdaptationParams(min_views=0)
+    with pytest.raises(ValueError, match="KnowledgeAdaptationParams.min_detections.*0"):
+        KnowledgeAdaptationParams(min_detections=0)
     with pytest.raises(ValueError, match="KnowledgeAdaptationParams.min_confidence.*1.5"):
         KnowledgeAdaptationParams(min_confidence=1.5)
     with pytest.raises(ValueError, match="KnowledgeAdaptationParams.reading_accuracy.*1.0"):
         KnowledgeAdaptationParams(reading_accuracy=1.0)
+    with pytest.raises(ValueError, match=r"reading_accuracy must lie in \(0.1, 1\), got 0.1"):
+        KnowledgeAdaptationParams(reading_accuracy=0.1)  # chance over ten room types
 
 
 SPEC = GridSpec(origin=(0.0, 0.0), resolution=0.1, shape=(20, 40))  # 4 m x 2 m

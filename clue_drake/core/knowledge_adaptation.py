@@ -2,8 +2,9 @@
 work; docs/knowledge.md, "Online adaptation").
 
 The offline P(room | target) and cor(target, O_j) are the prior. While exploring, the
-agent's own object nodes (one per physical object it detected) that it has detected in
-at least ``min_views`` images, once at least ``min_confidence`` confident, are each placed
+agent's own object nodes (one per physical object it detected) that it has detected at
+least ``min_detections`` times (one detection per image, bar the rare frame with two boxes
+of one object), once at least ``min_confidence`` confident, are each placed
 in a room type by its own room value maps: the room type whose channel is highest, on
 average, over the observed map cells within ``room_radius`` of the node (a *sighting*).
 Most of a detector's nodes in a big house are one-off false positives, which say nothing
@@ -59,14 +60,14 @@ class KnowledgeAdaptationParams:
     s, the prior's weight in sightings; ``room_radius`` the disc of map cells whose room
     scores place an object in a room type; ``reading_accuracy`` a, how often that
     placement names the room's true type (measured, not tuned: 78-81 % on the tuning
-    houses, docs/knowledge.md, "The room reading"); ``min_views`` and ``min_confidence``
+    houses, docs/knowledge.md, "The room reading"); ``min_detections`` and ``min_confidence``
     which nodes are sightings (:func:`is_sighting`)."""
 
     enabled: bool = False
     strength: float = 4.0
     room_radius: float = 0.5  # m
     reading_accuracy: float = 0.8
-    min_views: int = 3
+    min_detections: int = 3
     min_confidence: float = 0.6
 
     def __post_init__(self):
@@ -79,14 +80,17 @@ class KnowledgeAdaptationParams:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"KnowledgeAdaptationParams.{name} must be a finite number > 0, got {value!r}")
-        if not (isinstance(self.min_views, int) and self.min_views >= 1):
-            raise ValueError(f"KnowledgeAdaptationParams.min_views must be an integer >= 1, got {self.min_views!r}")
+        if not (isinstance(self.min_detections, int) and self.min_detections >= 1):
+            raise ValueError("KnowledgeAdaptationParams.min_detections must be an integer >= 1, "
+                             f"got {self.min_detections!r}")
         if not 0 <= self.min_confidence <= 1:
             raise ValueError("KnowledgeAdaptationParams.min_confidence must lie in [0, 1], "
                              f"got {self.min_confidence!r}")
-        if not 0 < self.reading_accuracy < 1:
-            # At 1 no sighting could ever be furnished unlike its reading: no adaptation.
-            raise ValueError("KnowledgeAdaptationParams.reading_accuracy must lie in (0, 1), "
+        chance = 1.0 / len(ROOM_TYPES)
+        if not chance < self.reading_accuracy < 1:
+            # At 1 no sighting could ever be furnished unlike its reading: no adaptation; at
+            # chance or below the reading says nothing or the opposite.
+            raise ValueError(f"KnowledgeAdaptationParams.reading_accuracy must lie in ({chance:g}, 1), "
                              f"got {self.reading_accuracy!r}")
 
 
@@ -99,9 +103,10 @@ class RoomSighting:
 
 
 def is_sighting(node: ObjectNode, params: KnowledgeAdaptationParams) -> bool:
-    """Whether an object node is evidence: detected in ``min_views`` images and once at
-    least ``min_confidence`` confident (docs/knowledge.md, "False detections")."""
-    return node.n_observations >= params.min_views and node.confidence >= params.min_confidence
+    """Whether an object node is evidence: detected ``min_detections`` times (in as many
+    images, but for a frame with two boxes of it) and once at least ``min_confidence``
+    confident (docs/knowledge.md, "False detections")."""
+    return node.n_observations >= params.min_detections and node.confidence >= params.min_confidence
 
 
 def room_scores(position_xy, values: np.ndarray, spec: GridSpec, room_channels: dict[str, int],
@@ -170,9 +175,12 @@ def furnishing_counts(sightings: Sequence[RoomSighting], models: dict[str, np.nd
         model = models.get(s.category)
         if model is None:
             continue
+        weight = 1.0 - normalized_entropy(model)
+        if weight <= 1e-12:  # a category found in every room alike (H = 1, up to rounding)
+            continue
         k = ROOM_TYPES.index(s.room)
         joint = reading[k] * model
-        counts[k] += (1.0 - normalized_entropy(model)) * joint / joint.sum()
+        counts[k] += weight * joint / joint.sum()
     return counts
 
 
