@@ -71,18 +71,25 @@ def episode_counts(episode, every: int) -> tuple[Counter, dict]:
     return counts, {"success": row["success"], "spl": round(row["spl"], 4), "end_reason": row["end_reason"]}
 
 
+def count_episodes(paths, count: int, episode_counts, *args) -> Counter:
+    """``episode_counts(episode, *args)`` over the first ``count`` episodes of each file
+    in ``paths``, one JSON line printed per episode; the counts summed."""
+    total = Counter()
+    for path in paths:
+        for episode in load_episodes(path)[:count]:
+            counts, outcome = episode_counts(episode, *args)
+            total += counts
+            print(json.dumps({"episode": episode.episode_id, **outcome, **counts}), flush=True)
+    return total
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("episodes", nargs="+", help="episodes JSON files")
     parser.add_argument("--count", type=int, default=12, help="first N episodes of each file")
     parser.add_argument("--every", type=int, default=10, help="read the nodes every K ticks")
     args = parser.parse_args()
-    total = Counter()
-    for path in args.episodes:
-        for episode in load_episodes(path)[:args.count]:
-            counts, outcome = episode_counts(episode, args.every)
-            total += counts
-            print(json.dumps({"episode": episode.episode_id, **outcome, **counts}), flush=True)
+    total = count_episodes(args.episodes, args.count, episode_counts, args.every)
     n = max(total["sightings"], 1)
     summary = {rule: round(100 * total[rule] / n, 1) for rule in ("raw", "minus_mean", "ratio_mean", "zscore")}
     for margin in MARGINS:

@@ -15,12 +15,11 @@ episode and the totals.
 """
 
 import argparse
-import json
 from collections import Counter
 
 import numpy as np
+from room_placement_accuracy import count_episodes  # scripts/ is on the path when run as a file
 
-from clue_drake.eval.episodes import load_episodes
 from clue_drake.sim.diagram import build_clue_diagram
 from clue_drake.sim.episode import episode_scenario, score_episode, simulate
 
@@ -57,12 +56,7 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=12, help="first N episodes of each file")
     parser.add_argument("--radius", type=float, default=1.0, help="(m) a node this near an object of its class is real")
     args = parser.parse_args()
-    total = Counter()
-    for path in args.episodes:
-        for episode in load_episodes(path)[:args.count]:
-            counts, outcome = episode_counts(episode, args.radius)
-            total += counts
-            print(json.dumps({"episode": episode.episode_id, **outcome, **counts}), flush=True)
+    total = count_episodes(args.episodes, args.count, episode_counts, args.radius)
     print("views  confidence  real  false  precision %")
     for views in VIEWS:
         for confidence in CONFIDENCES:
