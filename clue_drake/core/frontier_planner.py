@@ -174,6 +174,11 @@ class GoalPlanner:
                     distances = field_of(f)
                     costs = distances.cost_to(frontiers, pl.goal_snap_radius)
                     self.relaxation = ("any_size_" if p else "") + RELAXATIONS[f]
+        if self.relaxation == "" and pl.preferred_clearance > pl.agent_radius + pl.safety_margin:
+            # A full-margin plan stands off obstacles where the map leaves room
+            # (PlanningParams.preferred_clearance); the choice's costs stay geodesic.
+            distances = distances.quickest_under(clearance_speed(geo, pl, clearance=pl.preferred_clearance),
+                                                 geo.spec)
         path = PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             scores = frontier_scores(v_sem(), frontiers, radius=ex.score_radius, reduction=ex.score_reduction)

@@ -55,6 +55,13 @@ class PlanningParams:
     """(m) longest way out of the safety margin :func:`escape_path` plans: a robot inside
     its margin first drives back to full clearance, if it lies this near, before any
     plan that gives up the margin."""
+    preferred_clearance: float = 0.0
+    """(m) clearance from the mapped obstacles' cells a full-margin path keeps where it
+    can: above r_a + margin the plan is the quickest path under
+    :func:`clearance_speed` to this clearance, so it stands off obstacles instead of
+    touching the inflated margin at every corner it turns round (the map's edges lie up
+    to a cell short of the real ones, and the follower tracks to a few centimetres).
+    Costs stay geodesic. 0, or not above r_a + margin: the shortest path."""
 
     def __post_init__(self):
         self.validate()
@@ -63,7 +70,7 @@ class PlanningParams:
         """Raises ValueError on a bad field (also for values loaded from YAML, which
         bypass ``__post_init__``)."""
         for name in ("agent_radius", "safety_margin", "start_clearance", "goal_snap_radius",
-                     "virtual_obstacle_radius", "escape_length"):
+                     "virtual_obstacle_radius", "escape_length", "preferred_clearance"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"PlanningParams.{name} must be finite and >= 0, got {value}")
@@ -204,7 +211,6 @@ class DistanceField:
     are the quickest under it rather than the shortest (``distance`` and every
     cost stay geodesic metres)."""
     _nearest: np.ndarray | None = field(default=None, repr=False, compare=False)
-    _quickest: skimage.graph.MCP_Geometric | None = field(default=None, repr=False, compare=False)
 
     @property
     def reachable(self) -> np.ndarray:
@@ -259,38 +265,63 @@ class DistanceField:
             keep = prune_path(cells, self.traversable)
             waypoints = self.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
             return PlannedPath(waypoints, waypoints[-1].copy(), float(self.distance[goal]), label)
-        if self._quickest is None:
-            # Dijkstra over 8-neighbours, each step costing its length over the speed
-            # (skimage's MCP): steepest descent of a fast-marching travel time over
-            # 8-neighbours drifts across a gap rather than to its middle (the
-            # contrast across it is small), an exact graph search does not.
-            self._quickest = skimage.graph.MCP_Geometric(np.where(self.traversable, 1.0 / self.speed, np.inf))
-            self._quickest.find_costs([self.source])
-        cells = np.asarray(self._quickest.traceback(goal), dtype=np.int64)
-        # Line-of-sight pruning over every traversable cell would pull the path back
-        # to the gap's side; over the cells as clear as the path's narrowest one it
-        # only straightens what keeps that clearance.
-        narrowest = self.speed[cells[:, 0], cells[:, 1]].min()
-        keep = prune_path(cells, self.traversable & (self.speed >= narrowest))
+        # Dijkstra over 8-neighbours, each step costing its length over the speed
+        # (skimage's MCP), stopped once the goal is settled: steepest descent of a
+        # fast-marching travel time over 8-neighbours drifts across a gap rather than
+        # to its middle (the contrast across it is small), an exact graph search does not.
+        quickest = skimage.graph.MCP_Geometric(np.where(self.traversable, 1.0 / self.speed, np.inf))
+        quickest.find_costs([self.source], [goal])
+        cells = np.asarray(quickest.traceback(goal), dtype=np.int64)
+        keep = _prune_by_clearance(cells, self.traversable, self.speed)
         waypoints = self.spec.cell_to_world(cells[keep, 0], cells[keep, 1])
         length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
         return PlannedPath(waypoints, waypoints[-1].copy(), length, label)
 
+    def quickest_under(self, speed: np.ndarray, grid: GridSpec) -> "DistanceField":
+        """This field, its paths the quickest under ``speed`` (a map over the whole grid
+        ``grid`` this field's window was cut from); reachability and costs unchanged."""
+        r0, c0 = (int(round((self.spec.origin[i] - grid.origin[i]) / grid.resolution)) for i in (1, 0))
+        window = np.asarray(speed, dtype=float)[r0:r0 + self.spec.rows, c0:c0 + self.spec.cols]
+        if window.shape != tuple(self.spec.shape):
+            raise ValueError(f"quickest_under: speed map {np.shape(speed)} does not cover the field's window")
+        return dataclasses.replace(self, speed=window)
 
-def clearance_speed(geo: GridLayer, params: PlanningParams, floor: float = 0.1) -> np.ndarray:
+
+def _prune_by_clearance(cells: np.ndarray, traversable: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """Line-of-sight pruning of a quickest path that keeps the clearance it found:
+    over every traversable cell it would pull the path back to a gap's side and round
+    corners at the margin, so the path is cut into stretches at full speed and
+    stretches below it, each straightened only over the cells at least as clear as
+    its own least clear cell (the stretches' ends are kept)."""
+    along = speed[cells[:, 0], cells[:, 1]]
+    full = along >= 1.0
+    starts = np.flatnonzero(np.r_[True, full[1:] != full[:-1]])
+    ends = np.r_[starts[1:], len(cells)]
+    keep = []
+    for a, b in zip(starts, ends):
+        mask = traversable & (speed >= along[a:b].min())
+        keep.extend(a + prune_path(cells[a:b], mask))
+    return np.asarray(keep, dtype=np.int64)
+
+
+def clearance_speed(geo: GridLayer, params: PlanningParams, floor: float = 0.1,
+                    clearance: float | None = None) -> np.ndarray:
     """Speed map (rows, cols) for :func:`compute_distance_field`: clearance to the
-    nearest occupied cell over r_a + margin, clipped to [``floor``, 1]. Speed 1 where
-    the full margin holds leaves those stretches to the geodesic path; inside the
-    margin the time a stretch costs grows as its clearance falls, so across a gap
-    narrower than 2 (r_a + margin) the quickest way runs along its middle, the cells
-    of greatest clearance. (The floor only keeps the speed positive: cells closer than
-    r_a are blocked anyway.)"""
+    nearest occupied cell over ``clearance`` (default r_a + margin), clipped to
+    [``floor``, 1]. Speed 1 where that clearance holds leaves those stretches to the
+    geodesic path; below it the time a stretch costs grows as its clearance falls, so
+    across a gap narrower than twice ``clearance`` the quickest way runs along its
+    middle, the cells of greatest clearance. (The floor only keeps the speed positive:
+    cells closer than r_a are blocked anyway.)"""
     codes = _check_geometric_map(geo)
     if not 0 < floor <= 1:
         raise ValueError(f"clearance_speed: floor must lie in (0, 1], got {floor}")
+    reference = params.agent_radius + params.safety_margin if clearance is None else clearance
+    if not reference > 0:
+        raise ValueError(f"clearance_speed: clearance must be > 0, got {reference}")
     free = (codes != OCCUPIED).astype(np.uint8)
-    clearance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * geo.spec.resolution
-    return np.clip(clearance / (params.agent_radius + params.safety_margin), floor, 1.0)
+    distance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * geo.spec.resolution
+    return np.clip(distance / reference, floor, 1.0)
 
 
 def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy,
