@@ -258,3 +258,58 @@ def test_a_relaxed_plan_keeps_to_the_middle_of_a_narrow_gap():
     below, above = clearances(reachability(geo, PlanningParams(safety_margin=0.0), pose[:2])
                               .path_to(goal.point, 1.0))
     assert np.abs(below - above).max() >= 0.15  # the shortest path cuts across, wall to wall
+
+
+def _least_clearance(path, geo):
+    """Least distance (m) from the path, sampled every 2 cm, to an occupied cell centre."""
+    wp = path.waypoints
+    steps = [np.linspace(a, b, max(2, int(np.linalg.norm(b - a) / 0.02) + 1)) for a, b in zip(wp[:-1], wp[1:])]
+    samples = np.vstack(steps)
+    rows, cols = np.nonzero(geo.data == OCCUPIED)
+    centres = geo.spec.cell_to_world(rows, cols)
+    return float(min(np.min(np.linalg.norm(centres - p, axis=1)) for p in samples))
+
+
+def test_a_full_margin_plan_stands_off_the_corner_it_turns_round():
+    # A 2 m block (x, y in [3, 5)) between (2, 2) and (6, 6): the shortest path turns
+    # round one of its corners touching the inflated margin, r_a + 0.10 = 0.28 m from
+    # the corner cell's centre (within a cell); with a preferred clearance of 0.5 m,
+    # which the 3 m to the walls leaves room for, it keeps 0.5 m (within a cell), a few
+    # centimetres longer. The plan is a normal one either way.
+    geo = room()
+    geo.data[60:100, 60:100] = OCCUPIED
+    pose = np.array([2.0, 2.0, 0.0])
+    goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 6.0]), label="viewpoint")
+    paths = {}
+    for preferred in (0.0, 0.5):
+        planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10, preferred_clearance=preferred))
+        planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+        assert planner.relaxation == "" and np.allclose(planner.path.goal, [6.025, 6.025])
+        paths[preferred] = planner.path
+    assert 0.27 <= _least_clearance(paths[0.0], geo) <= 0.31
+    assert 0.45 <= _least_clearance(paths[0.5], geo) <= 0.55
+    assert paths[0.0].length < paths[0.5].length <= paths[0.0].length + 0.3
+
+
+def test_a_full_margin_plan_keeps_to_the_middle_of_a_gap_narrower_than_it_prefers():
+    # A corridor like the one above but wider: wall cells' centres at y = 3.575 (row 71)
+    # and 4.425 (row 88), 0.425 m from its middle, above r_a + 0.10 = 0.28 m and below
+    # the preferred 0.5 m. A normal plan goes through it either way: along the middle
+    # (y = 4.0; its clearances to the two walls within a cell of each other) with the
+    # preference, cutting across it (clearances 0.19 m apart) without it.
+    geo = room()
+    geo.data[70:72, 60:100] = OCCUPIED
+    geo.data[88:90, 60:100] = OCCUPIED
+    geo.data[:70, 60:62] = OCCUPIED
+    geo.data[90:, 98:100] = OCCUPIED
+    pose = np.array([2.0, 2.0, 0.0])
+    goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 5.0]), label="viewpoint")
+    spread = {}
+    for preferred in (0.0, 0.5):
+        planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10, preferred_clearance=preferred))
+        planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+        assert planner.relaxation == ""
+        wp = planner.path.waypoints
+        y = np.interp(np.arange(3.2, 4.85, 0.1), wp[:, 0], wp[:, 1])
+        spread[preferred] = np.abs((y - 3.575) - (4.425 - y)).max()
+    assert spread[0.5] <= 0.05 + 1e-9 and spread[0.0] >= 0.15

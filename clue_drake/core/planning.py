@@ -292,15 +292,16 @@ def _prune_by_clearance(cells: np.ndarray, traversable: np.ndarray, speed: np.nd
     over every traversable cell it would pull the path back to a gap's side and round
     corners at the margin, so the path is cut into stretches at full speed and
     stretches below it, each straightened only over the cells at least as clear as
-    its own least clear cell (the stretches' ends are kept)."""
+    its own least clear cell. A stretch runs to the first cell of the next, so where
+    two meet is one waypoint, not a cell-long step between two."""
     along = speed[cells[:, 0], cells[:, 1]]
     full = along >= 1.0
     starts = np.flatnonzero(np.r_[True, full[1:] != full[:-1]])
-    ends = np.r_[starts[1:], len(cells)]
-    keep = []
+    ends = np.r_[starts[1:] + 1, len(cells)]
+    keep = [0]
     for a, b in zip(starts, ends):
         mask = traversable & (speed >= along[a:b].min())
-        keep.extend(a + prune_path(cells[a:b], mask))
+        keep.extend(a + prune_path(cells[a:b], mask)[1:])
     return np.asarray(keep, dtype=np.int64)
 
 
