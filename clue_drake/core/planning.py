@@ -61,7 +61,9 @@ class PlanningParams:
     :func:`clearance_speed` to this clearance, so it stands off obstacles instead of
     touching the inflated margin at every corner it turns round (the map's edges lie up
     to a cell short of the real ones, and the follower tracks to a few centimetres).
-    Costs stay geodesic. 0, or not above r_a + margin: the shortest path."""
+    Costs stay geodesic. 0 (the default), or not above r_a + margin: the shortest path.
+    Off in the closed loop too: on the tuning sets 0.40 halved the contacts but CLUE
+    took a third more steps (docs/verification.md, "Standing off obstacles")."""
 
     def __post_init__(self):
         self.validate()
