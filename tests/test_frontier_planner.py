@@ -270,6 +270,15 @@ def _least_clearance(path, geo):
     return float(min(np.min(np.linalg.norm(centres - p, axis=1)) for p in samples))
 
 
+def _plan_with_preference(geo, goal, preferred):
+    """The plan from (2, 2) to ``goal`` with the closed loop's 0.10 m margin and
+    ``preferred`` clearance; a normal one (no relaxation)."""
+    planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10, preferred_clearance=preferred))
+    planner.step(pose=np.array([2.0, 2.0, 0.0]), geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
+    assert planner.relaxation == ""
+    return planner.path
+
+
 def test_a_full_margin_plan_stands_off_the_corner_it_turns_round():
     # A 2 m block (x, y in [3, 5)) between (2, 2) and (6, 6): the shortest path turns
     # round one of its corners touching the inflated margin, r_a + 0.10 = 0.28 m from
@@ -278,14 +287,9 @@ def test_a_full_margin_plan_stands_off_the_corner_it_turns_round():
     # centimetres longer. The plan is a normal one either way.
     geo = room()
     geo.data[60:100, 60:100] = OCCUPIED
-    pose = np.array([2.0, 2.0, 0.0])
     goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 6.0]), label="viewpoint")
-    paths = {}
-    for preferred in (0.0, 0.5):
-        planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10, preferred_clearance=preferred))
-        planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
-        assert planner.relaxation == "" and np.allclose(planner.path.goal, [6.025, 6.025])
-        paths[preferred] = planner.path
+    paths = {preferred: _plan_with_preference(geo, goal, preferred) for preferred in (0.0, 0.5)}
+    assert all(np.allclose(path.goal, [6.025, 6.025]) for path in paths.values())
     assert 0.27 <= _least_clearance(paths[0.0], geo) <= 0.31
     assert 0.45 <= _least_clearance(paths[0.5], geo) <= 0.55
     assert paths[0.0].length < paths[0.5].length <= paths[0.0].length + 0.3
@@ -302,14 +306,10 @@ def test_a_full_margin_plan_keeps_to_the_middle_of_a_gap_narrower_than_it_prefer
     geo.data[88:90, 60:100] = OCCUPIED
     geo.data[:70, 60:62] = OCCUPIED
     geo.data[90:, 98:100] = OCCUPIED
-    pose = np.array([2.0, 2.0, 0.0])
     goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 5.0]), label="viewpoint")
     spread = {}
     for preferred in (0.0, 0.5):
-        planner = GoalPlanner(planning=PlanningParams(safety_margin=0.10, preferred_clearance=preferred))
-        planner.step(pose=pose, geo=geo, goal=goal, frontiers=np.zeros((0, 2)), v_sem=flat(geo))
-        assert planner.relaxation == ""
-        wp = planner.path.waypoints
+        wp = _plan_with_preference(geo, goal, preferred).waypoints
         y = np.interp(np.arange(3.2, 4.85, 0.1), wp[:, 0], wp[:, 1])
         spread[preferred] = np.abs((y - 3.575) - (4.425 - y)).max()
     assert spread[0.5] <= 0.05 + 1e-9 and spread[0.0] >= 0.15

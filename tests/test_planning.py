@@ -9,6 +9,7 @@ from clue_drake.core.planning import (
     PlanningParams,
     _descend,
     cells_within,
+    clearance_speed,
     coarsen,
     compute_distance_field,
     least_margin,
@@ -264,3 +265,16 @@ def test_least_margin_agrees_with_the_evaluations_navigable_rule():
     assert free.tolist() == (clearance >= 0.18 - 1e-9).tolist()
     assert free[24, 21] and not free[24, 20]
     assert traversable_mask(geo, PlanningParams(safety_margin=0.0), agent_xy=(1.025, 1.025))[24, 20]
+
+
+def test_clearance_speed_is_clearance_over_the_reference():
+    # One occupied cell at the centre of a 2 m map: the cell 5 cells (0.25 m) east is
+    # 0.25 m from it; over the default r_a + margin (0.18 + 0.05) that clips to 1, over
+    # a preferred 0.5 m it is 0.5; the occupied cell itself (clearance 0) gets the floor.
+    geo = free_map(40, 40)
+    geo.data[20, 20] = OCCUPIED
+    assert clearance_speed(geo, PlanningParams())[20, 25] == pytest.approx(1.0)
+    speed = clearance_speed(geo, PlanningParams(), clearance=0.5)
+    assert speed[20, 25] == pytest.approx(0.5) and speed[20, 20] == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="clearance must be > 0"):
+        clearance_speed(geo, PlanningParams(), clearance=0.0)
