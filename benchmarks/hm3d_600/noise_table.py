@@ -1,0 +1,54 @@
+"""The noise sweep on hm3d_600: clue and vlfm at perception noise scale 0 (``noise_0/``),
+1 (``main/``) and 2 (``noise_2/``) on the episodes both methods have run at every scale,
+with paired tests of clue against vlfm at each scale and of each method at 0 and 2
+against itself at 1 (exact McNemar for SR, paired bootstrap for SPL): how the noise
+figures of benchmarks/README.md ("hm3d_600", the noise sweep) were computed.
+
+    python benchmarks/hm3d_600/noise_table.py
+"""
+
+from pathlib import Path
+
+from clue_drake.eval.benchmark import read_results
+from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
+from clue_drake.eval.report import paired_comparisons
+
+HERE = Path(__file__).resolve().parent
+METHODS = ["clue", "vlfm"]
+SCALES = {0: "noise_0", 1: "main", 2: "noise_2"}
+
+
+def main() -> None:
+    # As in the reports, a pair whose last row is an error counts as a failure. Each row
+    # is labelled with its scale ("clue@0") so the paired tests can pair across scales.
+    rows = [dict(r, method=f"{r['method']}@{s}") for s, folder in SCALES.items()
+            for r in read_results(HERE / folder) if r["method"] in METHODS]
+    labels = [f"{m}@{s}" for s in SCALES for m in METHODS]
+    episodes = set.intersection(*({r["episode_id"] for r in rows if r["method"] == label} for label in labels))
+    rows = [r for r in rows if r["episode_id"] in episodes]
+    print(f"{len(episodes)} episodes\n\n| noise scale | method | SR % (95% CI) | SPL % (95% CI) | "
+          "false-positive stops | contacts / episode |\n|---|---|---|---|---|---|")
+    for label in labels:
+        mine = [r for r in rows if r["method"] == label]
+        sr, spl = [r["success"] for r in mine], [r["spl"] for r in mine]
+        lo, hi = wilson_interval(int(sum(sr)), len(sr))
+        slo, shi = bootstrap_mean_interval(spl)
+        method, scale = label.split("@")
+        print(f"| {scale} | {method} | {100 * bounded_mean(sr):.1f} ({100 * lo:.1f}–{100 * hi:.1f}) "
+              f"| {100 * bounded_mean(spl):.1f} ({100 * slo:.1f}–{100 * shi:.1f}) "
+              f"| {sum(r['end_reason'] == 'false_positive' for r in mine)} "
+              f"| {sum(r['contacts'] for r in mine) / len(mine):.2f} |")
+    print("\n| reference − other | SR points (reference only / other only, McNemar p) "
+          "| SPL points (95% CI) |\n|---|---|---|")
+    pairs = [[f"clue@{s}", f"vlfm@{s}"] for s in SCALES]
+    pairs += [[f"{m}@1", f"{m}@{s}"] for m in METHODS for s in (0, 2)]
+    for pair in pairs:
+        for c in paired_comparisons(rows, pair):
+            lo, hi = c["d_spl_ci"]
+            print(f"| {c['reference']} − {c['method']} | {100 * c['d_sr']:+.1f} ({c['only_reference']} / "
+                  f"{c['only_method']}, p = {c['mcnemar_p']:.3f}) "
+                  f"| {100 * c['d_spl']:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f}) |")
+
+
+if __name__ == "__main__":
+    main()
