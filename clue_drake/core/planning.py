@@ -294,8 +294,9 @@ def _prune_by_clearance(cells: np.ndarray, traversable: np.ndarray, speed: np.nd
     over every traversable cell it would pull the path back to a gap's side and round
     corners at the margin, so the path is cut into stretches at full speed and
     stretches below it, each straightened only over the cells at least as clear as
-    its own least clear cell. A stretch runs to the first cell of the next, so where
-    two meet is one waypoint, not a cell-long step between two."""
+    its least clear cell. A stretch runs to the first cell of the next (which counts
+    in that least), so where two meet is one waypoint, not a cell-long step between
+    two."""
     along = speed[cells[:, 0], cells[:, 1]]
     full = along >= 1.0
     starts = np.flatnonzero(np.r_[True, full[1:] != full[:-1]])
