@@ -283,8 +283,8 @@ def test_a_full_margin_plan_stands_off_the_corner_it_turns_round():
     # A 2 m block (x, y in [3, 5)) between (2, 2) and (6, 6): the shortest path turns
     # round one of its corners touching the inflated margin, r_a + 0.10 = 0.28 m from
     # the corner cell's centre (within a cell); with a preferred clearance of 0.5 m,
-    # which the 3 m to the walls leaves room for, it keeps 0.5 m (within a cell), a few
-    # centimetres longer. The plan is a normal one either way.
+    # which the 3 m to the walls leaves room for, it keeps 0.5 m (within a cell), 0.19 m
+    # longer (6.64 -> 6.83 m). The plan is a normal one either way.
     geo = room()
     geo.data[60:100, 60:100] = OCCUPIED
     goal = NavGoal(NavMode.VERIFY, GoalKind.POINT, point=np.array([6.0, 6.0]), label="viewpoint")
@@ -292,7 +292,7 @@ def test_a_full_margin_plan_stands_off_the_corner_it_turns_round():
     assert all(np.allclose(path.goal, [6.025, 6.025]) for path in paths.values())
     assert 0.27 <= _least_clearance(paths[0.0], geo) <= 0.31
     assert 0.45 <= _least_clearance(paths[0.5], geo) <= 0.55
-    assert paths[0.0].length < paths[0.5].length <= paths[0.0].length + 0.3
+    assert paths[0.0].length + 0.15 <= paths[0.5].length <= paths[0.0].length + 0.25
 
 
 def test_a_full_margin_plan_keeps_to_the_middle_of_a_gap_narrower_than_it_prefers():

@@ -8,6 +8,7 @@ from clue_drake.core.grid import FREE, OCCUPIED, UNKNOWN, GridLayer, GridSpec
 from clue_drake.core.planning import (
     PlanningParams,
     _descend,
+    _prune_by_clearance,
     cells_within,
     clearance_speed,
     coarsen,
@@ -274,7 +275,44 @@ def test_clearance_speed_is_clearance_over_the_reference():
     geo = free_map(40, 40)
     geo.data[20, 20] = OCCUPIED
     assert clearance_speed(geo, PlanningParams())[20, 25] == pytest.approx(1.0)
+    # Two cells (0.10 m) off: 0.10 / 0.23 by default, 0.10 / 0.5 with the given clearance.
+    assert clearance_speed(geo, PlanningParams())[20, 22] == pytest.approx(0.10 / 0.23)
     speed = clearance_speed(geo, PlanningParams(), clearance=0.5)
     assert speed[20, 25] == pytest.approx(0.5) and speed[20, 20] == pytest.approx(0.1)
+    assert speed[20, 22] == pytest.approx(0.2)
     with pytest.raises(ValueError, match="clearance must be > 0"):
         clearance_speed(geo, PlanningParams(), clearance=0.0)
+
+
+def test_quickest_under_cuts_the_speed_map_to_the_fields_window():
+    # A 40 x 80 map traversable only in rows 10-29, columns 30-69: the field's window
+    # starts 10 rows and 30 columns in, and its speed is that crop of the whole map's.
+    spec = GridSpec((0.0, 0.0), 0.05, (40, 80))
+    traversable = np.zeros(spec.shape, bool)
+    traversable[10:30, 30:70] = True
+    field_ = compute_distance_field(traversable, spec, spec.cell_to_world(20, 50))
+    assert field_.spec.shape == (20, 40)
+    speed = 0.5 + np.arange(40 * 80).reshape(40, 80) / (2 * 40 * 80)  # every cell its own value
+    quick = field_.quickest_under(speed, spec)
+    assert np.array_equal(quick.speed, speed[10:30, 30:70]) and np.array_equal(quick.distance, field_.distance)
+    with pytest.raises(ValueError, match="resolution"):
+        field_.quickest_under(speed, GridSpec((0.0, 0.0), 0.1, (40, 80)))
+    with pytest.raises(ValueError, match="does not cover"):
+        field_.quickest_under(speed[:20], spec)
+
+
+def test_prune_by_clearance_straightens_each_stretch_over_its_own_clearance():
+    # An L at full speed, (0, 0) -> (0, 10) -> (10, 10) (path indices 0-20), then a slow
+    # stretch along row 10 to (10, 15) (indices 21-25, speeds 0.95, 0.8, 0.6, 0.6, 0.6).
+    # Inside the L the speed is 0.9. The full stretch (with the junction, least 0.95)
+    # may not cut through the inside, so it keeps its corner: waypoints 0, 10, then the
+    # junction 21, then the slow stretch straight to 25. Pruned as one path over its
+    # narrowest speed (0.6) it would cut straight from 0 to 25.
+    speed = np.ones((20, 20))
+    speed[1:, :10] = 0.9
+    cells = np.array([(0, c) for c in range(11)] + [(r, 10) for r in range(1, 11)]
+                     + [(10, c) for c in range(11, 16)])
+    speed[10, 11:16] = [0.95, 0.8, 0.6, 0.6, 0.6]
+    traversable = np.ones((20, 20), bool)
+    assert _prune_by_clearance(cells, traversable, speed).tolist() == [0, 10, 21, 25]
+    assert prune_path(cells, traversable & (speed >= 0.6)).tolist() == [0, 25]

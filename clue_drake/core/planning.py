@@ -177,7 +177,8 @@ def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
 class PlannedPath:
     """A path from the agent to a goal: ``waypoints`` (K, 2) world xy, first the agent's
     cell, last ``goal`` (the goal actually reached: the requested one or its snapped
-    stand-in); ``length`` the geodesic length in metres. ``label`` says what the goal
+    stand-in); ``length`` in metres, the geodesic one, or the waypoints' polyline for a
+    quickest path (:attr:`DistanceField.speed`). ``label`` says what the goal
     is (e.g. "frontier", "viewpoint", "approach"). K = 0 means no path."""
 
     waypoints: np.ndarray
@@ -282,6 +283,8 @@ class DistanceField:
     def quickest_under(self, speed: np.ndarray, grid: GridSpec) -> "DistanceField":
         """This field, its paths the quickest under ``speed`` (a map over the whole grid
         ``grid`` this field's window was cut from); reachability and costs unchanged."""
+        if not np.isclose(grid.resolution, self.spec.resolution):
+            raise ValueError(f"quickest_under: grid resolution {grid.resolution} != the field's {self.spec.resolution}")
         r0, c0 = (int(round((self.spec.origin[i] - grid.origin[i]) / grid.resolution)) for i in (1, 0))
         window = np.asarray(speed, dtype=float)[r0:r0 + self.spec.rows, c0:c0 + self.spec.cols]
         if window.shape != tuple(self.spec.shape):
@@ -295,8 +298,8 @@ def _prune_by_clearance(cells: np.ndarray, traversable: np.ndarray, speed: np.nd
     corners at the margin, so the path is cut into stretches at full speed and
     stretches below it, each straightened only over the cells at least as clear as
     its least clear cell. A stretch runs to the first cell of the next (which counts
-    in that least), so where two meet is one waypoint, not a cell-long step between
-    two."""
+    in that least), so where two meet is one waypoint, not two adjacent ones (a short
+    step to or from it can remain)."""
     along = speed[cells[:, 0], cells[:, 1]]
     full = along >= 1.0
     starts = np.flatnonzero(np.r_[True, full[1:] != full[:-1]])
