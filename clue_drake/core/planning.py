@@ -62,8 +62,9 @@ class PlanningParams:
     touching the inflated margin at every corner it turns round (the map's edges lie up
     to a cell short of the real ones, and the follower tracks to a few centimetres).
     Costs stay geodesic. 0 (the default), or not above r_a + margin: the shortest path.
-    Off in the closed loop too: on the tuning sets 0.40 halved the contacts but CLUE
-    took a third more steps (docs/verification.md, "Standing off obstacles")."""
+    Off in the closed loop too: on the hm3d tuning set 1100-1159 0.40 halved every
+    preset's contacts but cost vlfm 15 SR points (docs/verification.md, "Standing off
+    obstacles")."""
 
     def __post_init__(self):
         self.validate()
