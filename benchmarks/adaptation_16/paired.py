@@ -11,7 +11,7 @@ from collections import defaultdict
 import numpy as np
 
 from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
+from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, mcnemar_exact, wilson_interval
 
 
 def main(folders: list[str]) -> None:
@@ -37,8 +37,13 @@ def main(folders: list[str]) -> None:
                 for metric in ("success", "spl"):
                     d = np.array([runs[source, a][e][metric] - runs[source, b][e][metric] for e in common])
                     lo, hi = bootstrap_mean_interval(d)
+                    tests = ""
+                    if metric == "success":
+                        only_a, only_b, p = mcnemar_exact([runs[source, a][e]["success"] for e in common],
+                                                          [runs[source, b][e]["success"] for e in common])
+                        tests = f"; won {only_a} / {only_b}, exact McNemar p = {p:.2f}"
                     print(f"{source:26s} {a} - {b}: {metric} {100 * d.mean():+5.1f} points "
-                          f"(paired 95% bootstrap {100 * lo:+.1f} to {100 * hi:+.1f}, n={len(common)})")
+                          f"(paired 95% bootstrap {100 * lo:+.1f} to {100 * hi:+.1f}, n={len(common)}{tests})")
 
 
 if __name__ == "__main__":
