@@ -349,6 +349,61 @@ def test_counterfactual_room_swap_is_seeded_and_swaps_the_rooms():
         house_config("small", "upside-down")
 
 
+def test_target_move_destinations_by_hand():
+    # Toy weights: the bed's 2 in the bedroom, 1 in the office, 0 elsewhere; every type
+    # gets the plant's 1, so the plant has no rarer room and stays.
+    weights = {("bed", "bedroom"): 2, ("bed", "office"): 1}
+
+    def weight(target, room_type):
+        return 1 if target == "potted plant" else weights.get((target, room_type), 0)
+
+    types = ["kitchen", "bedroom", "office", "bathroom", "bedroom"]
+    out = counterfactual.target_destinations("target-move", 7, types, weight)
+    assert out == counterfactual.target_destinations("target-move", 7, list(reversed(types)), weight)
+    assert sorted(out) == sorted(["chair", "bed", "potted plant", "toilet", "tv", "couch"])
+    # The weight-0 types first, in a drawn order, then the office (1); never the bedroom.
+    assert sorted(out["bed"][:2]) == ["bathroom", "kitchen"] and out["bed"][2:] == ["office"]
+    assert out["potted plant"] == []
+    # The other targets have 0 everywhere: no type is rarer, nothing moves.
+    assert out["toilet"] == []
+    orders = {tuple(counterfactual.target_destinations("target-move", s, types, weight)["bed"]) for s in range(8)}
+    assert len(orders) == 2  # the seed picks the order of the two weight-0 types
+    assert counterfactual.target_destinations("room-swap", 7, types, weight) == {}
+    assert counterfactual.target_destinations("", 7, types, weight) == {}
+    assert counterfactual.furnished_as("target-move", 7) == {}
+
+
+def test_counterfactual_target_move_stands_each_target_in_a_rare_room():
+    from clue_drake.world.categories import HM3D_TARGETS
+    from clue_drake.world.furnishing import category_weight
+
+    cfg = house_config("small", "target-move")
+    moved = 0
+    for seed in (1, 5, 6):
+        house = generate_house(seed, cfg)
+        assert house.furnishing_source == "counterfactual-target-move"
+        assert generate_house(seed, cfg).to_dict() == house.to_dict()
+        room_type = {r.id: r.type for r in house.rooms}
+        destinations = counterfactual.target_destinations(
+            "target-move", seed, [r.type for r in house.rooms], category_weight)
+        for category in HM3D_TARGETS:
+            rooms = [o.room for o in house.objects_of(category)]
+            if destinations[category]:
+                # Only where ProcTHOR's weight for the target is below its most, one per room.
+                assert {room_type[r] for r in rooms} <= set(destinations[category]), (seed, category)
+                assert len(rooms) == len(set(rooms)), (seed, category)
+                top = max(category_weight(category, t) for t in room_type.values())
+                assert all(category_weight(category, room_type[r]) < top for r in rooms)
+                moved += len(rooms)
+        # Nothing else moves: every sink and fridge stands where ProcTHOR's weight allows it.
+        for category in ("sink", "refrigerator"):
+            assert house.objects_of(category), (seed, category)
+            assert all(category_weight(category, room_type[o.room]) > 0 for o in house.objects_of(category))
+    assert moved >= 15  # 18 target slots in the three houses: most find a room
+    # The commonsense house of a seed is not changed by the rule's existence.
+    assert generate_house(5, house_config("small")).furnishing_source == "procthor"
+
+
 def test_counterfactual_episodes_carry_the_rule_into_the_scenario(tmp_path):
     from clue_drake.eval.episodes import generate_episodes, load_episodes, save_episodes
     from clue_drake.sim.episode import episode_scenario

@@ -33,7 +33,8 @@ def register(sub):
                    help="leave out the small objects on surfaces: the house of before they existed")
     g.add_argument("--counterfactual", choices=COUNTERFACTUAL_RULES, default="",
                    help="furnish against ProcTHOR's room statistics on purpose: room-swap furnishes "
-                        "two seeded pairs of room types each as the other (docs/houses.md)")
+                        "two seeded pairs of room types each as the other, target-move stands every "
+                        "target in a room type ProcTHOR's weights make rare (docs/houses.md)")
     g.set_defaults(func=_generate)
 
     c = hsub.add_parser(

@@ -13,13 +13,24 @@ from its seed by a generator of its own, which leaves the house's own generator 
 the floor plan and furniture as usual. Room types outside the pairs (dining room,
 hallway, office, laundry room) keep their own statistics. A counterfactual house records
 ``furnishing_source: counterfactual-room-swap``, and so does every result row run in it.
+
+Rule ``target-move``: the house is furnished by ProcTHOR's own statistics, then every
+instance of each HM3D target (chair, bed, potted plant, toilet, tv, couch) is taken out
+of its room and stands again in a room of one type its ProcTHOR weights make rare
+(weight 0 where the house has such a room, else the least weight), drawn per target from
+the rule's own generator; only the targets move, so the objects that usually stand
+beside them (the sink beside the toilet, the nightstands beside the bed) stay where
+ProcTHOR put them, and both the room cue and the object cues point away from the target.
+``furnishing_source: counterfactual-target-move``.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-RULES = ("room-swap",)
+from clue_drake.world.categories import HM3D_TARGETS
+
+RULES = ("room-swap", "target-move")
 
 # Pairings of the four room types into two swaps. Each moves every target with a fixed
 # room (toilet, bed, couch, tv) to a room type its ProcTHOR weight gives 0. The third
@@ -47,10 +58,31 @@ def check_rule(rule: str) -> None:
 
 def furnished_as(rule: str, seed: int) -> dict[str, str]:
     """Room type -> the room type whose statistics furnish it, for house ``seed`` under
-    ``rule``; {} for ProcTHOR's own statistics (``rule`` "")."""
+    ``rule``; {} for ProcTHOR's own statistics (``rule`` "" or ``target-move``)."""
     check_rule(rule)
-    if not rule:
+    if rule != "room-swap":
         return {}
     rng = np.random.default_rng([int(seed), _STREAM])
     pairing = ROOM_SWAP_PAIRINGS[int(rng.integers(len(ROOM_SWAP_PAIRINGS)))]
     return {a: b for pair in pairing for a, b in (pair, pair[::-1])}
+
+
+def target_destinations(rule: str, seed: int, room_types, weight) -> dict[str, list[str]]:
+    """Under ``target-move``: HM3D target -> the room types of ``room_types`` (those the
+    house has) its instances move to, the one to fill first leading: the types of least
+    ``weight(target, room type)`` (ProcTHOR's 0/1/2), in an order drawn from house
+    ``seed``'s own counterfactual generator, then the other types below the target's
+    most weight, by weight (where the least ones have no space); none when every type
+    has the same weight. {} for the other rules."""
+    check_rule(rule)
+    if rule != "target-move":
+        return {}
+    rng = np.random.default_rng([int(seed), _STREAM])
+    types = sorted(set(room_types))
+    out = {}
+    for target in HM3D_TARGETS:
+        w = np.array([weight(target, t) for t in types])
+        tiebreak = rng.permutation(len(types))
+        order = sorted(range(len(types)), key=lambda i: (w[i], tiebreak[i]))
+        out[target] = [types[i] for i in order if w[i] < w.max()]
+    return out

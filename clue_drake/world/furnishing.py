@@ -41,11 +41,14 @@ GAP = 0.01  # clearance kept between touching boxes (m), so overlaps are never a
 
 
 def furnish(house: House, rng, cfg: HouseGeneratorConfig,
-            furnished_as: dict[str, str] | None = None) -> list[HouseObject] | None:
+            furnished_as: dict[str, str] | None = None,
+            target_destinations: dict[str, list[str]] | None = None) -> list[HouseObject] | None:
     """The objects of ``house``'s rooms, drawn from ``rng``; None when a room or a
     target could not be placed (the caller draws the furnishing again).
-    ``furnished_as`` maps a room type to the one whose statistics furnish it
-    (counterfactual houses, ``world/counterfactual.py``); unlisted types are their own."""
+    ``furnished_as`` maps a room type to the one whose statistics furnish it, and
+    ``target_destinations`` a target to the room types it moves to, first choice first
+    (counterfactual houses, ``world/counterfactual.py``); unlisted types are their own,
+    unlisted targets stay."""
     hf = _HouseFurnisher(house, rng, cfg, furnished_as or {})
     furnishers = [_RoomFurnisher(hf, r) for r in house.rooms]
     if not all(_furnish_room(rf, house) for rf in furnishers):
@@ -53,7 +56,24 @@ def furnish(house: House, rng, cfg: HouseGeneratorConfig,
     if cfg.size == "small" and not (_ensure_target(hf, furnishers, "chair", "Chair")
                                     and _ensure_target(hf, furnishers, "potted plant", "HousePlant")):
         return None  # hm3d houses keep the targets their draws gave, as ProcTHOR's weights make them
+    # The largest targets first, so the chairs do not take the last room a bed fits in.
+    for target in sorted(target_destinations or {}, key=_MOVE_ORDER.index):
+        _move_target(hf, furnishers, house, target, target_destinations[target])
     return hf.objects
+
+
+_MOVE_ORDER = ("bed", "couch", "tv", "toilet", "chair", "potted plant")
+# A moved target looks for space in a room already furnished: more poses than a new one.
+_MOVE_TRIES = 4
+_MOVE_CLEARED = 2  # floor objects a moved target may stand in place of, per room
+
+
+def category_weight(category: str, room_type: str) -> int:
+    """ProcTHOR's 0/1/2 weight of our ``category`` for a room type: the most any of its
+    ProcTHOR types gets there, standing alone or in an asset group."""
+    types = [t for t, c in PROCTHOR_TO_CATEGORY.items() if c == category]
+    groups = [g for g in pt.asset_groups().values() if set(types) & set(g.object_types)]
+    return max([type_weight(t, room_type) for t in types] + [_group_weight(g, room_type) for g in groups])
 
 
 @dataclass
@@ -232,7 +252,11 @@ def _standalone(ptype: str, rng, cfg) -> _Placeable | None:
     assets = _assets(ptype, cfg)
     if not assets:
         return None
-    box = assets[int(rng.integers(len(assets)))]
+    return _single(ptype, assets[int(rng.integers(len(assets)))])
+
+
+def _single(ptype: str, box: pt.AssetBox) -> _Placeable:
+    """One asset standing alone, at the anchors ProcTHOR's annotations allow it."""
     ann = pt.placement_annotations()[ptype]
     kinds = tuple(k for k, on in (("corner", ann.in_corner), ("edge", ann.on_edge),
                                   ("middle", ann.in_middle)) if on)
@@ -254,7 +278,8 @@ class _RoomFurnisher:
         # footprint with a Python float (so plain-float tests give the same answers).
         self.inside_limits = tuple(float(np.float32(v + e)) for v, e in zip(self.interior, (-1e-6, -1e-6, 1e-6, 1e-6)))
         self.items: list[_Item] = []
-        self.keepout: list[np.ndarray] = []
+        # Each placed unit's keep-out polygon, with the ids of the unit's items.
+        self.keepout: list[tuple[np.ndarray, set[int]]] = []
         self.door_zones = house_f.door_zones_of(room.id)
         # Reachability is checked on a window around the room (doors' zones included).
         spec = house_f.spec
@@ -289,7 +314,7 @@ class _RoomFurnisher:
             if z0 < it.z1 - 1e-9 and it.z0 < z1 - 1e-9 and polygons_overlap(poly, it.poly):
                 return False
         if floor:
-            for k in self.keepout:
+            for k, _ in self.keepout:
                 if polygons_overlap(poly, k):
                     return False
         return True
@@ -339,12 +364,13 @@ class _RoomFurnisher:
         s = (lo if rng.random() < 0.5 else hi) if kind == "corner" else rng.uniform(lo, hi)
         return (s, y, yaw) if side in (0, 2) else (x, s, yaw)
 
-    def place(self, p: _Placeable) -> list[_Item] | None:
-        """Try ``placement_tries`` poses; on success add and return the new items."""
+    def place(self, p: _Placeable, tries: int | None = None) -> list[_Item] | None:
+        """Try ``tries`` poses (default ``placement_tries``); on success add and return
+        the new items."""
         consts = pt.sampler_constants()
         b = p.bounds()
         wall_kinds = tuple(k for k in p.kinds if k in ("corner", "edge"))
-        for _ in range(self.cfg.placement_tries):
+        for _ in range(tries or self.cfg.placement_tries):
             if wall_kinds and ("middle" not in p.kinds or self.rng.random() < consts["P_CHOOSE_EDGE"]):
                 kind = wall_kinds[int(self.rng.integers(len(wall_kinds)))]
             else:
@@ -373,7 +399,7 @@ class _RoomFurnisher:
                 continue
             fill_polygons(self.obstacles, self.sub, [it.poly for it in items])
             self.items.extend(items)
-            self.keepout.append(ko)
+            self.keepout.append((ko, {id(it) for it in items}))
             self.hf.commit(items)
             return items
         return None
@@ -578,6 +604,78 @@ def _furnish_room(rf: _RoomFurnisher, house: House) -> bool:
     for _ in range(n_pic):
         rf.hang_picture(paintings[int(rng.integers(len(paintings)))])
     return True
+
+
+def _move_target(hf: _HouseFurnisher, furnishers, house: House, category: str, room_types: list[str]) -> None:
+    """Take every ``category`` object out of its room (and what stands on it), then stand
+    each again in a room of ``room_types``, at most one per room: the rooms of the first
+    type first, in a drawn order, then the next type's (target-move houses,
+    world/counterfactual.py). Each keeps its asset; a plant stands on the floor as
+    ProcTHOR's floor plants do. Where a room has no space for it, it stands in place of
+    up to ``_MOVE_CLEARED`` of the room's largest floor objects that neither a target
+    nor one of the room's priority types (what makes it that room) is. Objects no room
+    takes are left out. With no ``room_types`` (no room type rarer for it) they stay."""
+    if not room_types:
+        return
+    moved = []
+    for rf in furnishers:
+        out = [it for it in rf.items if it.obj.category == category]
+        _take_out(hf, rf, out)
+        moved += out
+    rng = hf.rng
+    rooms = [furnishers[i] for t in room_types for i in rng.permutation(len(furnishers))
+             if furnishers[i].room.type == t]
+    for it in moved:
+        for rf in rooms:
+            if _stand_in(hf, rf, house, it):
+                rooms.remove(rf)
+                break
+
+
+def _stand_in(hf: _HouseFurnisher, rf: _RoomFurnisher, house: House, it: _Item) -> bool:
+    """Place a moved target ``it`` in ``rf``'s room, in place of up to ``_MOVE_CLEARED``
+    of its spare floor objects, largest first, where it does not fit beside them; the
+    room as it was when it does not fit at all."""
+    keep = set(_priority_types(rf.room.type, house))
+    spare = sorted((o for o in rf.items if o.z0 < 1e-9 and o.ptype not in keep
+                    and o.obj.category not in _MOVE_ORDER), key=lambda o: -cv2.contourArea(o.poly))
+    before = (list(rf.items), list(hf.objects), rf.obstacles, list(rf.keepout))
+    for cleared in range(min(len(spare), _MOVE_CLEARED) + 1):
+        if cleared:
+            _take_out(hf, rf, [spare[cleared - 1]])
+        p = _moved_placeable(it, hf.rng, hf.cfg)
+        if p is not None and rf.place(p, _MOVE_TRIES * hf.cfg.placement_tries):
+            return True
+    rf.items, hf.objects, rf.obstacles, rf.keepout = before
+    return False
+
+
+def _take_out(hf: _HouseFurnisher, rf: _RoomFurnisher, items: list[_Item]) -> None:
+    """Remove ``items`` from ``rf``'s room, with what stands on them."""
+    if not items:
+        return
+    out = {id(it) for it in items}
+    riders = [it for it in rf.items if id(it) not in out and any(_stands_on(it, o) for o in items)]
+    gone = out | {id(it) for it in riders}
+    gone_objects = {id(it.obj) for it in items + riders}
+    rf.items = [it for it in rf.items if id(it) not in gone]
+    rf.keepout = [(k, owners) for k, owners in rf.keepout if not owners <= gone]
+    hf.objects = [o for o in hf.objects if id(o) not in gone_objects]
+    rf.obstacles = fill_polygons(hf.walls[rf.window].astype(np.uint8), rf.sub,
+                                 [it.poly for it in rf.items if it.z0 < 1e-9])
+
+
+def _stands_on(it: _Item, base: _Item) -> bool:
+    """Whether ``it`` stands on ``base``'s top (its bottom at that height, its centre
+    inside the footprint)."""
+    return abs(it.z0 - base.z1) < 1e-3 and cv2.pointPolygonTest(
+        base.poly, (float(it.obj.position[0]), float(it.obj.position[1])), False) >= 0
+
+
+def _moved_placeable(it: _Item, rng, cfg) -> _Placeable | None:
+    if it.ptype == "HousePlant":
+        return _layout_group(pt.asset_groups()["floor-house-plant"], rng, cfg)
+    return _single(it.ptype, pt.asset(it.obj.asset))
 
 
 def _ensure_target(hf: _HouseFurnisher, furnishers, category: str, ptype: str) -> bool:

@@ -32,7 +32,7 @@ import numpy as np
 from clue_drake.world import counterfactual as counterfactual_module
 from clue_drake.world.categories import HM3D_TARGETS
 from clue_drake.world.floor_plan import floor_plan
-from clue_drake.world.furnishing import furnish
+from clue_drake.world.furnishing import category_weight, furnish
 from clue_drake.world.ground_truth import GroundTruth, GroundTruthConfig
 from clue_drake.world.house import HOUSE_SIZES, House
 from clue_drake.world.small_objects import add_small_objects
@@ -202,7 +202,9 @@ def generate_house(seed: int, config: HouseGeneratorConfig = HouseGeneratorConfi
     for _ in range(config.max_attempts):
         rooms, walls, doors = floor_plan(rng, config)
         house = House(rooms, walls, doors, [], seed=int(seed), furnishing_source=source, size=config.size)
-        objects = furnish(house, rng, config, furnished_as)
+        destinations = counterfactual_module.target_destinations(
+            config.counterfactual, int(seed), [r.type for r in rooms], category_weight)
+        objects = furnish(house, rng, config, furnished_as, destinations)
         if objects is not None:
             house.objects = objects
             if _valid(house, config):
