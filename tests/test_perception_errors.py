@@ -32,11 +32,28 @@ def test_scale_zero_is_todays_backend_exactly(name):
     params = SimulatedPerceptionParams(**FIXTURE_PARAMS[name])
     got = snapshot(SimulatedScorer(LOOKUP, params, seed=5, noise_scale=0.0),
                    SimulatedDetector(LOOKUP, params, seed=5, noise_scale=0.0), range(40))
-    assert json.loads(json.dumps(got)) == FIXTURE[name]
+    assert_same_up_to_rounding(json.loads(json.dumps(got)), FIXTURE[name])
     # ... and scale 1 is not (the fixture does exercise the error sources).
     noisy = snapshot(SimulatedScorer(LOOKUP, params, seed=5, noise_scale=1.0),
                      SimulatedDetector(LOOKUP, params, seed=5, noise_scale=1.0), range(40))
     assert json.loads(json.dumps(noisy)) != FIXTURE[name]
+
+
+def assert_same_up_to_rounding(got, want, where="fixture"):
+    """Equal, floats but for their last bits: numpy's sums round differently on CPUs
+    with and without AVX-512 (seen: 0.23746485330031603 against ...597), so a
+    fixture recorded on one machine is compared to 1e-12 relative on another;
+    everything else (counts, boxes, labels, seeds) exactly."""
+    if isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-12, abs=1e-15), where
+    elif isinstance(want, (list, dict)):
+        assert type(got) is type(want) and len(got) == len(want), where
+        pairs = zip(got.items(), want.items()) if isinstance(want, dict) else zip(enumerate(got), enumerate(want))
+        for (kg, g), (kw, w) in pairs:
+            assert kg == kw, where
+            assert_same_up_to_rounding(g, w, f"{where}[{kw!r}]")
+    else:
+        assert got == want and type(got) is type(want), where
 
 
 def test_scaled_multiplies_rates_and_keeps_bins():
