@@ -16,12 +16,13 @@ hallway, office, laundry room) keep their own statistics. A counterfactual house
 
 Rule ``target-move``: the house is furnished by ProcTHOR's own statistics, then every
 instance of each HM3D target (chair, bed, potted plant, toilet, tv, couch) is taken out
-of its room and stands again in a room of one type its ProcTHOR weights make rare
-(weight 0 where the house has such a room, else the least weight), drawn per target from
-the rule's own generator; only the targets move, so the objects that usually stand
-beside them (the sink beside the toilet, the nightstands beside the bed) stay where
-ProcTHOR put them, and both the room cue and the object cues point away from the target.
-``furnishing_source: counterfactual-target-move``.
+of its room and stands again in a room of a type its ProcTHOR weights make rare
+(:func:`target_destinations`: the weight-0 types first, in an order drawn per target
+from the rule's own generator, then those below the target's most weight), at most one
+per room (``world/furnishing.py`` places them); only the targets move, so the objects
+that usually stand beside them (the sink beside the toilet, the nightstands beside the
+bed) stay where ProcTHOR put them, and both the room cue and the object cues point away
+from the target. ``furnishing_source: counterfactual-target-move``.
 """
 
 from __future__ import annotations

@@ -278,8 +278,9 @@ class _RoomFurnisher:
         # footprint with a Python float (so plain-float tests give the same answers).
         self.inside_limits = tuple(float(np.float32(v + e)) for v, e in zip(self.interior, (-1e-6, -1e-6, 1e-6, 1e-6)))
         self.items: list[_Item] = []
-        # Each placed unit's keep-out polygon, with the ids of the unit's items.
-        self.keepout: list[tuple[np.ndarray, set[int]]] = []
+        # Each placed unit's keep-out polygon, with the unit's items (held, so their ids
+        # stay theirs while the keep-out is there).
+        self.keepout: list[tuple[np.ndarray, tuple[_Item, ...]]] = []
         self.door_zones = house_f.door_zones_of(room.id)
         # Reachability is checked on a window around the room (doors' zones included).
         spec = house_f.spec
@@ -399,7 +400,7 @@ class _RoomFurnisher:
                 continue
             fill_polygons(self.obstacles, self.sub, [it.poly for it in items])
             self.items.extend(items)
-            self.keepout.append((ko, {id(it) for it in items}))
+            self.keepout.append((ko, tuple(items)))
             self.hf.commit(items)
             return items
         return None
@@ -659,7 +660,7 @@ def _take_out(hf: _HouseFurnisher, rf: _RoomFurnisher, items: list[_Item]) -> No
     gone = out | {id(it) for it in riders}
     gone_objects = {id(it.obj) for it in items + riders}
     rf.items = [it for it in rf.items if id(it) not in gone]
-    rf.keepout = [(k, owners) for k, owners in rf.keepout if not owners <= gone]
+    rf.keepout = [(k, owners) for k, owners in rf.keepout if not all(id(o) in gone for o in owners)]
     hf.objects = [o for o in hf.objects if id(o) not in gone_objects]
     rf.obstacles = fill_polygons(hf.walls[rf.window].astype(np.uint8), rf.sub,
                                  [it.poly for it in rf.items if it.z0 < 1e-9])
