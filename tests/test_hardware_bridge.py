@@ -5,12 +5,15 @@ watchdog stops the base when the robot goes silent, and nothing is commanded wit
 motion enabled (docs/hardware.md, "What was tested")."""
 
 import json
+import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
-from hardware_support import StandIn, write_scenario
+from hardware_support import LABEL_TOPIC, StandIn, write_scenario
 
 from clue_drake.cli import main
+from clue_drake.hardware import messages
 from clue_drake.hardware.bridge import RosBridgeTransport
 from clue_drake.hardware.diagram import build_hardware_diagram, required_images, run_hardware
 from clue_drake.hardware.frames import SensorTimeout
@@ -99,3 +102,50 @@ def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(
     # Once the first stop reached the silent robot, only stops followed.
     first_stop = silent.index((0.0, 0.0))
     assert set(silent[first_stop:]) == {(0.0, 0.0)}
+
+
+
+def test_two_clients_in_turn_the_second_keeps_its_subscriptions_and_its_views_render(tmp_path):
+    # As in the test above: the CLI run, then a run of our own, on one stand-in. The
+    # first client's unsubscribes on its way out can reach the stand-in after the second
+    # subscribed (they used to empty its subscriptions: no frame for 60 s), and the
+    # second's commands are handled on another thread than the first's (the robot
+    # rendered there, on a context EGL does not make current: blank views, label -1).
+    from websockets.sync.client import connect
+
+    path = write_scenario(tmp_path / "s.yaml")
+    topics = load_scenario(path).world.ros.topics
+    streams = [topics.odometry, topics.camera_info, topics.depth_image, LABEL_TOPIC]
+    stand_in = StandIn(path, tmp_path / "commands.jsonl")
+    url = f"ws://127.0.0.1:{stand_in.port}"
+
+    @contextmanager
+    def subscribed_client():
+        with connect(url, max_size=None) as client:
+            for topic in streams:
+                client.send(json.dumps({"op": "subscribe", "topic": topic}))
+            assert json.loads(client.recv(timeout=60))["topic"] == topics.camera_info  # greeted
+            yield client
+
+    try:
+        with subscribed_client() as first, subscribed_client() as second:
+            for topic in streams:
+                first.send(json.dumps({"op": "unsubscribe", "topic": topic}))
+            first.close()
+            time.sleep(0.5)  # the first client's messages handled
+            while True:  # the second's greeting
+                try:
+                    second.recv(timeout=0)
+                except TimeoutError:
+                    break
+            frames = []
+            for k in range(5):
+                second.send(json.dumps({"op": "publish", "topic": topics.cmd_vel,
+                                        "msg": messages.twist(0.1 * (k + 1), 0.2)}))
+                frames.append([json.loads(second.recv(timeout=30)) for _ in range(4)])
+    finally:
+        stand_in.close()
+    for frame in frames:
+        assert [m["topic"] for m in frame] == [topics.odometry, topics.depth_image, LABEL_TOPIC, topics.odometry]
+        label = messages.image_array(frame[2]["msg"], LABEL_TOPIC)
+        assert label.any() and label.max() < 2**15, np.unique(label)  # RenderLabels, not a blank buffer

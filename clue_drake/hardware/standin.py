@@ -29,6 +29,7 @@ import json
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -88,14 +89,19 @@ class SimulatedRobot:
 
 
 class BridgeStandIn:
-    """The server: one client at a time; see the module docstring."""
+    """The server: one client at a time, the newest (an earlier client's messages are
+    dropped); see the module docstring."""
 
     def __init__(self, scenario, *, port: int = 0, rate: float = 0.0, stop_after: int = 0, log=None):
         from websockets.sync.server import serve
 
         self.scenario, self.ros = scenario, scenario.world.ros
         self._greeted = False
-        self.robot = SimulatedRobot(scenario)
+        # Every client has a handler thread of its own, but the robot renders on one: a
+        # render engine's context belongs to the thread that made it (EGL refuses another,
+        # and VTK then reads back a blank buffer as a view).
+        self._robot_thread = ThreadPoolExecutor(max_workers=1, thread_name_prefix="standin-robot")
+        self.robot = self._on_robot_thread(SimulatedRobot, scenario)
         self._rate, self._stop_after, self._log = float(rate), int(stop_after), log
         self._lock = threading.Lock()
         self._subscribed: set[str] = set()
@@ -113,6 +119,10 @@ class BridgeStandIn:
 
     def shutdown(self) -> None:
         self._server.shutdown()
+        self._robot_thread.shutdown()
+
+    def _on_robot_thread(self, call, *args):
+        return self._robot_thread.submit(call, *args).result()
 
     # --- protocol ---
 
@@ -125,6 +135,10 @@ class BridgeStandIn:
             for raw in socket:
                 op = json.loads(raw)
                 kind, topic = op.get("op"), op.get("topic", "")
+                if socket is not self._socket:
+                    # A former client's late message (its unsubscribes on the way out can
+                    # arrive after the next client subscribed): not the current client's.
+                    continue
                 if kind == "subscribe":
                     with self._lock:
                         self._subscribed.add(topic)
@@ -136,6 +150,10 @@ class BridgeStandIn:
                     self._on_command(*messages.twist_command(op["msg"]))
         except ConnectionClosed:
             pass  # the client left without a close frame (as roslibpy's close does)
+        finally:
+            with self._lock:
+                if socket is self._socket:
+                    self._socket, self._subscribed = None, set()
 
     def _send(self, topic: str, msg: dict) -> None:
         from websockets.exceptions import ConnectionClosed
@@ -163,7 +181,8 @@ class BridgeStandIn:
             self._send(t.camera_info, messages.camera_info_message(self.robot.intrinsics, time.time(),
                                                                     "camera_optical_frame"))
             if not self._frame:
-                self._publish_frame(self.robot.render(), self.robot.pose(), self.robot.pose())
+                pose = self._on_robot_thread(self.robot.pose)
+                self._publish_frame(self._on_robot_thread(self.robot.render), pose, pose)
             else:
                 self._resend_frame()
 
@@ -196,9 +215,9 @@ class BridgeStandIn:
             if self._rate > 0 and (v, omega) == self._last_command():
                 return  # a re-send of the same command, not a new tick
             self._last = (v, omega)
-            images, before = self.robot.render(), self.robot.pose()
-            self.robot.step(v, omega)
-            self._publish_frame(images, before, self.robot.pose())
+            images, before = self._on_robot_thread(self.robot.render), self._on_robot_thread(self.robot.pose)
+            self._on_robot_thread(self.robot.step, v, omega)
+            self._publish_frame(images, before, self._on_robot_thread(self.robot.pose))
             if self._stop_after and self._commands >= self._stop_after:
                 self.silent = True
 
