@@ -220,6 +220,41 @@ def test_benchmark_resumes_without_losing_or_repeating_pairs(tmp_path):
     assert all(r["end_reason"] == "timeout" and r["steps"] == 3 for r in rows)
 
 
+
+def test_a_folder_holds_one_render_engines_rows(tmp_path, monkeypatch):
+    import clue_drake.eval.benchmark as benchmark
+
+    scenario = tmp_path / "tiny.yaml"
+    scenario.write_text("method: clue\nmax_steps: 3\n")
+    episodes = [EpisodeSpec(f"e{i}", 0, "toilet", [1.625, 7.925, 0.0], i, 5.0) for i in range(2)]
+    out, kw = tmp_path / "out", {"scenario_path": str(scenario), "progress": False}
+    run_benchmark(episodes[:1], ["clue"], out, **kw)
+    engine = read_results(out)[0]["render_engine"]  # vtk here, gl under an X display
+    other = {"gl": "vtk", "vtk": "gl"}[engine]
+
+    # A worker whose GL fell back to VTK (its display gone): an error row, rerun on resume.
+    real = benchmark._run_pair
+    monkeypatch.setattr(benchmark, "_run_pair", lambda *a: {**real(*a), "render_engine": other})
+    assert run_benchmark(episodes, ["clue"], out, **kw)["pairs_failed"] == 1
+    row = read_results(out)[1]
+    assert row["end_reason"] == "error" and row["success"] == 0.0
+    assert row["error"].startswith(f"rendered with {other}, this folder's rows with {engine}")
+    monkeypatch.setattr(benchmark, "_run_pair", real)
+    assert run_benchmark(episodes, ["clue"], out, **kw)["pairs_run"] == 1
+    assert [r["render_engine"] for r in read_results(out)] == [engine, engine]
+
+    # Rows of the other engine on file: refused before anything runs.
+    results = out / RESULTS_FILE
+    lines = results.read_text().splitlines()
+    rows = [json.loads(line) for line in lines]
+    results.write_text("".join(json.dumps({**r, "render_engine": other}) + "\n" for r in rows))
+    with pytest.raises(ValueError, match=f"its rows were rendered with {other}, this run would render with {engine}"):
+        run_benchmark(episodes, ["clue", "vlfm"], out, **kw)
+    results.write_text(json.dumps({**rows[0], "render_engine": other}) + "\n" + lines[-1] + "\n")
+    with pytest.raises(ValueError, match="holds rows rendered with gl and vtk"):
+        run_benchmark(episodes, ["clue", "vlfm"], out, **kw)
+    assert len(results.read_text().splitlines()) == 2
+
 def test_bad_episode_file_names_the_field(tmp_path):
     p = tmp_path / "e.json"
     p.write_text(json.dumps({"version": 1, "episodes": [{"episode_id": "a"}]}))

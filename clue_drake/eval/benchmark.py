@@ -6,7 +6,8 @@ every pair already on file, except those whose row is an ``error``: they run aga
 the rerun's row supersedes the error (the file is append-only; the last row of a pair
 counts). One benchmark at a time writes a folder: ``benchmark.lock`` names its holder.
 Every row carries this run's provenance (``eval/provenance.py``), and a folder holding
-rows of another run is refused before anything runs. Ctrl-C ends the run with
+rows of another run is refused before anything runs, and so is one rendered with
+another engine (a pair whose worker fell back to VTK is an ``error`` row). Ctrl-C ends the run with
 :class:`BenchmarkInterrupted`, which says how far it got.
 Work spreads over local processes, or over a Ray cluster when given ``ray_address``
 (the ``cluster`` extra). A process runs at most :data:`PAIRS_PER_PROCESS` pairs, then a
@@ -186,6 +187,45 @@ def check_provenance(rows: list[dict], provenance: dict, scenario_path, results_
                 + ". Rerun with what wrote them, or write this run to another --out")
 
 
+def render_engine_on_file(rows: list[dict], results_path) -> str | None:
+    """The render engine of the rows on file, None before any pair ran; ValueError where
+    they disagree. One folder, one engine: the engines give different episodes (README,
+    Rendering), so a folder mixing them measures neither."""
+    engines = {r["render_engine"] for r in rows if not is_error(r) and "render_engine" in r}
+    if len(engines) > 1:
+        raise ValueError(f"{results_path}: holds rows rendered with {' and '.join(sorted(engines))}; "
+                         "one folder holds one render engine's rows")
+    return next(iter(engines), None)
+
+
+def check_render_engine(engine: str | None, pair, scenario_path, results_path) -> str:
+    """The engine this process renders ``pair`` with (its scenario's, "gl" falling back to
+    "vtk" where GL cannot start); ValueError before anything runs where the rows on file
+    (``engine``) were rendered with another."""
+    from clue_drake.sim.episode import episode_scenario
+    from clue_drake.world.scene import gl_unavailable, resolve_render_engine
+
+    requested = episode_scenario(pair[0], pair[1], scenario_path).camera.render_engine
+    here = resolve_render_engine(requested)
+    if engine is not None and here != engine:
+        why = f" ({gl_unavailable()})" if here != requested else ""
+        raise ValueError(f"{results_path}: its rows were rendered with {engine}, this run would "
+                         f"render with {here}{why}; resume where {engine} renders (GL needs an X "
+                         "display: scripts/with-display.sh), or write this run to another --out")
+    return here
+
+
+def _engine_error_row(row: dict, engine: str, episode: EpisodeSpec) -> dict:
+    """An error row (rerun on resume) for a pair that rendered with another engine than
+    the folder's: GL fell back to VTK in its worker (the X display went away)."""
+    from clue_drake.sim.episode import error_row
+
+    error = (f"rendered with {row['render_engine']}, this folder's rows with {engine} (did the "
+             "X display go away?); the pair runs again on resume")
+    print(f"clue-drake: warning: {episode.episode_id} under {row['method']}: {error}", file=sys.stderr)
+    return {**error_row(episode, row["method"], error), "run_s": row["run_s"], "machine": row["machine"]}
+
+
 def _run_pair(episode: dict, method: str, scenario_path: str | None) -> dict:
     from clue_drake.sim.episode import run_benchmark_pair
 
@@ -279,11 +319,21 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     check_provenance(on_file, provenance, scenario_path, results_path)
     done = {pair_key(r["episode_id"], r["method"]) for r in on_file if not is_error(r)}
     todo = [(e, m) for e in episodes for m in methods if pair_key(e.episode_id, m) not in done]
+    engine = render_engine_on_file(on_file, results_path)
+    if todo and not ray_address:  # a local run renders as this process would: check it first
+        engine = check_render_engine(engine, todo[0], scenario_path, results_path)
+    by_id = {e.episode_id: e for e in episodes}
     t0 = time.time()
 
     written, failures, run_s = [], [], []
 
     def record(row):
+        nonlocal engine
+        rendered = None if is_error(row) else row.get("render_engine")
+        if rendered:
+            engine = engine or rendered  # on Ray: the first row's, as none is on file
+            if rendered != engine:
+                row = _engine_error_row(row, engine, by_id[row["episode_id"]])
         row["provenance"] = {**provenance[row["method"]], "machine": row.pop("machine")}
         atomic_append_line(results_path, json.dumps(row, sort_keys=True))
         written.append(row)

@@ -304,12 +304,18 @@ def run_benchmark_pair(episode: EpisodeSpec, method: str, scenario_path: str | N
     try:
         row = run_episode(episode_scenario(episode, method, scenario_path))
     except Exception as e:  # noqa: BLE001 - recorded, reported, never silently dropped
-        row = {"method": method, "target": episode.target, "house_seed": episode.house_seed,
-               "house_size": episode.house_size, "house_file": episode.house_file,
-               **({} if episode.house_file else {"furnishing_source": furnishing_source(episode.house_counterfactual)}),
-               "success": 0.0, "spl": 0.0, "soft_spl": 0.0,
-               "distance_to_goal": episode.start_distance, "path_length": 0.0,
-               "start_distance": episode.start_distance, "steps": 0,
-               "end_reason": "error", "error": f"{type(e).__name__}: {e}"}
+        return error_row(episode, method, f"{type(e).__name__}: {e}")
     row["episode_id"] = episode.episode_id
     return row
+
+
+def error_row(episode: EpisodeSpec, method: str, error: str) -> dict:
+    """The row of a pair that did not run to its end (``error`` says why): a failure
+    until a rerun supersedes it (eval/benchmark.py)."""
+    return {"method": method, "target": episode.target, "house_seed": episode.house_seed,
+            "house_size": episode.house_size, "house_file": episode.house_file,
+            **({} if episode.house_file else {"furnishing_source": furnishing_source(episode.house_counterfactual)}),
+            "success": 0.0, "spl": 0.0, "soft_spl": 0.0,
+            "distance_to_goal": episode.start_distance, "path_length": 0.0,
+            "start_distance": episode.start_distance, "steps": 0,
+            "end_reason": "error", "error": error, "episode_id": episode.episode_id}
