@@ -4,9 +4,12 @@ clue against each (exact McNemar for SR, paired bootstrap for SPL), then per tar
 entropy H and each cue's SR gain over ``target_only`` (Table III): how the figures of
 benchmarks/README.md ("hm3d_600", the ablations) were computed.
 
-    python benchmarks/hm3d_600/ablation_table.py
+    python benchmarks/hm3d_600/ablation_table.py [FOLDER]
+
+FOLDER: a rerun's folder holding ablations/ and main/ as here (default: this one).
 """
 
+import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
@@ -14,15 +17,15 @@ from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilso
 from clue_drake.eval.report import paired_comparisons
 from clue_drake.knowledge.loader import KnowledgeBase
 
-HERE = Path(__file__).resolve().parent
 ABLATIONS = ["target_only", "rooms_only", "objects_only", "fixed_05_05", "clue_apexnav_switch"]
 PEERS = ["clue", "apexnav", "vlfm"]
 
 
 def main() -> None:
+    here = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent
     # As in the reports, a pair whose last row is an error counts as a failure.
-    ablations = [r for r in read_results(HERE / "ablations") if r["method"] in ABLATIONS]
-    peers = [r for r in read_results(HERE / "main") if r["method"] in PEERS]
+    ablations = [r for r in read_results(here / "ablations") if r["method"] in ABLATIONS]
+    peers = [r for r in read_results(here / "main") if r["method"] in PEERS]
     episodes = set.intersection(*({r["episode_id"] for r in ablations if r["method"] == m} for m in ABLATIONS))
     rows = [r for r in ablations + peers if r["episode_id"] in episodes]
     print(f"{len(episodes)} episodes\n\n| method | SR % (95% CI) | SPL % (95% CI) |\n|---|---|---|")

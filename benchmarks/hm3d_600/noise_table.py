@@ -4,25 +4,28 @@ with paired tests of clue against vlfm at each scale and of each method at 0 and
 against itself at 1 (exact McNemar for SR, paired bootstrap for SPL): how the noise
 figures of benchmarks/README.md ("hm3d_600", the noise sweep) were computed.
 
-    python benchmarks/hm3d_600/noise_table.py
+    python benchmarks/hm3d_600/noise_table.py [FOLDER]
+
+FOLDER: a rerun's folder holding noise_0/, main/ and noise_2/ as here (default: this one).
 """
 
+import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
 from clue_drake.eval.report import paired_comparisons
 
-HERE = Path(__file__).resolve().parent
 METHODS = ["clue", "vlfm"]
 SCALES = {0: "noise_0", 1: "main", 2: "noise_2"}
 
 
 def main() -> None:
+    here = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parent
     # As in the reports, a pair whose last row is an error counts as a failure. Each row
     # is labelled with its scale ("clue@0") so the paired tests can pair across scales.
     rows = [dict(r, method=f"{r['method']}@{s}") for s, folder in SCALES.items()
-            for r in read_results(HERE / folder) if r["method"] in METHODS]
+            for r in read_results(here / folder) if r["method"] in METHODS]
     labels = [f"{m}@{s}" for s in SCALES for m in METHODS]
     episodes = set.intersection(*({r["episode_id"] for r in rows if r["method"] == label} for label in labels))
     rows = [r for r in rows if r["episode_id"] in episodes]
