@@ -104,7 +104,6 @@ def test_no_command_without_enable_motion_and_the_watchdog_stops_a_silent_robot(
     assert set(silent[first_stop:]) == {(0.0, 0.0)}
 
 
-
 def test_two_clients_in_turn_the_second_keeps_its_subscriptions_and_its_views_render(tmp_path):
     # As in the test above: the CLI run, then a run of our own, on one stand-in. The
     # first client's unsubscribes on its way out can reach the stand-in after the second

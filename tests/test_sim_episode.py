@@ -220,7 +220,6 @@ def test_benchmark_resumes_without_losing_or_repeating_pairs(tmp_path):
     assert all(r["end_reason"] == "timeout" and r["steps"] == 3 for r in rows)
 
 
-
 def test_a_folder_holds_one_render_engines_rows(tmp_path, monkeypatch):
     import clue_drake.eval.benchmark as benchmark
 
