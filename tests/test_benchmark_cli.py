@@ -64,7 +64,7 @@ def test_ray_benchmark_killed_and_resumed_gives_the_process_pools_results(tmp_pa
     assert main(["episodes", "generate", "--houses", "0-1", "--per-house", "1",
                  "--out", str(episodes)]) == 0
     scenario = tmp_path / "short.yaml"
-    scenario.write_text("method: clue\nmax_steps: 15\n")
+    scenario.write_text("method: clue\nmax_steps: 20\n")  # enough to drive under either engine
     args = ["benchmark", "--episodes", str(episodes), "--methods", "clue,vlfm",
             "--scenario", str(scenario), "--no-progress"]
     assert main(args + ["--workers", "2", "--out", str(tmp_path / "pool")]) == 0
