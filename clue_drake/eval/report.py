@@ -12,6 +12,7 @@ is "—"), never an exception.
 
 from __future__ import annotations
 
+import io
 from collections import Counter
 from pathlib import Path
 
@@ -27,7 +28,7 @@ from clue_drake.eval.metrics import (
 )
 from clue_drake.eval.provenance import load_folder_provenance
 from clue_drake.eval.provenance import report_lines as provenance_lines
-from clue_drake.util.io import atomic_write_text
+from clue_drake.util.io import atomic_write_bytes, atomic_write_text
 
 # Failure categories as VLFM and ApexNav report them: name -> (end_reason, meaning).
 # "missed target" is not an end reason: it takes the rows of the later three whose
@@ -253,8 +254,7 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         ax.set_title(f"{label.split()[0]} per method, 95% intervals", fontsize=10)
     fig.suptitle(title, fontsize=11)
     fig.tight_layout()
-    fig.savefig(out_dir / "sr_spl.png", dpi=110)
-    plt.close(fig)
+    _save_figure(plt, fig, out_dir / "sr_spl.png")
 
     fig, ax = plt.subplots(figsize=(10, 4.2))
     width = 0.8 / max(len(methods), 1)
@@ -339,5 +339,13 @@ def _save_percent_plot(plt, fig, ax, ylabel: str, title: str, path) -> None:
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save_figure(plt, fig, path)
+
+
+def _save_figure(plt, fig, path) -> None:
+    """Writes ``fig`` as a PNG at ``path`` in one atomic replace (a killed report leaves
+    the previous plot, never a torn one) and closes it."""
+    png = io.BytesIO()
+    fig.savefig(png, format="png", dpi=110)
     plt.close(fig)
+    atomic_write_bytes(path, png.getvalue())
