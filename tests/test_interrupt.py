@@ -1,6 +1,7 @@
-"""Ctrl-C on `clue-drake benchmark`, as a user presses it: one line saying how many pairs
-finished and that a rerun resumes, exit 130, the lock released, every finished pair on
-file (serial and with worker processes)."""
+"""Ctrl-C on `clue-drake benchmark`, as a user presses it, or SIGTERM (`kill PID`): one
+line saying how many pairs finished and that a rerun resumes, exit 128 + the signal, the
+lock released, every finished pair on file, no worker left running (serial and with
+worker processes)."""
 
 import json
 import os
@@ -8,14 +9,15 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from clue_drake.eval import benchmark
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_ctrl_c_is_one_line_and_exit_130(tmp_path, workers):
+@pytest.mark.parametrize(("workers", "stop"), [(1, signal.SIGINT), (2, signal.SIGINT), (2, signal.SIGTERM)])
+def test_ctrl_c_or_kill_is_one_line_and_exit_128_plus_the_signal(tmp_path, workers, stop):
     episodes = tmp_path / "episodes.json"
     # Starts on the floor of houses 0 and 1 (from benchmarks/episodes_120.json): every
     # pair drives, none ends at once as an error.
@@ -40,9 +42,15 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, workers):
         assert proc.poll() is None and time.time() < deadline
         time.sleep(0.2)
     time.sleep(3)
-    os.kill(proc.pid, signal.SIGINT)
+    children = [int(c) for c in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
+    assert workers == 1 or len(children) >= workers  # the pool's (and multiprocessing's tracker)
+    os.kill(proc.pid, stop)  # Ctrl-C, or `kill PID` for a run in the background
     stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, stderr
+    assert proc.returncode == 128 + stop, stderr
+    deadline = time.time() + 10
+    while (running := [c for c in children if _running(c)]) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not running, f"worker processes {running} outlived the run"
     assert stdout == ""
     lines = stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
@@ -51,3 +59,11 @@ def test_ctrl_c_is_one_line_and_exit_130(tmp_path, workers):
                         f"({on_file} of 4 on file); run the same command again to resume")
     assert on_file < 4
     assert (out / benchmark.LOCK_FILE).read_text() == ""
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (Linux /proc)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

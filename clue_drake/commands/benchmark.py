@@ -2,6 +2,7 @@
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -57,7 +58,7 @@ def register(sub):
                     "rows) run again. Every row carries its provenance (scenario, code, packages, "
                     "machine); rows of another run are refused. Writes OUT/report.md at the end; "
                     "exits 1 when some pair failed, 2 on bad input (checked before the first "
-                    "run), 130 on Ctrl-C (rerun to resume). Prints the run's counts as JSON.",
+                    "run), 130 on Ctrl-C and 143 on SIGTERM (rerun to resume). Prints the run's counts as JSON.",
         epilog="example: clue-drake benchmark --episodes out/episodes.json --methods clue,vlfm "
                "--workers 2 --out out/bench  ->  {\"pairs_total\": 240, \"pairs_run\": 240, ...}")
     b.add_argument("--episodes", required=True, help="episodes JSON (clue-drake episodes generate)")
@@ -118,6 +119,15 @@ def _benchmark(args) -> int:
     kb = KnowledgeBase.load(knowledge_file)
     for target in sorted({e.target for e in episodes}):
         kb.match(target)  # one the knowledge cannot resolve would fail every pair
+    stopped_by = [signal.SIGINT]
+
+    def on_sigterm(signum, frame):
+        # `kill PID` (a run in the background, where Ctrl-C cannot reach it) stops the run
+        # as Ctrl-C does: the pool's workers ended with it, the lock released, one line.
+        stopped_by[0] = signum
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, on_sigterm)
     try:
         summary = run_benchmark(episodes, methods, args.out, workers=args.workers,
                                 scenario_path=args.scenario, ray_address=args.ray,
@@ -125,7 +135,9 @@ def _benchmark(args) -> int:
                                 record_failures=args.record_failures)
     except BenchmarkInterrupted as e:
         print(f"clue-drake: {e}", file=sys.stderr)
-        return 130  # 128 + SIGINT, as a shell reports a command ended by Ctrl-C
+        return 128 + stopped_by[0]  # as a shell reports a command ended by the signal
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     summary["report"] = str(write_report(args.out, methods=methods, notes=throughput_note(summary)))
     print(json.dumps(summary, indent=1))
     if summary["pairs_failed"]:
