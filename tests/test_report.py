@@ -179,6 +179,19 @@ def test_perfect_benchmark_exits_zero_with_a_report(tmp_path, monkeypatch, capsy
     assert main(["report", str(out)]) == 0
 
 
+def test_the_report_sums_the_pair_time_on_file_per_machine(tmp_path):
+    def machine(host, cpus):
+        return {"provenance": {"machine": {"host": host, "cpus": cpus}}}
+
+    rows = [_row("e0", "clue", run_s=1800.0, **machine("vm", 2)), _row("e0", "vlfm", run_s=900.0, **machine("vm", 2)),
+            _row("e1", "clue", run_s=3600.0, **machine("big", 16)), _row("e1", "vlfm")]  # no run_s: not counted
+    _write_rows(tmp_path, rows)
+    text = write_report(tmp_path).read_text()
+    assert ("Pair time on file: 1.8 h, the pairs' own times summed (wall time is this over the workers "
+            "that ran them at once): big, 16 CPUs: 1.0 h over 1 runs; vm, 2 CPUs: 0.8 h over 2 runs.") in text
+    _write_rows(tmp_path, [_row("e0", "clue")])
+    assert "Pair time on file" not in write_report(tmp_path).read_text()
+
 def test_failure_taxonomy_contacts_and_unequal_n(tmp_path):
     def row(i, method, end_reason, contacts):
         return {"episode_id": f"e{i}", "method": method, "target": "bed", "house_seed": 0,

@@ -142,6 +142,7 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     lines += [f"{episodes} episodes in {houses} houses (furnished from: "
               + ", ".join(f"{k} ({v} runs)" for k, v in sources.items()) + "); "
               f"{len(rows)} (episode, method) runs.", ""]
+    lines += pair_time_lines(rows)
     lines += provenance_lines(rows, load_folder_provenance(out_dir))
 
     lines += ["## Success rate and SPL (95% intervals)", "",
@@ -340,6 +341,25 @@ def _save_percent_plot(plt, fig, ax, ylabel: str, title: str, path) -> None:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     fig.tight_layout()
     _save_figure(plt, fig, path)
+
+
+def pair_time_lines(rows: list[dict]) -> list[str]:
+    """How long the runs on file took, on what: the pairs' own times (``run_s``, each in its
+    worker) summed per machine, for a benchmark run over several sessions or machines
+    (the "Last run" line covers only the last invocation). None without ``run_s``."""
+    per_machine: dict[str, list[float]] = {}
+    for r in rows:
+        if "run_s" in r:
+            machine = (r.get("provenance") or {}).get("machine") or {}
+            name = f"{machine.get('host', 'unknown host')}, {machine.get('cpus', '?')} CPUs"
+            per_machine.setdefault(name, []).append(float(r["run_s"]))
+    if not per_machine:
+        return []
+    total = sum(sum(t) for t in per_machine.values())
+    return [f"Pair time on file: {total / 3600:.1f} h, the pairs' own times summed (wall time is "
+            "this over the workers that ran them at once): "
+            + "; ".join(f"{name}: {sum(t) / 3600:.1f} h over {len(t)} runs"
+                        for name, t in sorted(per_machine.items())) + ".", ""]
 
 
 def _save_figure(plt, fig, path) -> None:
