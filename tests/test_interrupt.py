@@ -52,7 +52,8 @@ def test_ctrl_c_or_kill_is_one_line_and_exit_128_plus_the_signal(tmp_path, worke
         time.sleep(0.1)
     assert not running, f"worker processes {running} outlived the run"
     assert stdout == ""
-    lines = stderr.strip().splitlines()
+    # Without an X display each process says once that it renders with VTK instead.
+    lines = [line for line in stderr.strip().splitlines() if "RenderEngineGl cannot start" not in line]
     assert len(lines) == 1 and "Traceback" not in stderr, stderr
     on_file = len(benchmark.read_results(out))
     assert lines[0] == (f"clue-drake: interrupted: {on_file} of the 4 pairs to run finished "
