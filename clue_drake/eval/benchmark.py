@@ -348,7 +348,7 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     try:
         workers = _run_todo(todo, workers, scenario_path, ray_address, record, bar)
         bar.close()
-        recorded = _record_failures(failures, episodes, out_dir, scenario_path, progress) \
+        recorded = _record_failures(failures, by_id, out_dir, scenario_path, progress) \
             if record_failures else []
     except KeyboardInterrupt:
         bar.close()
@@ -365,11 +365,11 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
             **({"recordings": [str(p) for p in recorded]} if record_failures else {})}
 
 
-def _record_failures(failures, episodes, out_dir, scenario_path, progress) -> list[Path]:
-    """One recording per failed pair, in this process (a Meshcat per pair, one at a time)."""
+def _record_failures(failures, by_id, out_dir, scenario_path, progress) -> list[Path]:
+    """One recording per failed pair (``by_id``: the episodes by id), in this process (a
+    Meshcat per pair, one at a time)."""
     from tqdm import tqdm
 
-    by_id = {e.episode_id: e for e in episodes}
     paths = []
     for episode_id, method in tqdm(failures, desc="recording failed pairs", unit="pair",
                                    disable=not progress):
