@@ -87,6 +87,12 @@ class SimulatedRobot:
         self._command.FixValue(self._base_context, np.array([v, omega]))
         self._advance()
 
+    def view_and_step(self, v: float, omega: float):
+        """(the view at the current pose, that pose, the pose after one tick under (v, ω))."""
+        images, before = self.render(), self.pose()
+        self.step(v, omega)
+        return images, before, self.pose()
+
 
 class BridgeStandIn:
     """The server: one client at a time, the newest (an earlier client's messages are
@@ -215,9 +221,7 @@ class BridgeStandIn:
             if self._rate > 0 and (v, omega) == self._last_command():
                 return  # a re-send of the same command, not a new tick
             self._last = (v, omega)
-            images, before = self._on_robot_thread(self.robot.render), self._on_robot_thread(self.robot.pose)
-            self._on_robot_thread(self.robot.step, v, omega)
-            self._publish_frame(images, before, self._on_robot_thread(self.robot.pose))
+            self._publish_frame(*self._on_robot_thread(self.robot.view_and_step, v, omega))
             if self._stop_after and self._commands >= self._stop_after:
                 self.silent = True
 
