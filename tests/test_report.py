@@ -188,7 +188,7 @@ def test_the_report_sums_the_pair_time_on_file_per_machine(tmp_path):
     _write_rows(tmp_path, rows)
     text = write_report(tmp_path).read_text()
     assert ("Pair time on file: 1.8 h, the pairs' own times summed (wall time is this over the workers "
-            "that ran them at once): big, 16 CPUs: 1.0 h over 1 runs; vm, 2 CPUs: 0.8 h over 2 runs.") in text
+            "that ran them at once): big, 16 CPUs: 1.0 h over 1 run; vm, 2 CPUs: 0.8 h over 2 runs.") in text
     _write_rows(tmp_path, [_row("e0", "clue")])
     assert "Pair time on file" not in write_report(tmp_path).read_text()
 

@@ -358,7 +358,7 @@ def pair_time_lines(rows: list[dict]) -> list[str]:
     total = sum(sum(t) for t in per_machine.values())
     return [f"Pair time on file: {total / 3600:.1f} h, the pairs' own times summed (wall time is "
             "this over the workers that ran them at once): "
-            + "; ".join(f"{name}: {sum(t) / 3600:.1f} h over {len(t)} runs"
+            + "; ".join(f"{name}: {sum(t) / 3600:.1f} h over {len(t)} run{'s' if len(t) != 1 else ''}"
                         for name, t in sorted(per_machine.items())) + ".", ""]
 
 
