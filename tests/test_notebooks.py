@@ -100,9 +100,10 @@ def test_quick_start_runs_a_short_episode_and_plots_the_maps(kernel_dir):
     text = stream_text(nb)
     print(f"01_quick_start: {seconds:.1f} s")
     assert "http://localhost:" in text
-    # The short switch cut the budget to 60 steps; this start's toilet is found within them.
-    steps = re.search(r"after (\d+) of 60 steps", text)
-    assert steps and 1 <= int(steps.group(1)) < 60, text
+    # The short switch cut the budget to 120 steps; this start's toilet is found within
+    # them under either renderer (GL, what CI runs, and VTK without a display).
+    steps = re.search(r"after (\d+) of 120 steps", text)
+    assert steps and 1 <= int(steps.group(1)) < 120, text
     assert re.search(r"^\s*end_reason: success$", text, re.M) and "not found within" not in text
     assert not [b for b in BANNERS if b in all_output_text(nb)]
     for metric in ("success", "spl", "soft_spl", "distance_to_goal", "path_length"):
