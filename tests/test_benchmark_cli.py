@@ -35,7 +35,7 @@ def test_small_benchmark_through_the_cli(tmp_path, capsys):
     assert len(rows) == 4 and all(r["steps"] <= 15 for r in rows)
     assert {r["furnishing_source"] for r in rows} == {"procthor"}
     report = (out / "report.md").read_text()
-    for heading in ("Success rate and SPL", "Success rate by target", "Why episodes failed",
+    for heading in ("Success rate, SPL, SoftSPL and distance to goal", "Success rate by target", "Why episodes failed",
                     "Wall time per tick", "runs per hour"):
         assert heading in report
     assert (out / "sr_spl.png").stat().st_size > 1000

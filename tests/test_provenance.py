@@ -44,7 +44,7 @@ def test_rows_carry_provenance_and_the_report_shows_it(tmp_path, monkeypatch, ca
     assert clue[0]["code"] == code_provenance() and len(clue[0]["code"]["commit"]) == 40
     assert clue[0]["packages"]["drake"] == "1.51.1" and clue[0]["machine"]["cpus"] >= 1
     report = (tmp_path / "bench" / "report.md").read_text()
-    assert report.index("## Provenance") < report.index("## Success rate and SPL")
+    assert report.index("## Provenance") < report.index("## Success rate, SPL")
     assert "| clue | 2 |" in report and "max_steps=15" in report
     assert "drake 1.51.1" in report and "Warning" not in report
 

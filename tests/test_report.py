@@ -118,7 +118,9 @@ def test_summary_figures_inside_their_bounds(rows):
         _check_bounds(s["sr_ci"][0], s["sr"], s["sr_ci"][1])
         _check_bounds(s["spl_ci"][0], s["spl"], s["spl_ci"][1])
         assert 0.0 <= s["soft_spl"] <= 1.0
+        _check_bounds(s["soft_spl_ci"][0], s["soft_spl"], s["soft_spl_ci"][1])
         assert 0.0 <= s["dtg"] <= 1e3 and s["steps"] >= 0
+        assert s["dtg_ci"][0] <= s["dtg"] <= s["dtg_ci"][1]
 
 
 def _write_rows(folder: Path, rows) -> None:

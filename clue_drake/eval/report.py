@@ -1,7 +1,7 @@
 """Benchmark report: Markdown tables and matplotlib plots from ``results.jsonl``.
 
-SR and SPL per method with 95% intervals (Wilson for SR, percentile bootstrap for
-SPL), paired comparisons of every method with the first one on the episodes both ran
+SR, SPL, SoftSPL and DTG per method with 95% intervals (Wilson for SR, percentile
+bootstrap for the others), paired comparisons of every method with the first one on the episodes both ran
 (exact McNemar for SR, paired bootstrap for SPL), a per-target table like the paper's
 Table III with each target's H, failure reasons, and per-stage wall time per tick beside the render time.
 
@@ -71,13 +71,15 @@ def summarize(rows: list[dict], methods=()) -> dict:
     for method, rs in by_method.items():
         s = np.array([r["success"] for r in rs], dtype=float)
         spl = np.array([r["spl"] for r in rs], dtype=float)
+        soft_spl = np.array([r["soft_spl"] for r in rs], dtype=float)
+        # An unreachable end (inf) counts as 1 km so the mean stays finite.
+        dtg = np.array([min(r["distance_to_goal"], 1e3) for r in rs], dtype=float)
         out[method] = {
             "n": len(rs),
             "sr": bounded_mean(s), "sr_ci": wilson_interval(int(s.sum()), len(rs)),
             "spl": bounded_mean(spl), "spl_ci": bootstrap_mean_interval(spl, seed=0),
-            "soft_spl": bounded_mean([r["soft_spl"] for r in rs]),
-            # An unreachable end (inf) counts as 1 km so the mean stays finite.
-            "dtg": bounded_mean([min(r["distance_to_goal"], 1e3) for r in rs]),
+            "soft_spl": bounded_mean(soft_spl), "soft_spl_ci": bootstrap_mean_interval(soft_spl, seed=0),
+            "dtg": bounded_mean(dtg), "dtg_ci": bootstrap_mean_interval(dtg, seed=0),
             "steps": bounded_mean([r["steps"] for r in rs]),
         }
     return out
@@ -145,14 +147,17 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     lines += pair_time_lines(rows)
     lines += provenance_lines(rows, load_folder_provenance(out_dir))
 
-    lines += ["## Success rate and SPL (95% intervals)", "",
-              "| method | n | SR % | SR 95% CI | SPL % | SPL 95% CI | SoftSPL % | DTG m | steps |",
-              "|---|---|---|---|---|---|---|---|---|"]
+    lines += ["## Success rate, SPL, SoftSPL and distance to goal (95% intervals)", "",
+              "| method | n | SR % | SR 95% CI | SPL % | SPL 95% CI | SoftSPL % | SoftSPL 95% CI "
+              "| DTG m | DTG 95% CI | steps |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in methods:
         s = summary[m]
         lines.append(f"| {m} | {s['n']} | {_pct(s['sr'])} | {_pct(s['sr_ci'][0])}–{_pct(s['sr_ci'][1])} "
                      f"| {_pct(s['spl'])} | {_pct(s['spl_ci'][0])}–{_pct(s['spl_ci'][1])} "
-                     f"| {_pct(s['soft_spl'])} | {_num(s['dtg'], 2)} | {_num(s['steps'], 0)} |")
+                     f"| {_pct(s['soft_spl'])} | {_pct(s['soft_spl_ci'][0])}–{_pct(s['soft_spl_ci'][1])} "
+                     f"| {_num(s['dtg'], 2)} | {_num(s['dtg_ci'][0], 2)}–{_num(s['dtg_ci'][1], 2)} "
+                     f"| {_num(s['steps'], 0)} |")
 
     comparisons = paired_comparisons(rows, methods)
     if comparisons:
