@@ -161,6 +161,15 @@ def test_perfect_run_reports_full_marks():
     assert "| clue | 4 | 100.0 | 51.0–100.0 | 100.0 | 100.0–100.0 |" in text
 
 
+def test_softspl_and_dtg_come_with_their_intervals():
+    # Two episodes: a resampled mean is the lower value, the mean or the upper one
+    # (1/4, 1/2, 1/4), so the 95% percentile interval spans the two values.
+    rows = [_row("e0", "clue", spl=0.2, distance_to_goal=1.0),
+            _row("e1", "clue", spl=0.6, distance_to_goal=3.0)]
+    text = _report_ok(rows)
+    assert "| 40.0 | 20.0–60.0 | 2.00 | 1.00–3.00 | 40 |" in text
+
+
 def test_report_needs_a_results_file(tmp_path):
     with pytest.raises(ValueError, match="results.jsonl"):
         write_report(tmp_path)
