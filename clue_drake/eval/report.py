@@ -1,9 +1,10 @@
 """Benchmark report: Markdown tables and matplotlib plots from ``results.jsonl``.
 
 SR, SPL, SoftSPL and DTG per method with 95% intervals (Wilson for SR, percentile
-bootstrap for the others), paired comparisons of every method with the first one on the episodes both ran
-(exact McNemar for SR, paired bootstrap for SPL), a per-target table like the paper's
-Table III with each target's H, failure reasons, and per-stage wall time per tick beside the render time.
+bootstrap for the others), paired comparisons of every method with the first one on
+the episodes both ran (exact McNemar for SR, paired bootstrap for SPL), a per-target
+table like the paper's Table III with each target's H, failure reasons, and per-stage
+wall time per tick beside the render time.
 
 Total over its rows: all successes or failures, one episode, a method or target with
 no runs, error rows without diagnostics all give a report and plots (a missing figure
@@ -59,6 +60,11 @@ def _signed(x: float) -> str:
 
 def _num(x: float, digits: int) -> str:
     return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _span(interval, fmt=_pct) -> str:
+    """A (low, high) interval as "low–high", each bound written by ``fmt``."""
+    return f"{fmt(interval[0])}–{fmt(interval[1])}"
 
 
 def summarize(rows: list[dict], methods=()) -> dict:
@@ -153,10 +159,10 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
               "|---|---|---|---|---|---|---|---|---|---|---|"]
     for m in methods:
         s = summary[m]
-        lines.append(f"| {m} | {s['n']} | {_pct(s['sr'])} | {_pct(s['sr_ci'][0])}–{_pct(s['sr_ci'][1])} "
-                     f"| {_pct(s['spl'])} | {_pct(s['spl_ci'][0])}–{_pct(s['spl_ci'][1])} "
-                     f"| {_pct(s['soft_spl'])} | {_pct(s['soft_spl_ci'][0])}–{_pct(s['soft_spl_ci'][1])} "
-                     f"| {_num(s['dtg'], 2)} | {_num(s['dtg_ci'][0], 2)}–{_num(s['dtg_ci'][1], 2)} "
+        lines.append(f"| {m} | {s['n']} | {_pct(s['sr'])} | {_span(s['sr_ci'])} "
+                     f"| {_pct(s['spl'])} | {_span(s['spl_ci'])} "
+                     f"| {_pct(s['soft_spl'])} | {_span(s['soft_spl_ci'])} "
+                     f"| {_num(s['dtg'], 2)} | {_span(s['dtg_ci'], lambda x: _num(x, 2))} "
                      f"| {_num(s['steps'], 0)} |")
 
     comparisons = paired_comparisons(rows, methods)
