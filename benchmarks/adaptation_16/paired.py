@@ -2,7 +2,10 @@
 from benchmark folders (one per method and house kind): how the figures of
 benchmarks/README.md ("adaptation_16") were computed.
 
-    python benchmarks/adaptation_16/paired.py FOLDER...   (each holding results.jsonl)
+    python benchmarks/adaptation_16/paired.py FOLDER[=LABEL]...   (each holding results.jsonl)
+
+A run is named by its method, or by LABEL where given: two folders of the same method
+(e.g. a threshold at two values) need labels, else their rows would be the same run.
 """
 
 import sys
@@ -14,12 +17,25 @@ from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, mcnemar_exact, wilson_interval
 
 
-def main(folders: list[str]) -> None:
-    # (furnishing source, method) -> episode id -> row
+def load_runs(arguments: list[str]) -> dict[tuple[str, str], dict[str, dict]]:
+    """(furnishing source, run name) -> episode id -> row, from FOLDER[=LABEL] arguments."""
     runs = defaultdict(dict)
-    for folder in folders:
+    origin = {}  # (source, name, episode id) -> folder, to refuse a silent overwrite
+    for argument in arguments:
+        folder, _, label = argument.partition("=")
         for r in read_results(folder):
-            runs[(r.get("furnishing_source", "?"), r["method"])][r["episode_id"]] = r
+            source, name = r.get("furnishing_source", "?"), label or r["method"]
+            key = (source, name, r["episode_id"])
+            if key in origin:
+                raise SystemExit(f"{folder}: episode {r['episode_id']!r} of run {name!r} is also in "
+                                 f"{origin[key]}; name the folders' runs apart as FOLDER=LABEL")
+            origin[key] = folder
+            runs[source, name][r["episode_id"]] = r
+    return runs
+
+
+def main(arguments: list[str]) -> None:
+    runs = load_runs(arguments)
     for (source, method), rows in sorted(runs.items()):
         sr = [r["success"] for r in rows.values()]
         spl = [r["spl"] for r in rows.values()]
