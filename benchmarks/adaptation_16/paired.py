@@ -4,8 +4,9 @@ benchmarks/README.md ("adaptation_16") were computed.
 
     python benchmarks/adaptation_16/paired.py FOLDER[=LABEL]...   (each holding results.jsonl)
 
-A run is named by its method, or by LABEL where given: two folders of the same method
-(e.g. a threshold at two values) need labels, else their rows would be the same run.
+A run is named by its method, or by LABEL where given (LABEL/method for a folder of
+several methods): two folders of the same method (e.g. a threshold at two values) need
+labels, else their rows would be the same run.
 """
 
 import sys
@@ -23,8 +24,11 @@ def load_runs(arguments: list[str]) -> dict[tuple[str, str], dict[str, dict]]:
     origin = {}  # (source, name, episode id) -> folder, to refuse a silent overwrite
     for argument in arguments:
         folder, _, label = argument.partition("=")
-        for r in read_results(folder):
-            source, name = r.get("furnishing_source", "?"), label or r["method"]
+        rows = read_results(folder)
+        several = len({r["method"] for r in rows}) > 1
+        for r in rows:
+            name = f"{label}/{r['method']}" if label and several else label or r["method"]
+            source = r.get("furnishing_source", "?")
             key = (source, name, r["episode_id"])
             if key in origin:
                 raise SystemExit(f"{folder}: episode {r['episode_id']!r} of run {name!r} is also in "
