@@ -116,6 +116,35 @@ def test_geodesic_spread_from_start_cells_walled_in_stays_there():
     assert np.count_nonzero(v) == 1 and v[20, 21] == pytest.approx(0.8 * np.exp(-0.05 ** 2 / 2), rel=1e-6)
 
 
+def test_geodesic_map_is_recomputed_only_where_an_obstacle_within_reach_changed():
+    # Two sinks 7 m apart on a 10 m x 4 m map, each reaching 4 sigma = 2 m: an obstacle
+    # between their reaches changes nothing (the same map is handed out), one within the
+    # second's reach changes its bump only; every map equals one made without a memo.
+    spec = GridSpec((0.0, 0.0), 0.05, (80, 200))
+    params = ObjectCueParams(A0=1.0, sigma0=0.2, association_radius=0.5, spread="geodesic")
+    codes = np.full(spec.shape, FREE, np.uint8)
+
+    def fresh(codes):
+        other = ObjectCueMap(spec, params)
+        other.update([det("sink", (1.025, 1.025)), det("sink", (8.025, 1.025))])
+        return other.value_map(COR, codes)
+
+    cues = ObjectCueMap(spec, params)
+    cues.update([det("sink", (1.025, 1.025)), det("sink", (8.025, 1.025))])
+    first = cues.value_map(COR, codes)
+    np.testing.assert_array_equal(first, fresh(codes))
+    codes[20:40, 100] = OCCUPIED  # x = 5.0 m: 2 m past the first's reach, 1 m short of the second's
+    assert cues.value_map(COR, codes) is first
+    codes[:, 170] = OCCUPIED  # a wall at x = 8.5 m, beside the second sink
+    second = cues.value_map(COR, codes)
+    np.testing.assert_array_equal(second, fresh(codes))
+    assert not np.array_equal(second[:, 130:], first[:, 130:])
+    np.testing.assert_array_equal(second[:, :70], first[:, :70])
+    assert second[20, 175] == 0.0  # behind the new wall: 0.5 m away, cut off
+    with pytest.raises(ValueError, match="read-only"):
+        second[0, 0] = 1.0
+
+
 def test_memoised_map_follows_every_node_change_and_copies_stay_apart():
     """value_map reuses each node's bump until the node, its cor or the params change:
     every map equals one computed by a map with no memo, and a deep copy (Drake's state

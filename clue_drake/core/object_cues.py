@@ -149,34 +149,39 @@ class ObjectCueMap:
         """v_object on the grid: max over nodes of eq. (4), each node's class looked up
         in ``correlations`` (contextual object -> cor); unlisted classes add nothing.
         ``codes``: the geometric map (rows, cols) uint8, needed by the geodesic spread.
-        The euclidean map is read-only: it is handed out again while no node, cor or
-        parameter changes, and each node's bump is kept until that node changes."""
+        The map is read-only: it is handed out again while no node, cor, parameter (or,
+        geodesic, obstacle within a node's reach) changes, and each node's bump is kept
+        until that node (or an obstacle within its reach) changes."""
         check_correlations(correlations)
         geodesic = self.params.spread == "geodesic"
         if geodesic and (codes is None or codes.shape != self.spec.shape):
             raise ValueError(f"ObjectCueMap.value_map: spread 'geodesic' needs the geometric map "
                              f"of shape {self.spec.shape}, got {None if codes is None else codes.shape}")
-        # The geodesic bumps depend on the map, which changes every tick: not memoised.
         shape = (self.params.A0, self.params.sigma0, self.params.cutoff_sigmas)
         keys = [(node.category, correlations.get(node.category), node.position_W[0],
                  node.position_W[1], shape) for node in self.nodes]
-        if not geodesic and self._last[0] == keys:
-            return self._last[1]
-        out = self.spec.zeros(np.float32)
+        bumps, changed = [], self._last[0] != keys
         for i, (node, key) in enumerate(zip(self.nodes, keys)):
             if key[1] is None:
                 continue
-            cached = None if geodesic else self._bumps.get(i)
-            if cached is None or cached[0] != key:
-                cached = (key, *self._bump(node, key[1], codes if geodesic else None))
-                if not geodesic:
-                    self._bumps[i] = cached
-            _, window, bump = cached
+            window = self._window(node, key[1])
+            # A geodesic bump depends on the map too, but only on its window's obstacles:
+            # most ticks change none of them for most nodes.
+            blocked = codes[window] == OCCUPIED if geodesic else None
+            cached = self._bumps.get(i)
+            if cached is None or cached[0] != key or not _same_mask(cached[3], blocked):
+                cached = (key, window, self._bump(node, key[1], window, blocked), blocked)
+                self._bumps[i] = cached
+                changed = True
+            bumps.append(cached)
+        if not changed:
+            return self._last[1]
+        out = self.spec.zeros(np.float32)
+        for _, window, bump, _ in bumps:
             if bump is not None:
                 np.maximum(out[window], bump, out=out[window])
-        if not geodesic:
-            out.flags.writeable = False
-            self._last[:] = [keys, out]
+        out.flags.writeable = False
+        self._last[:] = [keys, out]
         return out
 
     def support(self, correlations: dict[str, float]) -> tuple[slice, slice]:
@@ -195,22 +200,26 @@ class ObjectCueMap:
         r1 = min(int(np.ceil((y + reach - y0) / res)) + 1, self.spec.rows)
         return slice(r0, r1), slice(c0, c1)
 
-    def _bump(self, node: ObjectNode, cor: float, codes: np.ndarray | None):
-        """(window, bump) of one node's eq. (4) on the grid; bump None where the
-        window misses the grid. ``codes`` given: the geodesic spread over them."""
+    def _bump(self, node: ObjectNode, cor: float, window: tuple[slice, slice], blocked: np.ndarray | None):
+        """One node's eq. (4) on its ``window`` of the grid; None where the window
+        misses the grid. ``blocked`` given (the window's OCCUPIED cells): the geodesic
+        spread around them."""
         A, sigma = amplitude_and_sigma(cor, self.params)
         res, (x0, y0) = self.spec.resolution, self.spec.origin
         x, y = node.position_W[:2]
-        window = self._window(node, cor)
         (r0, r1), (c0, c1) = (window[0].start, window[0].stop), (window[1].start, window[1].stop)
         if c0 >= c1 or r0 >= r1:
-            return window, None
+            return None
         dx2 = (x0 + (np.arange(c0, c1) + 0.5) * res - x) ** 2
         dy2 = (y0 + (np.arange(r0, r1) + 0.5) * res - y) ** 2
         d = np.sqrt(dy2[:, None] + dx2[None, :])
-        if codes is not None:
-            d = geodesic_distance(d, codes[window] == OCCUPIED, res)
-        return window, (A * np.exp(-d ** 2 / (2 * sigma ** 2))).astype(np.float32)
+        if blocked is not None:
+            d = geodesic_distance(d, blocked, res)
+        return (A * np.exp(-d ** 2 / (2 * sigma ** 2))).astype(np.float32)
+
+
+def _same_mask(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 
 
 def geodesic_distance(euclidean: np.ndarray, blocked: np.ndarray, resolution: float) -> np.ndarray:
@@ -224,7 +233,8 @@ def geodesic_distance(euclidean: np.ndarray, blocked: np.ndarray, resolution: fl
     start = float(euclidean[free].min()) + resolution
     seeds = np.where(free & (euclidean <= start), euclidean, np.inf)
     try:
-        marched = skfmm.distance(np.ma.MaskedArray(euclidean - start, blocked), dx=resolution)
+        # A plain array back where nothing in the window is blocked: as masked, nothing masked.
+        marched = np.ma.asarray(skfmm.distance(np.ma.MaskedArray(euclidean - start, blocked), dx=resolution))
     except ValueError:  # no front to march: the start cells are walled in, or all there is
         return seeds
     d = np.where(euclidean <= start, euclidean, start + marched.filled(np.inf))
