@@ -160,6 +160,8 @@ class ObjectCueMap:
         shape = (self.params.A0, self.params.sigma0, self.params.cutoff_sigmas)
         keys = [(node.category, correlations.get(node.category), node.position_W[0],
                  node.position_W[1], shape) for node in self.nodes]
+        if not geodesic and self._last[0] == keys:
+            return self._last[1]
         bumps, changed = [], self._last[0] != keys
         for i, (node, key) in enumerate(zip(self.nodes, keys)):
             if key[1] is None:
@@ -169,7 +171,8 @@ class ObjectCueMap:
             # most ticks change none of them for most nodes.
             blocked = codes[window] == OCCUPIED if geodesic else None
             cached = self._bumps.get(i)
-            if cached is None or cached[0] != key or not _same_mask(cached[3], blocked):
+            # The spread is fixed per map: a cached mask is None exactly when ``blocked`` is.
+            if cached is None or cached[0] != key or (geodesic and not np.array_equal(cached[3], blocked)):
                 cached = (key, window, self._bump(node, key[1], window, blocked), blocked)
                 self._bumps[i] = cached
                 changed = True
@@ -216,10 +219,6 @@ class ObjectCueMap:
         if blocked is not None:
             d = geodesic_distance(d, blocked, res)
         return (A * np.exp(-d ** 2 / (2 * sigma ** 2))).astype(np.float32)
-
-
-def _same_mask(a: np.ndarray | None, b: np.ndarray | None) -> bool:
-    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
 
 
 def geodesic_distance(euclidean: np.ndarray, blocked: np.ndarray, resolution: float) -> np.ndarray:
