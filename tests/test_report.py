@@ -272,6 +272,30 @@ def test_paired_comparisons_use_only_the_shared_episodes(tmp_path):
     assert "| vlfm | 4 | +50.0 | 2 / 0 | 0.500 | +35.0 |" in report
 
 
+def test_the_reference_method_is_the_one_asked_for(tmp_path, capsys):
+    rows = ([_row(f"e{i}", "clue", success=1.0, spl=0.6) for i in range(4)]
+            + [_row(f"e{i}", "vlfm", success=float(i < 2), spl=0.5 if i < 2 else 0.0) for i in range(4)]
+            + [_row(f"e{i}", "apexnav", success=0.0, spl=0.0) for i in range(4)])
+    _write_rows(tmp_path, rows)
+    assert main(["report", str(tmp_path), "--reference", "vlfm"]) == 0
+    report = (tmp_path / "report.md").read_text()
+    assert "## Paired comparisons with vlfm (same episodes)" in report
+    # vlfm minus clue: clue alone succeeds on e2, e3; SPL (-0.1 - 0.1 - 0.6 - 0.6) / 4.
+    assert "| clue | 4 | -50.0 | 0 / 2 | 0.500 | -35.0 |" in report
+    assert "| apexnav | 4 | +50.0 | 2 / 0 | 0.500 | +25.0 |" in report
+    # Without it: clue, which ran; without clue: the first by name.
+    assert "## Paired comparisons with clue" in write_report(tmp_path).read_text()
+    _write_rows(tmp_path, [r for r in rows if r["method"] != "clue"])
+    assert "## Paired comparisons with apexnav" in write_report(tmp_path).read_text()
+    # A method without rows: a clear error, and the report on file stays as it was.
+    before = (tmp_path / "report.md").read_text()
+    capsys.readouterr()
+    assert main(["report", str(tmp_path), "--reference", "clue"]) == 2
+    assert ("reference method 'clue' has no rows (methods: apexnav, vlfm)"
+            in capsys.readouterr().err)
+    assert (tmp_path / "report.md").read_text() == before
+
+
 def test_verification_cost_and_the_issue_18_plots(tmp_path):
     cost = {"verify_views": 3, "verify_ticks": 20, "verify_metres": 4.0, "verify_accept": 1, "verify_reject": 1,
             "verify_defer": 0, "verify_single_view": 0, "verify_view_on_the_way": 1,

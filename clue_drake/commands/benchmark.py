@@ -80,6 +80,9 @@ def register(sub):
     r = sub.add_parser("report", help="write report.md and plots from a results folder")
     r.add_argument("out", help="results folder holding results.jsonl")
     r.add_argument("--title", default="clue-drake benchmark")
+    r.add_argument("--reference", metavar="METHOD",
+                   help="the method listed first and compared with every other "
+                        "(default: clue where it ran, else the first by name)")
     r.set_defaults(func=_report)
 
 
@@ -151,5 +154,5 @@ def _benchmark(args) -> int:
 def _report(args) -> int:
     from clue_drake.eval.report import write_report
 
-    print(write_report(args.out, title=args.title))
+    print(write_report(args.out, title=args.title, reference=args.reference))
     return 0

@@ -125,9 +125,11 @@ def _error_bars(vals: np.ndarray, ci: np.ndarray) -> np.ndarray:
 
 
 def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "",
-                 methods=()) -> Path:
+                 methods=(), reference: str | None = None) -> Path:
     """Writes ``report.md`` and its plots into ``out_dir``; returns the report path.
-    ``methods`` (those a benchmark ran) are listed even when they have no rows."""
+    ``methods`` (those a benchmark ran) are listed even when they have no rows.
+    ``reference``: the method listed first and compared with the others (paired
+    comparisons); by default ``clue`` where it ran, else the first by name."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,7 +140,12 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         raise ValueError(f"{out_dir / RESULTS_FILE}: no results file to report")
     rows = read_results(out_dir)
     summary = summarize(rows, methods)
-    methods = sorted(summary, key=lambda m: (m != "clue", m))
+    if reference is None:
+        reference = "clue" if "clue" in summary else min(summary, default=None)
+    elif reference not in summary:
+        raise ValueError(f"{out_dir / RESULTS_FILE}: reference method {reference!r} has no rows "
+                         f"(methods: {', '.join(sorted(summary)) or 'none'})")
+    methods = sorted(summary, key=lambda m: (m != reference, m))
     lines = [f"# {title}", ""]
     if notes:
         lines += [notes, ""]
