@@ -215,10 +215,11 @@ def test_failure_taxonomy_contacts_and_unequal_n(tmp_path):
                            row(0, "vlfm", "no_frontier", 0), row(1, "vlfm", "success", 0)])
     text = write_report(tmp_path).read_text()
     assert ("| method | n | success | false positive | missed target | out of steps | no frontier | stuck "
-            "| error | other | contacts / episode | episodes with a contact |") in text
+            "| error | other | contacts / episode | episodes with a contact | contacts / 100 m driven |") in text
     # Rows without sightings keep their end reason, and the report says how many there are.
-    assert "| clue | 4 | 25.0 | 25.0 | 0.0 | 25.0 | 0.0 | 25.0 | 0.0 | 0 | 0.75 | 50.0 |" in text
-    assert "| vlfm | 2 | 50.0 | 0.0 | 0.0 | 0.0 | 50.0 | 0.0 | 0.0 | 0 | 0.00 | 0.0 |" in text
+    # clue: 3 contacts over 4 x 3 m = 25 per 100 m.
+    assert "| clue | 4 | 25.0 | 25.0 | 0.0 | 25.0 | 0.0 | 25.0 | 0.0 | 0 | 0.75 | 50.0 | 25.00 |" in text
+    assert "| vlfm | 2 | 50.0 | 0.0 | 0.0 | 0.0 | 50.0 | 0.0 | 0.0 | 0 | 0.00 | 0.0 | 0.00 |" in text
     assert "different numbers of episodes (clue 4, vlfm 2)" in text
     assert "6 runs predate sightings" in text
 
@@ -237,7 +238,7 @@ def test_missed_target_takes_the_failures_whose_target_was_in_view(tmp_path):
                            row(5, "false_positive", False), row(6, "stuck", False),
                            row(7, "success", False)])
     text = write_report(tmp_path).read_text()
-    assert "| clue | 8 | 25.0 | 12.5 | 37.5 | 12.5 | 0.0 | 12.5 | 0.0 | 0 | 0.00 | 0.0 |" in text
+    assert "| clue | 8 | 25.0 | 12.5 | 37.5 | 12.5 | 0.0 | 12.5 | 0.0 | 0 | 0.00 | 0.0 | 0.00 |" in text
     assert "predate sightings" not in text
 
 

@@ -208,19 +208,24 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
               "Share of each method's episodes, in %. " + "; ".join(
                   f"{name}: {why}" for name, (_, why) in FAILURES.items()) + ".", "",
               "| method | n | success | " + " | ".join(FAILURES) + " | other "
-              "| contacts / episode | episodes with a contact |",
-              "|---|---|---|" + "---|" * (len(FAILURES) + 3)]
+              "| contacts / episode | episodes with a contact | contacts / 100 m driven |",
+              "|---|---|---|" + "---|" * (len(FAILURES) + 4)]
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
         c = Counter(failure_reason(r) for r in rs)
         known = {"success"} | {reason for reason, _ in FAILURES.values()}
         share = [bounded_mean([failure_reason(r) == reason for r in rs]) for reason, _ in FAILURES.values()]
         contacts = [r["contacts"] for r in rs if isinstance(r.get("contacts"), (int, float))]
+        # Per metre as well as per episode: a method that drives less meets fewer things.
+        driven = [(r["contacts"], r["path_length"]) for r in rs
+                  if all(isinstance(r.get(k), (int, float)) for k in ("contacts", "path_length"))]
+        metres = sum(m for _, m in driven)
+        per_100m = 100 * sum(c for c, _ in driven) / metres if metres > 0 else float("nan")
         lines.append(f"| {m} | {len(rs)} | {_pct(bounded_mean([r['success'] for r in rs]))} | "
                      + " | ".join(_pct(x) for x in share)
                      + f" | {sum(v for k, v in c.items() if k not in known)} "
                      f"| {_num(bounded_mean(contacts), 2)} "
-                     f"| {_pct(bounded_mean([x > 0 for x in contacts]))} |")
+                     f"| {_pct(bounded_mean([x > 0 for x in contacts]))} | {_num(per_100m, 2)} |")
     unsighted = sum("missed_target" not in r for r in rows if r["end_reason"] != "error")
     if unsighted:
         lines += ["", f"{unsighted} runs predate sightings (no `missed_target` field): "
