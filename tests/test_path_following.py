@@ -91,26 +91,6 @@ def test_pure_pursuit_arc_and_slowdown():
     assert c.reached and (c.v, c.omega) == (0.0, 0.0)
 
 
-def test_regulated_pure_pursuit_slows_into_a_bend_only():
-    p = FollowerParams(regulated_min_radius=0.9)
-    # Straight ahead: radius infinite, full speed.
-    assert follow_path([[0, 0], [3, 0]], [0, 0, 0], p).v == pytest.approx(0.5)
-    # Path 0.3 m to the left (as above): curvature 2 * 0.5145 / 0.5831 = 1.7647 1/m, radius
-    # 0.5667 m < 0.9: v = 0.5 * 0.5667 / 0.9 = 0.3148, omega = 1.7647 * 0.3148 = 0.5556.
-    c = follow_path([[0, 0.3], [3, 0.3]], [0, 0, 0], p)
-    assert c.v == pytest.approx(0.3148, abs=1e-4) and c.omega == pytest.approx(0.5556, abs=1e-4)
-    # Never below the 0.25 m/s floor: radius 0.5667 m < 2.0 would give 0.1417 m/s.
-    floor = FollowerParams(regulated_min_radius=2.0)
-    assert follow_path([[0, 0.3], [3, 0.3]], [0, 0, 0], floor).v == pytest.approx(0.25)
-    # Nor above the slowdown ramp: 0.15 m left, v = 0.5 * 0.15 / 0.5 = 0.15; aim (0.15, 0.05),
-    # curvature 2 sin(atan(1/3)) / 0.1581 = 4.0 1/m would scale it to 0.0417, the floor
-    # min(0.15, 0.25) keeps 0.15; omega = 4.0 * 0.15 = 0.6.
-    c = follow_path([[0, 0.05], [0.15, 0.05]], [0, 0, 0], p)
-    assert (c.v, c.omega) == (pytest.approx(0.15), pytest.approx(0.6))
-    with pytest.raises(ValueError, match="regulated_min_radius"):
-        FollowerParams(regulated_min_radius=-1.0)
-
-
 def test_reaches_a_goal_around_a_corner():
     world = room()
     world.data[30:, 30:] = OCCUPIED  # an L-shaped room: the north-east block is solid

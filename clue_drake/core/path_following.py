@@ -46,14 +46,6 @@ class FollowerParams:
     sharp vertex."""
     min_linear_speed: float = 0.05
     """(m/s) floor of that ramp, so the robot does not creep forever."""
-    regulated_min_radius: float = 0.0
-    """(m) Nav2's Regulated Pure Pursuit curvature rule: on an arc of radius r below
-    this, v is scaled by r / this (not below ``regulated_min_speed``, nor above the
-    ramp's v), so the robot slows into a bend instead of carrying its speed into it.
-    Nav2's default is 0.9; 0 (ours) is off (docs/verification.md, "Slowing into
-    bends")."""
-    regulated_min_speed: float = 0.25
-    """(m/s) the floor of that scaling (Nav2's default)."""
 
     def __post_init__(self):
         self.validate()
@@ -62,11 +54,9 @@ class FollowerParams:
         """Raises ValueError on a bad field (also for values loaded from YAML, which
         bypass ``__post_init__``)."""
         for name in ("max_linear_speed", "max_angular_speed", "lookahead", "heading_gain",
-                     "goal_tolerance", "slowdown_distance", "regulated_min_speed"):
+                     "goal_tolerance", "slowdown_distance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"FollowerParams.{name} must be > 0, got {getattr(self, name)}")
-        if not self.regulated_min_radius >= 0:
-            raise ValueError(f"FollowerParams.regulated_min_radius must be >= 0, got {self.regulated_min_radius}")
 
 
 @dataclass
@@ -133,9 +123,6 @@ def follow_path(path, pose, params: FollowerParams) -> Command:
         return turn_towards(pose, pose[2] + alpha, params)
     v = params.max_linear_speed * min(1.0, remaining / params.slowdown_distance)
     v = max(v, params.min_linear_speed)
-    bend = 2.0 * abs(math.sin(alpha)) / max(distance, 1e-6) * params.regulated_min_radius
-    if bend > 1:  # curvature x min radius: the arc's radius is below the min radius
-        v = max(v / bend, min(v, params.regulated_min_speed))
     omega = 2.0 * v * math.sin(alpha) / max(distance, 1e-6)
     if abs(omega) > params.max_angular_speed:
         # Keep the arc's curvature and slow down instead of cutting the corner.
