@@ -24,6 +24,7 @@ from room_placement_accuracy import count_episodes  # scripts/ is on the path wh
 from scipy import ndimage
 
 from clue_drake.core.grid import OCCUPIED
+from clue_drake.core.verification import NavMode
 from clue_drake.sim.diagram import build_clue_diagram
 from clue_drake.sim.episode import episode_scenario, score_episode, simulate
 
@@ -40,11 +41,13 @@ def episode_counts(episode, method: str, near: float) -> tuple[Counter, dict]:
     clue = build_clue_diagram(episode_scenario(episode, method))
     gt, base = clue.ground_truth, clue.base
     planner, follower = clue.exploration.frontier_planner, clue.exploration.path_follower
+    verifier = clue.exploration.navigation_verifier
     projection = clue.mapping.depth_projection
     # The ground truth's nearest blocked cell to every cell, once.
     _, (near_row, near_col) = ndimage.distance_transform_edt(~(gt.obstacles | ~gt.footprint),
                                                              return_indices=True)
-    counts, last = Counter(), {"contacts": 0, "relaxation": "", "command": (0.0, 0.0), "recovering": False}
+    counts, last = Counter(), {"contacts": 0, "relaxation": "", "command": (0.0, 0.0), "recovering": False,
+                               "mode": NavMode.INIT_SPIN}
 
     def on_tick(k, root):
         base_context = base.GetMyContextFromRoot(root)
@@ -63,10 +66,12 @@ def episode_counts(episode, method: str, near: float) -> tuple[Counter, dict]:
                 "floor" if on_map and geo.data[mr, mc] != 0 else "unseen")
             row = {"episode": episode.episode_id, "tick": k, "first": not last["recovering"],
                    "plan": last["relaxation"], "command": command_kind(*last["command"]),
+                   "mode": last["mode"].name,
                    "to_map_obstacle_m": round(float(to_occupied[r, c]), 3),
                    "ground_truth_clearance_m": round(float(gt.clearance[gr, gc]), 3),
                    "nearest_obstacle_on_map_as": mapped}
             print(json.dumps(row), flush=True)
+            counts[f"mode_{row['mode']}"] += 1
             if row["first"]:
                 counts["first"] += 1
                 counts[f"first_plan_{row['plan'] or 'normal'}"] += 1
@@ -76,7 +81,8 @@ def episode_counts(episode, method: str, near: float) -> tuple[Counter, dict]:
                 counts["recovery"] += 1
         planner_state = planner.GetMyContextFromRoot(root).get_abstract_state(0).get_value()
         monitor = follower_context.get_abstract_state(0).get_value()
-        last.update(contacts=contacts, relaxation=planner_state.relaxation, recovering=monitor.recovering,
+        mode = NavMode(verifier.GetOutputPort("mode").Eval(verifier.GetMyContextFromRoot(root)))
+        last.update(contacts=contacts, relaxation=planner_state.relaxation, recovering=monitor.recovering, mode=mode,
                     command=tuple(float(x) for x in follower.GetOutputPort("command").Eval(follower_context)))
 
     row = score_episode(clue, simulate(clue, on_tick=on_tick))
