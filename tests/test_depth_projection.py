@@ -225,6 +225,23 @@ def test_a_low_box_met_at_close_range_stays_mapped_and_the_path_avoids_it():
     assert clearance >= params.agent_radius  # around the box, not through it
 
 
+def test_a_dog_bed_is_an_obstacle_on_the_map():
+    # ProcTHOR's lowest floor obstacle, 0.11 m high: from 2 m its front face (0.10-0.11 m)
+    # and top (0.11 m) fall in the default band [0.10, 1.5]; under the old lower bound of
+    # 0.15 m the same frame mapped it as floor.
+    bed = (2.0, 2.7, -0.35, 0.35, 0.11)
+    (r0, c0), (r1, c1) = cell((bed[0] + 0.01, bed[2] + 0.01)), cell((bed[1] - 0.01, bed[3] - 0.01))
+    footprint = (slice(r0, r1 + 1), slice(c0, c1 + 1))
+    depth, X = box_scene(0.0, bed), level_camera(0.0, 0.0, 0.0)
+    mapped = full(project_depth(depth, X, INTR, SPEC, PARAMS), "obstacles")[footprint]
+    # 12 of its 14 cell rows (this 64-pixel camera's columns lie 6 cm apart at 2 m), in
+    # its first 3 cell columns (the face and the near part of the top the camera sees).
+    assert mapped.any(axis=1).sum() == 12 and mapped.any(axis=0).sum() == 3
+    old = MappingParams(obstacle_height_band=[0.15, 1.5])
+    seen = project_depth(depth, X, INTR, SPEC, old)
+    assert not full(seen, "obstacles")[footprint].any() and full(seen, "visible")[footprint].any()
+
+
 def _fields(proj):
     return [proj.row0, proj.col0, proj.visible.tobytes(), proj.theta.tobytes(), proj.obstacles.tobytes(),
             proj.camera_xy.tobytes(), proj.yaw, proj.visible.shape,

@@ -47,16 +47,20 @@ _SHIFT = 4  # fillPoly sub-cell precision: vertices in 1/16 of a cell
 class MappingParams:
     """Geometry of the maps and of the depth projection (paper §III-B).
 
-    ``obstacle_height_band`` [m, world z]: 0.15-1.5 m for the Jackal with its camera at
-    0.88 m. The lower bound sits above door sills, rugs and depth noise on the floor
-    yet below the Jackal's bumper; the upper bound is well above the camera mast so a
-    table top or shelf the mast would hit is an obstacle, and ceiling lamps are not.
-    (VLFM's real robot: 0.1-1.5 m; its Habitat run 0.61-0.88 m.)
+    ``obstacle_height_band`` [m, world z]: 0.10-1.5 m for the Jackal with its camera at
+    0.88 m, as VLFM's real robot. The lower bound sits under the lowest obstacle
+    ProcTHOR puts on the floor (a dog bed 0.11 m high, which the ground truth and the
+    base's collisions count; at 0.15 the map took it for floor and the robot drove into
+    it, docs/verification.md, "The map's lowest obstacles") and above depth noise on the
+    floor (under 1 cm of height at 5 m for the Kinect-like noise, whose error lies along
+    the shallow ray); the upper bound is well above the camera mast so a table top or
+    shelf the mast would hit is an obstacle, and ceiling lamps are not. (VLFM's Habitat
+    run: 0.61-0.88 m.)
     """
 
     resolution: float = 0.05  # map cell size [m] (VLFM, ApexNav)
     size_m: float = 30.0  # side of the square map [m]
-    obstacle_height_band: list[float] = field(default_factory=lambda: [0.15, 1.5])
+    obstacle_height_band: list[float] = field(default_factory=lambda: [0.10, 1.5])
     agent_radius: float = 0.18  # robot radius [m] for obstacle inflation (VLFM, Habitat)
     min_depth: float = 0.5  # valid depth range [m] (Habitat ObjectNav: 0.5-5.0)
     max_depth: float = 5.0
