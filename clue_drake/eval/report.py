@@ -219,8 +219,8 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
         # Per metre as well as per episode: a method that drives less meets fewer things.
         driven = [(r["contacts"], r["path_length"]) for r in rs
                   if all(isinstance(r.get(k), (int, float)) for k in ("contacts", "path_length"))]
-        metres = sum(m for _, m in driven)
-        per_100m = 100 * sum(c for c, _ in driven) / metres if metres > 0 else float("nan")
+        metres = sum(length for _, length in driven)
+        per_100m = 100 * sum(hits for hits, _ in driven) / metres if metres > 0 else float("nan")
         lines.append(f"| {m} | {len(rs)} | {_pct(bounded_mean([r['success'] for r in rs]))} | "
                      + " | ".join(_pct(x) for x in share)
                      + f" | {sum(v for k, v in c.items() if k not in known)} "
