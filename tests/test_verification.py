@@ -247,44 +247,6 @@ def test_deferred_candidates_get_another_chance_when_nothing_is_left_to_explore(
     assert [e for _, e, _ in nav.events][:1] == ["candidate"]
 
 
-def lead_start(closer_confidence):
-    """Leads on, 2.5 m from a toilet the detector scores 0.44 from there (below tau_c
-    0.5, above the leads' 0.4) and ``closer_confidence`` from 1.5 m or nearer."""
-    nav, pose = explore_start()
-    nav.params.verification = VerificationParams(leads=True)
-
-    def detector(p):
-        if not seen(p):
-            return []
-        near = np.linalg.norm(TARGET_XY - p[:2]) <= 1.5
-        return [det("toilet", TARGET_XY, closer_confidence if near else 0.44)]
-    return nav, pose, detector
-
-
-def test_a_lead_is_followed_and_a_closer_look_makes_the_candidate():
-    nav, pose, detector = lead_start(closer_confidence=0.6)
-    goals, _ = run(nav, detector, pose, 2)
-    assert (goals[0].mode, goals[0].kind, goals[0].label) == (NavMode.EXPLORE, GoalKind.POINT, "lead")
-    assert np.allclose(goals[0].point, (2.5, 4.0), atol=0.05)  # on the bearing seen from, 1 m nearer
-    assert [e[1] for e in nav.events] == ["lead", "candidate"] and nav.mode == NavMode.VERIFY
-    assert nav.lead is None
-
-
-def test_a_lead_still_weak_from_closer_is_dropped_and_not_followed_again():
-    nav, pose, detector = lead_start(closer_confidence=0.44)
-    goals, _ = run(nav, detector, pose, 6)
-    assert goals[0].label == "lead" and all(g.kind == GoalKind.FRONTIER for g in goals[1:])
-    assert [e[1] for e in nav.events] == ["lead"] and nav.candidate is None and nav.lead is None
-    (spot, until), = nav.looked_leads
-    assert np.allclose(spot, TARGET_XY) and until == 2 + nav.params.verification.defer_ticks
-
-
-def test_leads_are_off_by_default():
-    nav, pose = explore_start()
-    goals, _ = run(nav, lambda p: [det("toilet", TARGET_XY, 0.44)] if seen(p) else [], pose, 3)
-    assert all(g.kind == GoalKind.FRONTIER for g in goals) and nav.events == []
-
-
 def test_single_detection_acceptance_when_verification_is_off():
     nav, pose = explore_start()
     nav.params.verification = VerificationParams(enabled=False)

@@ -258,18 +258,6 @@ class VerificationParams:
     defer_ticks: int = 60
     """Detections within ``rejection_radius`` of a deferred candidate are ignored for
     this many ticks."""
-    leads: bool = False
-    """Beyond the paper (docs/verification.md, "Leads"): a target detection too weak for
-    a candidate (``lead_confidence`` <= confidence < tau_c), localised, is a *lead*: once
-    exploring, the agent drives towards it on the bearing it was seen from, to a point
-    ``another_range_change`` nearer (another range bin; no nearer than the least of
-    ``viewpoint_radii``), where a detection of tau_c makes a candidate as anywhere; there,
-    or after ``lead_timeout_ticks``, the lead is dropped and its spot not followed again
-    for ``defer_ticks``."""
-    lead_confidence: float = 0.4
-    """The weakest lead: the peers' detection threshold (``PeerStoppingParams``)."""
-    lead_timeout_ticks: int = 30
-    """Ticks spent driving towards one lead at most."""
 
     def __post_init__(self):
         self.validate()
@@ -295,7 +283,7 @@ class VerificationParams:
             if getattr(self, name) < 0:
                 raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
         for name in ("max_viewpoint_failures", "seek_timeout_ticks", "fallback_seek_ticks", "defer_ticks",
-                     "min_reject_views", "lead_timeout_ticks"):
+                     "min_reject_views"):
             if getattr(self, name) < 0:
                 raise ValueError(f"VerificationParams.{name} must be >= 0, got {getattr(self, name)}")
 
@@ -565,13 +553,6 @@ class Navigator:
     next_frontier: np.ndarray | None = None
     """This tick's frontier the agent was last heading to (xy; None: none), which
     viewpoints are chosen on the way to (``frontier_weight``)."""
-    lead: np.ndarray | None = None
-    """The lead followed (xy; ``VerificationParams.leads``), seen from ``lead_from``
-    (xy), followed for ``lead_ticks``; ``looked_leads`` holds (position, tick until
-    which it is not followed again)."""
-    lead_from: np.ndarray | None = None
-    lead_ticks: int = 0
-    looked_leads: list = field(default_factory=list)
 
     def __post_init__(self):
         if self.target_rule is None:
@@ -604,15 +585,13 @@ class Navigator:
                 return self._candidate_or(goal, pose, detections, reachability, geo)
         if self.mode == NavMode.EXPLORE:
             goal = self._candidate_or(None, pose, detections, reachability, geo)
-            if goal is None:
-                goal = self._follow_lead(pose, reachability)
             if goal is not None:
                 return goal
             self.no_frontier_ticks = 0 if frontier_available else self.no_frontier_ticks + 1
             if self.no_frontier_ticks >= self.params.no_frontier_patience:
                 if not self.looked_around and self.params.spin_steps > 0:
-                    # Nothing left to explore: deferred candidates (and leads) get another chance.
-                    self.looked_around, self.deferred, self.looked_leads = True, [], []
+                    # Nothing left to explore: deferred candidates get another chance.
+                    self.looked_around, self.deferred = True, []
                     self.mode, self.spin_done, self.spin_heading = NavMode.INIT_SPIN, 0, None
                     self.no_frontier_ticks = 0
                     return self._spin(pose)
@@ -658,10 +637,8 @@ class Navigator:
             return self._accept(position, pose, reachability)
         picked = self._pick_candidate(detections, pose)
         if picked is None:
-            self._note_lead(detections, pose)
             return goal
         det, judged = picked
-        self.lead = None
         position, vp = _xy(det), self.params.verification
         self.events.append((self.tick, "candidate", position.tolist()))
         if not vp.enabled:
@@ -704,47 +681,6 @@ class Navigator:
             if best_key is None or key < best_key:
                 best, best_key = (det, judged), key
         return best
-
-    def _note_lead(self, detections, pose) -> None:
-        """Takes the most confident detection too weak for a candidate as the lead, when
-        none is held (``VerificationParams.leads``)."""
-        vp = self.params.verification
-        if not (vp.leads and vp.enabled) or self.lead is not None:
-            return
-        self.looked_leads = [(q, until) for q, until in self.looked_leads if until >= self.tick]
-        best, best_key = None, None
-        for det in detections:
-            p = _xy(det)
-            if det.category != self.target or p is None or not (
-                    vp.lead_confidence <= det.confidence < vp.candidate_confidence):
-                continue
-            if any(np.linalg.norm(p - q) <= vp.rejection_radius for q, _ in self.looked_leads) \
-                    or self._judged_sides(p, pose) is None:
-                continue
-            key = (-det.confidence, float(np.linalg.norm(p - pose[:2])))
-            if best_key is None or key < best_key:
-                best, best_key = p, key
-        if best is not None:
-            self.lead, self.lead_from, self.lead_ticks = best.copy(), pose[:2].copy(), 0
-            self.events.append((self.tick, "lead", best.tolist()))
-
-    def _follow_lead(self, pose, reachability) -> NavGoal | None:
-        """Towards the lead, on the bearing it was seen from, until it is seen from
-        another range bin (or the time is up)."""
-        vp = self.params.verification
-        if self.lead is None:
-            return None
-        self.lead_ticks += 1
-        away = self.lead_from - self.lead
-        seen_from = float(np.linalg.norm(away))
-        near_enough = max(seen_from - vp.another_range_change, min(vp.viewpoint_radii))
-        if np.linalg.norm(self.lead - pose[:2]) <= near_enough or self.lead_ticks > vp.lead_timeout_ticks:
-            self.looked_leads.append((self.lead, self.tick + vp.defer_ticks))
-            self.lead = None
-            return None
-        closer = self.lead + away * (near_enough / seen_from) if seen_from > 0 else self.lead
-        return NavGoal(NavMode.EXPLORE, GoalKind.POINT, point=nearest_reachable(reachability(), closer),
-                       label="lead")
 
     def _label(self) -> str:
         c = self.candidate
