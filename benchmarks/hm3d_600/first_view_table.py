@@ -14,11 +14,9 @@ difference against it.
 import statistics
 import sys
 
-import numpy as np
-
 from clue_drake.core.verification import NavigationParams
-from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean
+from clue_drake.eval.benchmark import is_error, read_results
+from clue_drake.eval.metrics import bounded_mean, paired_difference
 
 
 def first_view(row: dict, spin_steps: int) -> str:
@@ -31,7 +29,7 @@ def first_view(row: dict, spin_steps: int) -> str:
 def main(folder: str, reference: str = "clue") -> None:
     by_episode = {}
     for r in read_results(folder):
-        if r["end_reason"] != "error":
+        if not is_error(r):
             by_episode.setdefault(r["episode_id"], {})[r["method"]] = r
     methods = sorted({m for runs in by_episode.values() for m in runs}, key=lambda m: (m != reference, m))
     if reference not in methods:
@@ -51,9 +49,9 @@ def main(folder: str, reference: str = "clue") -> None:
                 continue
             difference = ""
             if m != reference:
-                d = [shared[e][reference]["spl"] - shared[e][m]["spl"] for e in episodes]
-                lo, hi = bootstrap_mean_interval(d)
-                difference = f"{100 * np.mean(d):+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f})"
+                d, lo, hi = paired_difference([shared[e][reference]["spl"] for e in episodes],
+                                              [shared[e][m]["spl"] for e in episodes])
+                difference = f"{100 * d:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f})"
             print(f"| {bucket} | {len(rows)} | {m} | {100 * bounded_mean([r['success'] for r in rows]):.1f} "
                   f"| {100 * bounded_mean([r['spl'] for r in rows]):.1f} "
                   f"| {statistics.median(r['steps'] for r in rows):.0f} | {difference} |")
