@@ -153,9 +153,11 @@ def test_the_watchdog_thread_stops_the_base_when_the_loop_hangs_and_when_frames_
         # The loop sends nothing more: after loop_timeout the watchdog sends a stop.
         assert _wait_for(lambda: transport.stops)
         assert transport.stops[0].startswith("no command from the loop") and topic.sent[-1] == (0.0, 0.0)
-        transport.send(0.3, 0.0)  # the loop is back: the base moves again
+        # The last frame, then silence; the loop is back just after it, so the frames are
+        # the first to be late (when both are, the watchdog names the frames).
+        transport.frames.last_frame_time = time.monotonic()
+        transport.send(0.3, 0.0)  # the base moves again
         assert topic.sent[-1] == (0.3, 0.0) and not transport.stopped
-        transport.frames.last_frame_time = time.monotonic()  # the last frame, then silence
         assert _wait_for(lambda: len(transport.stops) == 2)
         assert transport.stops[1].startswith("no new camera frame") and topic.sent[-1] == (0.0, 0.0)
         transport.send(0.3, 0.0)  # refused while the frames are late
