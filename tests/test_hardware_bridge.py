@@ -131,12 +131,11 @@ def test_two_clients_in_turn_the_second_keeps_its_subscriptions_and_its_views_re
             for topic in streams:
                 first.send(json.dumps({"op": "unsubscribe", "topic": topic}))
             first.close()
-            time.sleep(0.5)  # the first client's messages handled
-            while True:  # the second's greeting
-                try:
-                    second.recv(timeout=0)
-                except TimeoutError:
-                    break
+            time.sleep(0.5)  # the first client's messages handled, as they used to empty the second's
+            # The rest of the second's greeting, the current frame once: counted, not drained,
+            # as a slow server could leave part of it for the loop below.
+            greeting = [json.loads(second.recv(timeout=30))["topic"] for _ in range(4)]
+            assert greeting == [topics.odometry, topics.depth_image, LABEL_TOPIC, topics.odometry]
             frames = []
             for k in range(5):
                 second.send(json.dumps({"op": "publish", "topic": topics.cmd_vel,

@@ -42,8 +42,12 @@ def test_ctrl_c_or_kill_is_one_line_and_exit_128_plus_the_signal(tmp_path, worke
         assert proc.poll() is None and time.time() < deadline
         time.sleep(0.2)
     time.sleep(3)
-    children = [int(c) for c in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
-    assert workers == 1 or len(children) >= workers  # the pool's (and multiprocessing's tracker)
+    while True:  # the pool's workers (and multiprocessing's tracker), however slow to start
+        children = [int(c) for c in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
+        if workers == 1 or len(children) >= workers:
+            break
+        assert proc.poll() is None and time.time() < deadline + 60
+        time.sleep(0.2)
     os.kill(proc.pid, stop)  # Ctrl-C, or `kill PID` for a run in the background
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 128 + stop, stderr
