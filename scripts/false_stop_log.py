@@ -48,7 +48,7 @@ def main() -> None:
     parser.add_argument("ids", nargs="+", help="episode ids")
     parser.add_argument("--method", default="vlfm", help="method preset")
     parser.add_argument("--scenario", help="scenario file of the run looked at")
-    parser.add_argument("--against", help="scenario file of the run compared with (default: none)")
+    parser.add_argument("--against", help="scenario file of the run compared with (default: the preset as it is)")
     parser.add_argument("--min-confidence", type=float, default=0.4,
                         help="the detections looked at (default 0.4, the vlfm preset's detection_confidence)")
     args = parser.parse_args()
