@@ -4,7 +4,12 @@ import math
 
 import pytest
 
-from clue_drake.eval.metrics import bootstrap_mean_interval, episode_metrics, wilson_interval
+from clue_drake.eval.metrics import (
+    bootstrap_mean_interval,
+    bootstrap_ratio_interval,
+    episode_metrics,
+    wilson_interval,
+)
 
 
 def test_success_spl_softspl_by_hand():
@@ -57,6 +62,21 @@ def test_bootstrap_interval_brackets_mean_and_is_seeded():
     a = bootstrap_mean_interval(values, seed=3)
     assert a == bootstrap_mean_interval(values, seed=3)
     assert a[0] < 0.5 < a[1]
+
+
+def test_bootstrap_ratio_interval_by_hand():
+    # Two episodes, 0 and 2 contacts over 1 m each: a resample holds the 0 twice (ratio 0,
+    # p = 1/4), one of each (1, p = 1/2) or the 2 twice (2, p = 1/4), so the 2.5% and
+    # 97.5% percentiles are 0 and 2, around the ratio of sums 1.
+    assert bootstrap_ratio_interval([0, 2], [1, 1], seed=0) == (1.0, 0.0, 2.0)
+    # Resampling pairs, not numerators alone: every episode at the same rate leaves no spread.
+    assert bootstrap_ratio_interval([1, 2, 4], [10, 20, 40]) == (0.1, 0.1, 0.1)
+    # A ratio of sums, not a mean of ratios (3/4, not (1 + 2/3) / 2); resamples 2/2, 3/4, 4/6.
+    assert bootstrap_ratio_interval([1, 2], [1, 3], seed=1) == pytest.approx((0.75, 4 / 6, 1.0))
+    assert all(math.isnan(x) for x in bootstrap_ratio_interval([], []))
+    assert all(math.isnan(x) for x in bootstrap_ratio_interval([3], [0.0]))
+    with pytest.raises(ValueError, match="2 numerators against 1 denominators"):
+        bootstrap_ratio_interval([1, 2], [1])
 
 
 def test_mcnemar_exact_by_hand():

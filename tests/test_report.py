@@ -17,7 +17,7 @@ from clue_drake.eval import benchmark
 from clue_drake.eval.benchmark import RESULTS_FILE
 from clue_drake.eval.episodes import EpisodeSpec, save_episodes
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
-from clue_drake.eval.report import summarize, write_report
+from clue_drake.eval.report import contact_summary, summarize, write_report
 
 # Fixed and derandomized: CI draws the same examples every run, and writes no database.
 CI = settings(derandomize=True, database=None, deadline=None,
@@ -37,7 +37,7 @@ ROW = st.fixed_dictionaries(
      "steps": st.integers(0, 10**9),
      "end_reason": st.sampled_from(["success", "false_positive", "timeout", "stuck", "error"])},
     # Error rows carry none of these.
-    optional={"entropy": st.floats(0.0, 1.0),
+    optional={"entropy": st.floats(0.0, 1.0), "contacts": st.integers(0, 10**6),
               "stage_ms": st.dictionaries(st.sampled_from(["render", "mapping", "tick_total"]),
                                           st.floats(0.0, 1e5), max_size=3),
               "furnishing_source": st.just("procthor")})
@@ -121,6 +121,24 @@ def test_summary_figures_inside_their_bounds(rows):
         _check_bounds(s["soft_spl_ci"][0], s["soft_spl"], s["soft_spl_ci"][1])
         assert 0.0 <= s["dtg"] <= 1e3 and s["steps"] >= 0
         assert s["dtg_ci"][0] <= s["dtg"] <= s["dtg_ci"][1]
+
+
+@settings(CI, max_examples=80)
+@given(ROWS)
+def test_contact_figures_inside_their_bounds(rows):
+    for c in contact_summary(rows, METHODS):
+        rs = [r for r in rows if r["method"] == c["method"] and "contacts" in r]
+        assert c["n"] == len(rs)
+        if not rs:
+            assert math.isnan(c["per_episode"]) and math.isnan(c["per_100m"])
+            continue
+        hits = [r["contacts"] for r in rs]
+        assert c["per_episode_ci"][0] <= c["per_episode"] == bounded_mean(hits) <= c["per_episode_ci"][1]
+        assert min(hits) <= c["per_episode_ci"][0] and c["per_episode_ci"][1] <= max(hits)
+        if sum(r["path_length"] for r in rs) > 0:
+            assert c["per_100m_ci"][0] <= c["per_100m"] <= c["per_100m_ci"][1]
+        if c["method"] != METHODS[0] and c["n_shared"]:
+            assert c["d_per_episode_ci"][0] <= c["d_per_episode"] <= c["d_per_episode_ci"][1]
 
 
 def _write_rows(folder: Path, rows) -> None:
@@ -220,6 +238,11 @@ def test_failure_taxonomy_contacts_and_unequal_n(tmp_path):
     # clue: 3 contacts over 4 x 3 m = 25 per 100 m.
     assert "| clue | 4 | 25.0 | 25.0 | 0.0 | 25.0 | 0.0 | 25.0 | 0.0 | 0 | 0.75 | 50.0 | 25.00 |" in text
     assert "| vlfm | 2 | 50.0 | 0.0 | 0.0 | 0.0 | 50.0 | 0.0 | 0.0 | 0 | 0.00 | 0.0 | 0.00 |" in text
+    # Intervals: vlfm never touched anything; clue minus vlfm on e0 and e1 is 0 and 2
+    # contacts, a mean of 1 whose bootstrap resamples are 0, 1 or 2.
+    assert "| contacts / 100 m driven | 95% CI | n shared | Δ contacts / episode (clue − other) |" in text
+    assert "| vlfm | 2 | 0.00 | 0.00–0.00 | 0.00 | 0.00–0.00 | 2 | +1.00 | +0.00 to +2.00 |" in text
+    assert "| clue | 4 | 0.75 | " in text
     assert "different numbers of episodes (clue 4, vlfm 2)" in text
     assert "6 runs predate sightings" in text
 

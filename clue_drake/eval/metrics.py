@@ -90,6 +90,34 @@ def bootstrap_mean_interval(values, *, seed: int = 0, resamples: int = 2000) -> 
     return (low, high)
 
 
+def bootstrap_ratio_interval(numerators, denominators, *, seed: int = 0,
+                             resamples: int = 2000) -> tuple[float, float, float]:
+    """A ratio of sums (e.g. contacts over metres driven, summed over episodes) and its
+    95% percentile-bootstrap interval, each episode's numerator and denominator resampled
+    together; NaN where the denominators sum to zero."""
+    from scipy.stats import bootstrap
+
+    n, d = np.asarray(numerators, dtype=float), np.asarray(denominators, dtype=float)
+    if n.shape != d.shape:
+        raise ValueError(f"bootstrap_ratio_interval: {n.size} numerators against {d.size} denominators")
+    if n.size == 0 or d.sum() <= 0:
+        return (float("nan"), float("nan"), float("nan"))
+    ratio = float(n.sum() / d.sum())
+    if n.size == 1 or np.all(n * d.sum() == d * n.sum()):
+        return (ratio, ratio, ratio)
+
+    def ratio_of_sums(num, den, axis=-1):
+        # A resample whose denominators are all zero has no ratio: it counts as the point.
+        total = den.sum(axis=axis)
+        return np.where(total > 0, num.sum(axis=axis) / np.where(total > 0, total, 1.0), ratio)
+
+    res = bootstrap((n, d), ratio_of_sums, paired=True, vectorized=True, n_resamples=resamples,
+                    confidence_level=0.95, method="percentile", random_state=np.random.default_rng(seed))
+    low = float(min(res.confidence_interval.low, ratio))
+    high = float(max(res.confidence_interval.high, ratio))
+    return (ratio, low, high)
+
+
 def mcnemar_exact(successes_a, successes_b) -> tuple[int, int, float]:
     """Exact McNemar test of paired successes (the same episodes under two methods):
     the discordant counts (a only, b only) and the two-sided p-value of a binomial

@@ -3,8 +3,9 @@
 SR, SPL, SoftSPL and DTG per method with 95% intervals (Wilson for SR, percentile
 bootstrap for the others), paired comparisons of every method with the first one on
 the episodes both ran (exact McNemar for SR, paired bootstrap for SPL), a per-target
-table like the paper's Table III with each target's H, failure reasons, and per-stage
-wall time per tick beside the render time.
+table like the paper's Table III with each target's H, failure reasons, contacts per
+episode and per 100 m driven with their intervals (and paired against the first method),
+and per-stage wall time per tick beside the render time.
 
 Total over its rows: all successes or failures, one episode, a method or target with
 no runs, error rows without diagnostics all give a report and plots (a missing figure
@@ -22,6 +23,7 @@ import numpy as np
 from clue_drake.eval.benchmark import RESULTS_FILE, read_results
 from clue_drake.eval.metrics import (
     bootstrap_mean_interval,
+    bootstrap_ratio_interval,
     bounded_mean,
     mcnemar_exact,
     paired_difference,
@@ -56,6 +58,10 @@ def _pct(x: float) -> str:
 
 def _signed(x: float) -> str:
     return "—" if not np.isfinite(x) else f"{100 * x:+.1f}"
+
+
+def _signed_num(x: float, digits: int = 2) -> str:
+    return "—" if not np.isfinite(x) else f"{x:+.{digits}f}"
 
 
 def _num(x: float, digits: int) -> str:
@@ -112,6 +118,36 @@ def paired_comparisons(rows: list[dict], methods: list[str]) -> list[dict]:
         out.append({"reference": ref, "method": m, "n": len(common), "d_sr": d_sr[0],
                     "only_reference": only_ref, "only_method": only_other, "mcnemar_p": p,
                     "d_spl": d_spl[0], "d_spl_ci": d_spl[1:]})
+    return out
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def contact_summary(rows: list[dict], methods: list[str]) -> list[dict]:
+    """Per method, over its rows that record contacts and path length: contacts per
+    episode (bootstrap 95% interval), the share of episodes with a contact, contacts per
+    100 m driven (a ratio of sums, its bootstrap resampling episodes) and, for
+    ``methods[1:]``, the paired difference ``methods[0]`` minus it per episode on the
+    episodes both recorded."""
+    driven = {m: {r["episode_id"]: r for r in rows if r["method"] == m
+                  and _is_number(r.get("contacts")) and _is_number(r.get("path_length"))} for m in methods}
+    out = []
+    for m in methods:
+        rs = list(driven[m].values())
+        contacts = [r["contacts"] for r in rs]
+        per_m = bootstrap_ratio_interval(contacts, [r["path_length"] for r in rs], seed=0)
+        entry = {"method": m, "n": len(rs), "per_episode": bounded_mean(contacts),
+                 "with_contact": bounded_mean([x > 0 for x in contacts]),
+                 "per_episode_ci": bootstrap_mean_interval(contacts, seed=0),
+                 "per_100m": 100 * per_m[0], "per_100m_ci": (100 * per_m[1], 100 * per_m[2])}
+        if m != methods[0]:
+            common = sorted(set(driven[methods[0]]) & set(driven[m]))
+            d = paired_difference([driven[methods[0]][e]["contacts"] for e in common],
+                                  [driven[m][e]["contacts"] for e in common]) if common else (float("nan"),) * 3
+            entry |= {"n_shared": len(common), "d_per_episode": d[0], "d_per_episode_ci": d[1:]}
+        out.append(entry)
     return out
 
 
@@ -210,22 +246,34 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
               "| method | n | success | " + " | ".join(FAILURES) + " | other "
               "| contacts / episode | episodes with a contact | contacts / 100 m driven |",
               "|---|---|---|" + "---|" * (len(FAILURES) + 4)]
+    # Per metre as well as per episode: a method that drives less meets fewer things.
+    contacts = {c["method"]: c for c in contact_summary(rows, methods)}
     for m in methods:
         rs = [r for r in rows if r["method"] == m]
         c = Counter(failure_reason(r) for r in rs)
         known = {"success"} | {reason for reason, _ in FAILURES.values()}
         share = [bounded_mean([failure_reason(r) == reason for r in rs]) for reason, _ in FAILURES.values()]
-        contacts = [r["contacts"] for r in rs if isinstance(r.get("contacts"), (int, float))]
-        # Per metre as well as per episode: a method that drives less meets fewer things.
-        driven = [(r["contacts"], r["path_length"]) for r in rs
-                  if all(isinstance(r.get(k), (int, float)) for k in ("contacts", "path_length"))]
-        metres = sum(length for _, length in driven)
-        per_100m = 100 * sum(hits for hits, _ in driven) / metres if metres > 0 else float("nan")
+        hits = contacts[m]
         lines.append(f"| {m} | {len(rs)} | {_pct(bounded_mean([r['success'] for r in rs]))} | "
                      + " | ".join(_pct(x) for x in share)
                      + f" | {sum(v for k, v in c.items() if k not in known)} "
-                     f"| {_num(bounded_mean(contacts), 2)} "
-                     f"| {_pct(bounded_mean([x > 0 for x in contacts]))} | {_num(per_100m, 2)} |")
+                     f"| {_num(hits['per_episode'], 2)} | {_pct(hits['with_contact'])} | {_num(hits['per_100m'], 2)} |")
+    if any(c["n"] for c in contacts.values()):
+        lines += ["", "## Contacts (95% intervals)", "",
+                  "Ticks in contact with the house, over the runs that record them. Per episode: "
+                  "percentile bootstrap over episodes; per 100 m driven: all contacts over all metres, "
+                  f"episodes resampled whole; paired: {methods[0]} minus the other method on the episodes "
+                  "both ran (paired bootstrap).", "",
+                  f"| method | n | contacts / episode | 95% CI | contacts / 100 m driven | 95% CI "
+                  f"| n shared | Δ contacts / episode ({methods[0]} − other) | Δ 95% CI |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for c in contacts.values():
+            paired = (f"| {c['n_shared']} | {_signed_num(c['d_per_episode'])} | "
+                      f"{_signed_num(c['d_per_episode_ci'][0])} to {_signed_num(c['d_per_episode_ci'][1])} |"
+                      if "n_shared" in c else "| — | — | — |")
+            lines.append(f"| {c['method']} | {c['n']} | {_num(c['per_episode'], 2)} "
+                         f"| {_span(c['per_episode_ci'], lambda x: _num(x, 2))} | {_num(c['per_100m'], 2)} "
+                         f"| {_span(c['per_100m_ci'], lambda x: _num(x, 2))} " + paired)
     unsighted = sum("missed_target" not in r for r in rows if r["end_reason"] != "error")
     if unsighted:
         lines += ["", f"{unsighted} runs predate sightings (no `missed_target` field): "
