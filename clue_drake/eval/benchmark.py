@@ -51,17 +51,18 @@ _ROW_FIELDS = {
     "method": (lambda v: isinstance(v, str), "a string"),
     "target": (lambda v: isinstance(v, str), "a string"),
     "success": (lambda v: v in (0, 1) and not isinstance(v, bool), "0 or 1"),
-    "spl": (lambda v: _number(v) and 0 <= v <= 1, "a number in [0, 1]"),
-    "soft_spl": (lambda v: _number(v) and 0 <= v <= 1, "a number in [0, 1]"),
-    "distance_to_goal": (lambda v: _number(v) and v >= 0, "a number >= 0"),
+    "spl": (lambda v: is_number(v) and 0 <= v <= 1, "a number in [0, 1]"),
+    "soft_spl": (lambda v: is_number(v) and 0 <= v <= 1, "a number in [0, 1]"),
+    "distance_to_goal": (lambda v: is_number(v) and v >= 0, "a number >= 0"),
     "steps": (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
               "an integer >= 0"),
     "end_reason": (lambda v: isinstance(v, str), "a string"),
 }
 
 
-def _number(v) -> bool:
-    # NaN fails every comparison the checks make; inf is a legal distance (unreachable).
+def is_number(v) -> bool:
+    """A JSON number of a result row (not a bool). NaN fails every comparison the row
+    checks make; inf is a legal distance (unreachable)."""
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 

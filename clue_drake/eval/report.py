@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from clue_drake.eval.benchmark import RESULTS_FILE, read_results
+from clue_drake.eval.benchmark import RESULTS_FILE, is_number, read_results
 from clue_drake.eval.metrics import (
     bootstrap_mean_interval,
     bootstrap_ratio_interval,
@@ -121,10 +121,6 @@ def paired_comparisons(rows: list[dict], methods: list[str]) -> list[dict]:
     return out
 
 
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
-
-
 def contact_summary(rows: list[dict], methods: list[str]) -> list[dict]:
     """Per method, over its rows that record contacts and path length: contacts per
     episode (bootstrap 95% interval), the share of episodes with a contact, contacts per
@@ -132,7 +128,7 @@ def contact_summary(rows: list[dict], methods: list[str]) -> list[dict]:
     ``methods[1:]``, the paired difference ``methods[0]`` minus it per episode on the
     episodes both recorded."""
     driven = {m: {r["episode_id"]: r for r in rows if r["method"] == m
-                  and _is_number(r.get("contacts")) and _is_number(r.get("path_length"))} for m in methods}
+                  and is_number(r.get("contacts")) and is_number(r.get("path_length"))} for m in methods}
     out = []
     for m in methods:
         rs = list(driven[m].values())
@@ -145,7 +141,7 @@ def contact_summary(rows: list[dict], methods: list[str]) -> list[dict]:
         if m != methods[0]:
             common = sorted(set(driven[methods[0]]) & set(driven[m]))
             d = paired_difference([driven[methods[0]][e]["contacts"] for e in common],
-                                  [driven[m][e]["contacts"] for e in common]) if common else (float("nan"),) * 3
+                                  [driven[m][e]["contacts"] for e in common])
             entry |= {"n_shared": len(common), "d_per_episode": d[0], "d_per_episode_ci": d[1:]}
         out.append(entry)
     return out
