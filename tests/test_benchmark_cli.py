@@ -43,6 +43,12 @@ def test_small_benchmark_through_the_cli(tmp_path, capsys):
     assert main(["benchmark", "--episodes", str(episodes), "--methods", "clue,vlfm",
                  "--scenario", str(scenario), "--out", str(out), "--no-progress"]) == 0
     assert json.loads(capsys.readouterr().out)["pairs_run"] == 0
+    # ... and keeps the throughput of the run that ran the pairs, as a later report does.
+    last_run = (f"Last run: 4 pairs on 2 worker(s) in {summary['wall_time_s']} s: "
+                f"{summary['throughput']['runs_per_hour']} runs per hour")
+    assert last_run in (out / "report.md").read_text()
+    assert main(["report", str(out)]) == 0
+    assert last_run in (out / "report.md").read_text()
 
 
 def test_unknown_method_is_a_clear_error(tmp_path, capsys):
@@ -97,6 +103,13 @@ def test_ray_benchmark_killed_and_resumed_gives_the_process_pools_results(tmp_pa
     on_ray = {(r["episode_id"], r["method"]): {k: r[k] for k in keys} for r in benchmark.read_results(out)}
     assert on_ray == pool and len(pool) == 4
     assert any(r["path_length"] > 0.1 for r in pool.values())  # they drove, not only spun
+
+
+def test_a_damaged_last_run_summary_is_an_error_naming_it(tmp_path):
+    assert benchmark.last_run_note(tmp_path) == ""  # no run finished here yet
+    (tmp_path / benchmark.LAST_RUN_FILE).write_text('{"pairs_run": 3}')
+    with pytest.raises(ValueError, match="last_run.json: not a benchmark run summary"):
+        benchmark.last_run_note(tmp_path)
 
 
 def test_throughput_is_runs_per_hour_and_busy_share():

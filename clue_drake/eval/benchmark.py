@@ -31,9 +31,12 @@ from pathlib import Path
 
 from clue_drake.eval.episodes import EpisodeSpec
 from clue_drake.eval.provenance import differences, machine_provenance, run_provenance
-from clue_drake.util.io import atomic_append_line
+from clue_drake.util.io import atomic_append_line, atomic_write_text
 
 RESULTS_FILE = "results.jsonl"
+LAST_RUN_FILE = "last_run.json"
+"""The summary of the last invocation that ran pairs, kept beside the rows so that a
+report written later (``clue-drake report``) still gives its throughput."""
 LOCK_FILE = "benchmark.lock"
 RECORDINGS_DIR = "recordings"
 # Pairs one worker process runs before a fresh one replaces it: bounds each worker's
@@ -287,8 +290,22 @@ def throughput(run_s: list[float], wall_s: float, workers: int) -> dict:
             "parallel_efficiency": round(sum(run_s) / busy, 3) if busy > 0 else 0.0}
 
 
+def last_run_note(out_dir) -> str:
+    """:func:`throughput_note` of the last run on file in ``out_dir`` (``last_run.json``),
+    "" where none is (a folder from before the file, or one no run has finished in)."""
+    path = Path(out_dir) / LAST_RUN_FILE
+    if not path.exists():
+        return ""
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+        return throughput_note(summary)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ValueError(f"{path}: not a benchmark run summary ({type(e).__name__}: {e}); "
+                         "remove it (the next run writes it again)") from e
+
+
 def throughput_note(summary: dict) -> str:
-    """The report's line on how fast the last invocation ran."""
+    """The report's line on how fast the last invocation ran (its summary)."""
     t = summary["throughput"]
     where = f"Ray at {summary['ray_address']}" if summary["ray_address"] else f"{summary['workers']} worker(s)"
     return (f"Last run: {summary['pairs_run']} pairs on {where} in {summary['wall_time_s']} s: "
@@ -359,11 +376,13 @@ def _run_locked(episodes, methods, out_dir, *, workers, scenario_path, ray_addre
     wanted = {pair_key(e.episode_id, m) for e in episodes for m in methods}
     failed = sum(1 for r in read_results(out_dir)
                  if is_error(r) and pair_key(r["episode_id"], r["method"]) in wanted)
-    return {"pairs_total": total, "pairs_skipped": total - len(todo),
-            "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(wall, 2),
-            "workers": workers, "ray_address": ray_address or "",
-            "throughput": throughput(run_s, wall, workers),
-            **({"recordings": [str(p) for p in recorded]} if record_failures else {})}
+    summary = {"pairs_total": total, "pairs_skipped": total - len(todo),
+               "pairs_run": len(todo), "pairs_failed": failed, "wall_time_s": round(wall, 2),
+               "workers": workers, "ray_address": ray_address or "",
+               "throughput": throughput(run_s, wall, workers)}
+    if todo:  # a run with nothing to do keeps the figures of the last one that ran pairs
+        atomic_write_text(out_dir / LAST_RUN_FILE, json.dumps(summary, indent=1, sort_keys=True) + "\n")
+    return {**summary, **({"recordings": [str(p) for p in recorded]} if record_failures else {})}
 
 
 def _record_failures(failures, by_id, out_dir, scenario_path, progress) -> list[Path]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from clue_drake.eval.benchmark import RESULTS_FILE, is_number, read_results
+from clue_drake.eval.benchmark import RESULTS_FILE, is_number, last_run_note, read_results
 from clue_drake.eval.metrics import (
     bootstrap_mean_interval,
     bootstrap_ratio_interval,
@@ -156,9 +156,11 @@ def _error_bars(vals: np.ndarray, ci: np.ndarray) -> np.ndarray:
     return np.nan_to_num(np.clip([vals - ci[:, 0], ci[:, 1] - vals], 0.0, None))
 
 
-def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "",
+def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str | None = None,
                  methods=(), reference: str | None = None) -> Path:
     """Writes ``report.md`` and its plots into ``out_dir``; returns the report path.
+    ``notes``: a paragraph under the title; by default the throughput of the last run on
+    file (``last_run.json``, :func:`~clue_drake.eval.benchmark.last_run_note`).
     ``methods`` (those a benchmark ran) are listed even when they have no rows.
     ``reference``: the method listed first and compared with the others (paired
     comparisons); by default ``clue`` where it ran, else the first by name."""
@@ -171,6 +173,8 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str = "
     if not (out_dir / RESULTS_FILE).is_file():
         raise ValueError(f"{out_dir / RESULTS_FILE}: no results file to report")
     rows = read_results(out_dir)
+    if notes is None:
+        notes = last_run_note(out_dir)
     summary = summarize(rows, methods)
     if reference is None:
         reference = "clue" if "clue" in summary else min(summary, default=None)
