@@ -331,3 +331,14 @@ def test_verification_cost_and_the_issue_18_plots(tmp_path):
     assert "| clue | 2 | 2.00 | 20.0 | 4.00 | 2 / 2 / 0 | 0 | 2 | 2 | 2 of 4 |" in report
     for name in ("failures.png", "sr_vs_entropy.png", "spl_vs_distance.png"):
         assert (tmp_path / name).stat().st_size > 1000 and f"]({name})" in report
+
+
+def test_p_values_are_written_as_a_sentence_writes_them():
+    from clue_drake.eval.report import p_text
+
+    assert p_text(0.0321) == "p = 0.032"
+    assert p_text(0.0005) == "p = 0.001"  # 0.0005 still rounds up to what it shows
+    assert p_text(0.0004999) == "p < 0.001"
+    assert p_text(0.0) == "p < 0.001"
+    assert p_text(1.0) == "p = 1.000"
+    assert p_text(float("nan")) == "p = —"

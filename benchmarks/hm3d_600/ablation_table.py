@@ -1,6 +1,7 @@
 """Tables II and III on hm3d_600: the ablation presets (``ablations/``) and clue, apexnav,
 vlfm (``main/``) on the episodes all five ablation presets have run, with paired tests of
-clue against each (exact McNemar for SR, paired bootstrap for SPL), then per target its
+clue against each (exact McNemar for SR, paired bootstrap for SPL) and contacts per
+episode, in the layout benchmarks/README.md quotes, then per target its
 entropy H and each cue's SR gain over ``target_only`` (Table III): how the figures of
 benchmarks/README.md ("hm3d_600", the ablations) were computed.
 
@@ -14,7 +15,7 @@ from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
-from clue_drake.eval.report import paired_comparisons
+from clue_drake.eval.report import p_text, paired_comparisons
 from clue_drake.knowledge.loader import KnowledgeBase
 
 ABLATIONS = ["target_only", "rooms_only", "objects_only", "fixed_05_05", "clue_apexnav_switch"]
@@ -28,19 +29,23 @@ def main() -> None:
     peers = [r for r in read_results(here / "main") if r["method"] in PEERS]
     episodes = set.intersection(*({r["episode_id"] for r in ablations if r["method"] == m} for m in ABLATIONS))
     rows = [r for r in ablations + peers if r["episode_id"] in episodes]
-    print(f"{len(episodes)} episodes\n\n| method | SR % (95% CI) | SPL % (95% CI) |\n|---|---|---|")
-    for m in PEERS + ABLATIONS:
-        sr = [r["success"] for r in rows if r["method"] == m]
-        spl = [r["spl"] for r in rows if r["method"] == m]
+    comparisons = {c["method"]: c for c in paired_comparisons(rows, ["clue", *ABLATIONS, "apexnav", "vlfm"])}
+    print(f"{len(episodes)} episodes\n\n| method | SR % (95% CI) | SPL % (95% CI) | clue − it: SR points "
+          "(clue only / it only, McNemar p) | SPL points (95% CI) | contacts / episode |\n|---|---|---|---|---|---|")
+    for m in ["clue", *ABLATIONS, "apexnav", "vlfm"]:
+        mine = [r for r in rows if r["method"] == m]
+        sr, spl = [r["success"] for r in mine], [r["spl"] for r in mine]
         lo, hi = wilson_interval(int(sum(sr)), len(sr))
         slo, shi = bootstrap_mean_interval(spl)
+        paired = " | "
+        if m in comparisons:
+            c = comparisons[m]
+            dlo, dhi = c["d_spl_ci"]
+            paired = (f"{100 * c['d_sr']:+.1f} ({c['only_reference']} / {c['only_method']}, "
+                      f"{p_text(c['mcnemar_p'])}) | {100 * c['d_spl']:+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f})")
         print(f"| {m} | {100 * bounded_mean(sr):.1f} ({100 * lo:.1f}–{100 * hi:.1f}) "
-              f"| {100 * bounded_mean(spl):.1f} ({100 * slo:.1f}–{100 * shi:.1f}) |")
-    print("\n| clue − | SR points (clue only / other only, McNemar p) | SPL points (95% CI) |\n|---|---|---|")
-    for c in paired_comparisons(rows, ["clue", *ABLATIONS, "apexnav", "vlfm"]):
-        lo, hi = c["d_spl_ci"]
-        print(f"| {c['method']} | {100 * c['d_sr']:+.1f} ({c['only_reference']} / {c['only_method']}, "
-              f"p = {c['mcnemar_p']:.3f}) | {100 * c['d_spl']:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f}) |")
+              f"| {100 * bounded_mean(spl):.1f} ({100 * slo:.1f}–{100 * shi:.1f}) | {paired} "
+              f"| {sum(r['contacts'] for r in mine) / len(mine):.2f} |")
 
     kb = KnowledgeBase.load()
     cues = ["rooms_only", "objects_only", "clue"]

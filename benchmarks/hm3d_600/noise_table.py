@@ -14,7 +14,7 @@ from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
-from clue_drake.eval.report import paired_comparisons
+from clue_drake.eval.report import p_text, paired_comparisons
 
 METHODS = ["clue", "vlfm"]
 SCALES = {0: "noise_0", 1: "main", 2: "noise_2"}
@@ -49,7 +49,7 @@ def main() -> None:
         for c in paired_comparisons(rows, pair):
             lo, hi = c["d_spl_ci"]
             print(f"| {c['reference']} − {c['method']} | {100 * c['d_sr']:+.1f} ({c['only_reference']} / "
-                  f"{c['only_method']}, p = {c['mcnemar_p']:.3f}) "
+                  f"{c['only_method']}, {p_text(c['mcnemar_p'])}) "
                   f"| {100 * c['d_spl']:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f}) |")
 
 

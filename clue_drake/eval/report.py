@@ -68,6 +68,11 @@ def _num(x: float, digits: int) -> str:
     return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
 
 
+def p_text(p: float) -> str:
+    """A test's p-value as a sentence writes it: "p < 0.001" below what three decimals show."""
+    return "p = —" if not np.isfinite(p) else "p < 0.001" if p < 0.0005 else f"p = {p:.3f}"
+
+
 def _span(interval, fmt=_pct) -> str:
     """A (low, high) interval as "low–high", each bound written by ``fmt``."""
     return f"{fmt(interval[0])}–{fmt(interval[1])}"
