@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
-from clue_drake.eval.report import p_text, paired_comparisons
+from clue_drake.eval.metrics import bounded_mean
+from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, summarize
 from clue_drake.knowledge.loader import KnowledgeBase
 
 ABLATIONS = ["target_only", "rooms_only", "objects_only", "fixed_05_05", "clue_apexnav_switch"]
@@ -27,25 +27,29 @@ def main() -> None:
     # As in the reports, a pair whose last row is an error counts as a failure.
     ablations = [r for r in read_results(here / "ablations") if r["method"] in ABLATIONS]
     peers = [r for r in read_results(here / "main") if r["method"] in PEERS]
-    episodes = set.intersection(*({r["episode_id"] for r in ablations if r["method"] == m} for m in ABLATIONS))
+    methods = ["clue", *ABLATIONS, "apexnav", "vlfm"]
+    # The episodes every method ran, so each row, test and per-target cell covers the same ones.
+    episodes = set.intersection(*({r["episode_id"] for r in ablations + peers if r["method"] == m}
+                                  for m in methods))
+    if not episodes:
+        sys.exit(f"{here}: no episode that ablations/ and main/ ran under all of {', '.join(methods)}")
     rows = [r for r in ablations + peers if r["episode_id"] in episodes]
-    comparisons = {c["method"]: c for c in paired_comparisons(rows, ["clue", *ABLATIONS, "apexnav", "vlfm"])}
+    summary = summarize(rows, methods)
+    contacts = {c["method"]: c["per_episode"] for c in contact_summary(rows, methods)}
+    comparisons = {c["method"]: c for c in paired_comparisons(rows, methods)}
     print(f"{len(episodes)} episodes\n\n| method | SR % (95% CI) | SPL % (95% CI) | clue − it: SR points "
           "(clue only / it only, McNemar p) | SPL points (95% CI) | contacts / episode |\n|---|---|---|---|---|---|")
-    for m in ["clue", *ABLATIONS, "apexnav", "vlfm"]:
-        mine = [r for r in rows if r["method"] == m]
-        sr, spl = [r["success"] for r in mine], [r["spl"] for r in mine]
-        lo, hi = wilson_interval(int(sum(sr)), len(sr))
-        slo, shi = bootstrap_mean_interval(spl)
+    for m in methods:
+        f = summary[m]
         paired = " | "
         if m in comparisons:
             c = comparisons[m]
             dlo, dhi = c["d_spl_ci"]
             paired = (f"{100 * c['d_sr']:+.1f} ({c['only_reference']} / {c['only_method']}, "
                       f"{p_text(c['mcnemar_p'])}) | {100 * c['d_spl']:+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f})")
-        print(f"| {m} | {100 * bounded_mean(sr):.1f} ({100 * lo:.1f}–{100 * hi:.1f}) "
-              f"| {100 * bounded_mean(spl):.1f} ({100 * slo:.1f}–{100 * shi:.1f}) | {paired} "
-              f"| {sum(r['contacts'] for r in mine) / len(mine):.2f} |")
+        print(f"| {m} | {100 * f['sr']:.1f} ({100 * f['sr_ci'][0]:.1f}–{100 * f['sr_ci'][1]:.1f}) "
+              f"| {100 * f['spl']:.1f} ({100 * f['spl_ci'][0]:.1f}–{100 * f['spl_ci'][1]:.1f}) | {paired} "
+              f"| {contacts[m]:.2f} |")
 
     kb = KnowledgeBase.load()
     cues = ["rooms_only", "objects_only", "clue"]

@@ -13,8 +13,7 @@ import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, wilson_interval
-from clue_drake.eval.report import p_text, paired_comparisons
+from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, summarize
 
 METHODS = ["clue", "vlfm"]
 SCALES = {0: "noise_0", 1: "main", 2: "noise_2"}
@@ -28,19 +27,20 @@ def main() -> None:
             for r in read_results(here / folder) if r["method"] in METHODS]
     labels = [f"{m}@{s}" for s in SCALES for m in METHODS]
     episodes = set.intersection(*({r["episode_id"] for r in rows if r["method"] == label} for label in labels))
+    if not episodes:
+        sys.exit(f"{here}: no episode that {', '.join(SCALES.values())} ran under all of {', '.join(METHODS)}")
     rows = [r for r in rows if r["episode_id"] in episodes]
+    summary = summarize(rows, labels)
+    contacts = {c["method"]: c["per_episode"] for c in contact_summary(rows, labels)}
     print(f"{len(episodes)} episodes\n\n| noise scale | method | SR % (95% CI) | SPL % (95% CI) | "
           "false-positive stops | contacts / episode |\n|---|---|---|---|---|---|")
     for label in labels:
-        mine = [r for r in rows if r["method"] == label]
-        sr, spl = [r["success"] for r in mine], [r["spl"] for r in mine]
-        lo, hi = wilson_interval(int(sum(sr)), len(sr))
-        slo, shi = bootstrap_mean_interval(spl)
+        f = summary[label]
         method, scale = label.split("@")
-        print(f"| {scale} | {method} | {100 * bounded_mean(sr):.1f} ({100 * lo:.1f}–{100 * hi:.1f}) "
-              f"| {100 * bounded_mean(spl):.1f} ({100 * slo:.1f}–{100 * shi:.1f}) "
-              f"| {sum(r['end_reason'] == 'false_positive' for r in mine)} "
-              f"| {sum(r['contacts'] for r in mine) / len(mine):.2f} |")
+        print(f"| {scale} | {method} | {100 * f['sr']:.1f} ({100 * f['sr_ci'][0]:.1f}–{100 * f['sr_ci'][1]:.1f}) "
+              f"| {100 * f['spl']:.1f} ({100 * f['spl_ci'][0]:.1f}–{100 * f['spl_ci'][1]:.1f}) "
+              f"| {sum(r['method'] == label and r['end_reason'] == 'false_positive' for r in rows)} "
+              f"| {contacts[label]:.2f} |")
     print("\n| reference − other | SR points (reference only / other only, McNemar p) "
           "| SPL points (95% CI) |\n|---|---|---|")
     pairs = [[f"clue@{s}", f"vlfm@{s}"] for s in SCALES]
