@@ -89,6 +89,8 @@ def test_mcnemar_exact_by_hand():
     assert p == pytest.approx(10 / 16)  # P(X <= 1) + P(X >= 3), X ~ Bin(4, 1/2)
     assert mcnemar_exact([1] * 6, [0] * 6)[2] == pytest.approx(2 / 64)
     assert mcnemar_exact([1, 0], [1, 0]) == (0, 0, 1.0)
+    only_a, only_b, p = mcnemar_exact([], [])  # nothing to compare: no p-value at all
+    assert (only_a, only_b) == (0, 0) and math.isnan(p)
     with pytest.raises(ValueError, match="different lengths"):
         mcnemar_exact([1, 0], [1])
 

@@ -240,3 +240,16 @@ def test_results_file_damaged_inside_is_an_error_but_a_torn_tail_is_not(tmp_path
     path.write_text(good[0] + "\nnot json\n" + good[1] + "\n")
     with pytest.raises(ValueError, match=r"results.jsonl: line 2: not a JSON result row"):
         benchmark.read_results(tmp_path)
+
+
+def test_a_whole_last_row_without_its_newline_is_kept_and_a_torn_one_cut(tmp_path):
+    good = [json.dumps(_row(f"e{i}", "clue")) for i in range(2)]
+    path = tmp_path / benchmark.RESULTS_FILE
+    path.write_text(good[0] + "\n" + good[1])  # joined by hand: no newline at the end
+    assert [r["episode_id"] for r in benchmark.read_results(tmp_path)] == ["e0", "e1"]
+    benchmark.drop_torn_tail(path)  # as a resume does before appending
+    assert path.read_text() == good[0] + "\n" + good[1] + "\n"
+    path.write_text(good[0] + "\n" + good[1][:-1])  # torn one character short
+    assert [r["episode_id"] for r in benchmark.read_results(tmp_path)] == ["e0"]
+    benchmark.drop_torn_tail(path)
+    assert path.read_text() == good[0] + "\n"

@@ -16,6 +16,7 @@ import numpy as np
 
 from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bootstrap_mean_interval, bounded_mean, mcnemar_exact, wilson_interval
+from clue_drake.eval.report import p_text
 
 
 def load_runs(arguments: list[str]) -> dict[tuple[str, str], dict[str, dict]]:
@@ -61,7 +62,7 @@ def main(arguments: list[str]) -> None:
                     if metric == "success":
                         only_a, only_b, p = mcnemar_exact([runs[source, a][e]["success"] for e in common],
                                                           [runs[source, b][e]["success"] for e in common])
-                        tests = f"; won {only_a} / {only_b}, exact McNemar p = {p:.2f}"
+                        tests = f"; won {only_a} / {only_b}, exact McNemar {p_text(p)}"
                     print(f"{source:26s} {a} - {b}: {metric} {100 * d.mean():+5.1f} points "
                           f"(paired 95% bootstrap {100 * lo:+.1f} to {100 * hi:+.1f}, n={len(common)}{tests})")
 

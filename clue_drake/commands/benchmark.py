@@ -101,7 +101,7 @@ def _generate(args) -> int:
 
 
 def _benchmark(args) -> int:
-    from clue_drake.eval.benchmark import BenchmarkInterrupted, run_benchmark
+    from clue_drake.eval.benchmark import BenchmarkInterrupted, run_benchmark, throughput_note
     from clue_drake.eval.episodes import load_episodes
     from clue_drake.eval.report import write_report
     from clue_drake.knowledge.loader import KnowledgeBase
@@ -141,7 +141,9 @@ def _benchmark(args) -> int:
         return 128 + stopped_by[0]  # as a shell reports a command ended by the signal
     finally:
         signal.signal(signal.SIGTERM, previous)
-    summary["report"] = str(write_report(args.out, methods=methods))
+    # This run's own figures; a run with nothing to do reports the last one on file.
+    notes = throughput_note(summary) if summary["pairs_run"] else None
+    summary["report"] = str(write_report(args.out, methods=methods, notes=notes))
     print(json.dumps(summary, indent=1))
     if summary["pairs_failed"]:
         print(f"clue-drake: error: {summary['pairs_failed']} of {summary['pairs_total']} pairs "

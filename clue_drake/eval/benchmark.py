@@ -35,8 +35,9 @@ from clue_drake.util.io import atomic_append_line, atomic_write_text
 
 RESULTS_FILE = "results.jsonl"
 LAST_RUN_FILE = "last_run.json"
-"""The summary of the last invocation that ran pairs, kept beside the rows so that a
-report written later (``clue-drake report``) still gives its throughput."""
+"""The summary of the last invocation that ran pairs to the end (not one interrupted),
+kept beside the rows so that a report written later (``clue-drake report``) still gives
+its throughput."""
 LOCK_FILE = "benchmark.lock"
 RECORDINGS_DIR = "recordings"
 # Pairs one worker process runs before a fresh one replaces it: bounds each worker's
@@ -88,8 +89,9 @@ def is_error(row: dict) -> bool:
 def read_results(out_dir) -> list[dict]:
     """The last row of each pair in the results file (an ``error`` row superseded by its
     rerun), in file order; a torn last line (a killed writer on a filesystem without
-    atomic appends) is ignored and that pair reruns. Any other line that is not a result
-    row is an error naming the line (and field)."""
+    atomic appends) is ignored and that pair reruns, while a whole last row without its
+    newline is read. Any other line that is not a result row is an error naming the line
+    (and field)."""
     path = Path(out_dir) / RESULTS_FILE
     if not path.exists():
         return []
@@ -98,7 +100,8 @@ def read_results(out_dir) -> list[dict]:
     except (OSError, UnicodeDecodeError) as e:
         raise ValueError(f"{path}: cannot read results: {e}") from e
     lines = text.split("\n")
-    lines.pop()  # "" after the last newline, or a torn last line
+    if not _is_json_object(lines[-1]):
+        lines.pop()  # "" after the last newline, or a torn last line
     rows = {}
     for line_no, line in enumerate(lines, 1):
         if not line.strip():
@@ -163,16 +166,30 @@ def results_lock(out_dir):
         os.close(fd)  # releases the flock
 
 
+def _is_json_object(line: str) -> bool:
+    """Whether ``line`` is a whole JSON object: a complete row, not one torn mid-write."""
+    try:
+        return isinstance(json.loads(line), dict)
+    except json.JSONDecodeError:
+        return False
+
+
 def drop_torn_tail(path) -> None:
     """Cuts a last line without its newline (a writer killed mid-write on a filesystem
-    without atomic appends), so the next append starts on a line of its own."""
+    without atomic appends), so the next append starts on a line of its own; a whole row
+    that only lacks its newline (a file joined or saved by hand) gets it instead."""
     path = Path(path)
     if not path.exists() or path.stat().st_size == 0:
         return
     data = path.read_bytes()
     if not data.endswith(b"\n"):
+        start = data.rfind(b"\n") + 1
         with open(path, "r+b") as f:
-            f.truncate(data.rfind(b"\n") + 1)
+            if _is_json_object(data[start:].decode("utf-8", errors="replace")):
+                f.seek(0, os.SEEK_END)
+                f.write(b"\n")
+            else:
+                f.truncate(start)
 
 
 def check_provenance(rows: list[dict], provenance: dict, scenario_path, results_path) -> None:
@@ -301,7 +318,7 @@ def last_run_note(out_dir) -> str:
         return throughput_note(summary)
     except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError) as e:
         raise ValueError(f"{path}: not a benchmark run summary ({type(e).__name__}: {e}); "
-                         "remove it (the next run writes it again)") from e
+                         "remove it (the next run with pairs to run writes it again)") from e
 
 
 def throughput_note(summary: dict) -> str:

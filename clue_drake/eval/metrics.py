@@ -121,13 +121,15 @@ def bootstrap_ratio_interval(numerators, denominators, *, seed: int = 0,
 def mcnemar_exact(successes_a, successes_b) -> tuple[int, int, float]:
     """Exact McNemar test of paired successes (the same episodes under two methods):
     the discordant counts (a only, b only) and the two-sided p-value of a binomial
-    test on them at 1/2; p = 1 when no pair is discordant."""
+    test on them at 1/2; p = 1 when no pair is discordant, NaN when there is no pair."""
     from scipy.stats import binomtest
 
     a, b = np.asarray(successes_a, dtype=bool), np.asarray(successes_b, dtype=bool)
     if a.shape != b.shape:
         raise ValueError(f"mcnemar_exact: paired outcomes of different lengths {a.size} and {b.size}")
     only_a, only_b = int((a & ~b).sum()), int((~a & b).sum())
+    if a.size == 0:
+        return 0, 0, float("nan")
     p = 1.0 if only_a + only_b == 0 else float(binomtest(only_a, only_a + only_b, 0.5).pvalue)
     return only_a, only_b, p
 

@@ -68,9 +68,15 @@ def _num(x: float, digits: int) -> str:
     return "—" if not np.isfinite(x) else f"{x:.{digits}f}"
 
 
+def _p_cell(p: float) -> str:
+    """A p-value to three decimals, "< 0.001" below what they show."""
+    return "< 0.001" if p < 0.0005 else _num(p, 3)
+
+
 def p_text(p: float) -> str:
-    """A test's p-value as a sentence writes it: "p < 0.001" below what three decimals show."""
-    return "p = —" if not np.isfinite(p) else "p < 0.001" if p < 0.0005 else f"p = {p:.3f}"
+    """A test's p-value as a sentence writes it: "p = 0.032", "p < 0.001"."""
+    cell = _p_cell(p)
+    return f"p {cell}" if cell.startswith("<") else f"p = {cell}"
 
 
 def _span(interval, fmt=_pct) -> str:
@@ -223,7 +229,7 @@ def write_report(out_dir, *, title: str = "clue-drake benchmark", notes: str | N
                   "| ΔSPL | ΔSPL 95% CI |", "|---|---|---|---|---|---|---|"]
         for c in comparisons:
             lines.append(f"| {c['method']} | {c['n']} | {_signed(c['d_sr'])} | {c['only_reference']} / "
-                         f"{c['only_method']} | {_num(c['mcnemar_p'], 3)} | {_signed(c['d_spl'])} "
+                         f"{c['only_method']} | {_p_cell(c['mcnemar_p'])} | {_signed(c['d_spl'])} "
                          f"| {_signed(c['d_spl_ci'][0])} to {_signed(c['d_spl_ci'][1])} |")
 
     def target_entropy(t):
