@@ -8,7 +8,8 @@ FOLDER holds one benchmark's results.jsonl. The episodes are split by REFERENCE'
 (default ``clue``) first sighting: during the initial spin (the first ``spin_steps``
 steps, the same turn on the spot for every preset, so the same split for all), later,
 or never; each method is then scored on the same episodes, with REFERENCE's paired SPL
-difference against it.
+difference against it. Error rows record no sighting, so their episodes are left out
+(the other table scripts count an error as a failure instead).
 """
 
 import statistics
