@@ -342,3 +342,13 @@ def test_p_values_are_written_as_a_sentence_writes_them():
     assert p_text(0.0) == "p < 0.001"
     assert p_text(1.0) == "p = 1.000"
     assert p_text(float("nan")) == "p = —"
+
+
+def test_table_cells_of_the_benchmark_scripts():
+    from clue_drake.eval.report import signed_interval, sr_spl_cells
+
+    figures = {"sr": 0.763, "sr_ci": (0.712, 0.808), "spl": 0.26, "spl_ci": (0.235, 0.286)}
+    assert sr_spl_cells(figures) == "76.3 (71.2–80.8) | 26.0 (23.5–28.6)"
+    assert signed_interval(0.045, (0.023, 0.067)) == "+4.5 (+2.3 to +6.7)"
+    assert signed_interval(-0.003, (-0.03, 0.024)) == "-0.3 (-3.0 to +2.4)"
+    assert signed_interval(float("nan"), (float("nan"), 0.01)) == "— (— to +1.0)"

@@ -15,7 +15,14 @@ from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bounded_mean
-from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, summarize
+from clue_drake.eval.report import (
+    contact_summary,
+    p_text,
+    paired_comparisons,
+    signed_interval,
+    sr_spl_cells,
+    summarize,
+)
 from clue_drake.knowledge.loader import KnowledgeBase
 
 ABLATIONS = ["target_only", "rooms_only", "objects_only", "fixed_05_05", "clue_apexnav_switch"]
@@ -44,12 +51,9 @@ def main() -> None:
         paired = " | "
         if m in comparisons:
             c = comparisons[m]
-            dlo, dhi = c["d_spl_ci"]
             paired = (f"{100 * c['d_sr']:+.1f} ({c['only_reference']} / {c['only_method']}, "
-                      f"{p_text(c['mcnemar_p'])}) | {100 * c['d_spl']:+.1f} ({100 * dlo:+.1f} to {100 * dhi:+.1f})")
-        print(f"| {m} | {100 * f['sr']:.1f} ({100 * f['sr_ci'][0]:.1f}–{100 * f['sr_ci'][1]:.1f}) "
-              f"| {100 * f['spl']:.1f} ({100 * f['spl_ci'][0]:.1f}–{100 * f['spl_ci'][1]:.1f}) | {paired} "
-              f"| {contacts[m]:.2f} |")
+                      f"{p_text(c['mcnemar_p'])}) | {signed_interval(c['d_spl'], c['d_spl_ci'])}")
+        print(f"| {m} | {sr_spl_cells(f)} | {paired} | {contacts[m]:.2f} |")
 
     kb = KnowledgeBase.load()
     cues = ["rooms_only", "objects_only", "clue"]

@@ -18,6 +18,7 @@ import sys
 from clue_drake.core.verification import NavigationParams
 from clue_drake.eval.benchmark import is_error, read_results
 from clue_drake.eval.metrics import bounded_mean, paired_difference
+from clue_drake.eval.report import signed_interval
 
 
 def first_view(row: dict, spin_steps: int) -> str:
@@ -52,7 +53,7 @@ def main(folder: str, reference: str = "clue") -> None:
             if m != reference:
                 d, lo, hi = paired_difference([shared[e][reference]["spl"] for e in episodes],
                                               [shared[e][m]["spl"] for e in episodes])
-                difference = f"{100 * d:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f})"
+                difference = signed_interval(d, (lo, hi))
             print(f"| {bucket} | {len(rows)} | {m} | {100 * bounded_mean([r['success'] for r in rows]):.1f} "
                   f"| {100 * bounded_mean([r['spl'] for r in rows]):.1f} "
                   f"| {statistics.median(r['steps'] for r in rows):.0f} | {difference} |")

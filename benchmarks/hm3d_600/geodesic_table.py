@@ -14,7 +14,15 @@ import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import is_error, read_results
-from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, summarize
+from clue_drake.eval.metrics import bounded_mean
+from clue_drake.eval.report import (
+    contact_summary,
+    p_text,
+    paired_comparisons,
+    signed_interval,
+    sr_spl_cells,
+    summarize,
+)
 
 SPREADS = {"euclidean": "main", "geodesic": "geodesic"}
 
@@ -38,14 +46,12 @@ def main(folder: str) -> None:
         mine = [r for r in rows if r["method"] == spread and not is_error(r)]
         # A short episode can end before the fusion first runs: it has no such stage time.
         fusion_ms = [r["stage_ms"]["semantic_fusion"] for r in mine if "semantic_fusion" in r["stage_ms"]]
-        print(f"| {spread} | {100 * f['sr']:.1f} ({100 * f['sr_ci'][0]:.1f}–{100 * f['sr_ci'][1]:.1f}) "
-              f"| {100 * f['spl']:.1f} ({100 * f['spl_ci'][0]:.1f}–{100 * f['spl_ci'][1]:.1f}) "
+        print(f"| {spread} | {sr_spl_cells(f)} "
               f"| {f['steps']:.0f} | {statistics.mean(r['path_length'] for r in mine):.1f} "
               f"| {statistics.mean(r['verify_metres'] for r in mine):.2f} | {contacts[spread]:.2f} "
               f"| {statistics.median(fusion_ms):.1f} "
               f"| {statistics.mean(r['run_s'] for r in mine):.0f} |")
     (c,) = paired_comparisons(rows, ["geodesic", "euclidean"])
-    lo, hi = c["d_spl_ci"]
     by = {(r["episode_id"], r["method"]): r for r in rows}
     changed = [e for e in episodes if (by[e, "geodesic"]["steps"], by[e, "geodesic"]["success"])
                != (by[e, "euclidean"]["steps"], by[e, "euclidean"]["success"])]
@@ -53,13 +59,13 @@ def main(folder: str) -> None:
     lower = sum(by[e, "geodesic"]["spl"] < by[e, "euclidean"]["spl"] for e in changed)
     print(f"\ngeodesic − euclidean: SR {100 * c['d_sr']:+.1f} points ({c['only_reference']} episodes only "
           f"geodesic succeeded on, {c['only_method']} only euclidean; exact McNemar {p_text(c['mcnemar_p'])}), "
-          f"SPL {100 * c['d_spl']:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f}); {len(changed)} episodes changed "
+          f"SPL {signed_interval(c['d_spl'], c['d_spl_ci'])}; {len(changed)} episodes changed "
           f"(steps or success; {higher} with a higher SPL, {lower} lower)")
     print("\n| target | n | euclidean SR % | geodesic SR % |\n|---|---|---|---|")
     for target in sorted({r["target"] for r in rows}):
-        sr = summarize([r for r in rows if r["target"] == target], list(SPREADS))
-        print(f"| {target} | {sr['geodesic']['n']} | {100 * sr['euclidean']['sr']:.1f} "
-              f"| {100 * sr['geodesic']['sr']:.1f} |")
+        sr = {s: [r["success"] for r in rows if r["method"] == s and r["target"] == target] for s in SPREADS}
+        print(f"| {target} | {len(sr['geodesic'])} | {100 * bounded_mean(sr['euclidean']):.1f} "
+              f"| {100 * bounded_mean(sr['geodesic']):.1f} |")
 
 
 if __name__ == "__main__":

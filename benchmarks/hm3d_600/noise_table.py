@@ -13,7 +13,14 @@ import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, summarize
+from clue_drake.eval.report import (
+    contact_summary,
+    p_text,
+    paired_comparisons,
+    signed_interval,
+    sr_spl_cells,
+    summarize,
+)
 
 METHODS = ["clue", "vlfm"]
 SCALES = {0: "noise_0", 1: "main", 2: "noise_2"}
@@ -37,8 +44,7 @@ def main() -> None:
     for label in labels:
         f = summary[label]
         method, scale = label.split("@")
-        print(f"| {scale} | {method} | {100 * f['sr']:.1f} ({100 * f['sr_ci'][0]:.1f}–{100 * f['sr_ci'][1]:.1f}) "
-              f"| {100 * f['spl']:.1f} ({100 * f['spl_ci'][0]:.1f}–{100 * f['spl_ci'][1]:.1f}) "
+        print(f"| {scale} | {method} | {sr_spl_cells(f)} "
               f"| {sum(r['method'] == label and r['end_reason'] == 'false_positive' for r in rows)} "
               f"| {contacts[label]:.2f} |")
     print("\n| reference − other | SR points (reference only / other only, McNemar p) "
@@ -47,10 +53,8 @@ def main() -> None:
     pairs += [[f"{m}@1", f"{m}@{s}"] for m in METHODS for s in (0, 2)]
     for pair in pairs:
         for c in paired_comparisons(rows, pair):
-            lo, hi = c["d_spl_ci"]
             print(f"| {c['reference']} − {c['method']} | {100 * c['d_sr']:+.1f} ({c['only_reference']} / "
-                  f"{c['only_method']}, {p_text(c['mcnemar_p'])}) "
-                  f"| {100 * c['d_spl']:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f}) |")
+                  f"{c['only_method']}, {p_text(c['mcnemar_p'])}) | {signed_interval(c['d_spl'], c['d_spl_ci'])} |")
 
 
 if __name__ == "__main__":

@@ -84,6 +84,18 @@ def _span(interval, fmt=_pct) -> str:
     return f"{fmt(interval[0])}–{fmt(interval[1])}"
 
 
+def sr_spl_cells(figures: dict) -> str:
+    """One method's SR and SPL with their intervals, as two table cells ("76.3 (71.2–80.8)
+    | 26.0 (23.5–28.6)"): ``figures`` is its :func:`summarize` entry."""
+    return (f"{_pct(figures['sr'])} ({_span(figures['sr_ci'])}) "
+            f"| {_pct(figures['spl'])} ({_span(figures['spl_ci'])})")
+
+
+def signed_interval(difference: float, interval) -> str:
+    """A paired difference (a fraction) and its interval in points: "+4.5 (+2.3 to +6.7)"."""
+    return f"{_signed(difference)} ({_signed(interval[0])} to {_signed(interval[1])})"
+
+
 def summarize(rows: list[dict], methods=()) -> dict:
     """Per-method aggregate figures (fractions, not percent); each of ``methods`` is
     present even without rows (n = 0, NaN figures)."""
