@@ -15,14 +15,7 @@ from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
 from clue_drake.eval.metrics import bounded_mean
-from clue_drake.eval.report import (
-    contact_summary,
-    p_text,
-    paired_comparisons,
-    signed_interval,
-    sr_spl_cells,
-    summarize,
-)
+from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, signed_interval, sr_spl_cells, summarize
 from clue_drake.knowledge.loader import KnowledgeBase
 
 ABLATIONS = ["target_only", "rooms_only", "objects_only", "fixed_05_05", "clue_apexnav_switch"]

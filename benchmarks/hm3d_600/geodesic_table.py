@@ -15,14 +15,7 @@ from pathlib import Path
 
 from clue_drake.eval.benchmark import is_error, read_results
 from clue_drake.eval.metrics import bounded_mean
-from clue_drake.eval.report import (
-    contact_summary,
-    p_text,
-    paired_comparisons,
-    signed_interval,
-    sr_spl_cells,
-    summarize,
-)
+from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, signed_interval, sr_spl_cells, summarize
 
 SPREADS = {"euclidean": "main", "geodesic": "geodesic"}
 

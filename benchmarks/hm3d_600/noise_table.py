@@ -13,14 +13,7 @@ import sys
 from pathlib import Path
 
 from clue_drake.eval.benchmark import read_results
-from clue_drake.eval.report import (
-    contact_summary,
-    p_text,
-    paired_comparisons,
-    signed_interval,
-    sr_spl_cells,
-    summarize,
-)
+from clue_drake.eval.report import contact_summary, p_text, paired_comparisons, signed_interval, sr_spl_cells, summarize
 
 METHODS = ["clue", "vlfm"]
 SCALES = {0: "noise_0", 1: "main", 2: "noise_2"}
