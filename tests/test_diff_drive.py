@@ -89,19 +89,54 @@ def test_cannot_pass_a_wall():
 
 
 def test_slides_along_a_wall():
-    base = DiffDriveBase(DiffDriveBaseParams(), schedule=SCHEDULE, collision_free=_wall_mask(),
-                         initial_pose=(2.5, 0.2, math.pi / 4))
+    base = DiffDriveBase(DiffDriveBaseParams(stop_on_contact=False), schedule=SCHEDULE,
+                         collision_free=_wall_mask(), initial_pose=(2.5, 0.2, math.pi / 4))
     sim = _sim(base, [0.5, 0.0])
     sim.AdvanceTo(4.0)
     x, y, th = _out(base, sim, base.state_output)
     assert x < 3.0
     assert th == pytest.approx(math.pi / 4)
-    # The slide drops only the x part of each blocked sub-step and keeps the wheel
-    # speed, so y climbs exactly as if unblocked: 0.2 + 1.8875 sin 45° (see the
-    # straight-line test for 1.8875 m).
+    # Without the stop on contact the slide drops only the x part of each blocked
+    # sub-step and keeps the wheel speed, so y climbs exactly as if unblocked: 0.2 +
+    # 1.8875 sin 45° (see the straight-line test for 1.8875 m).
     assert y == pytest.approx(0.2 + 1.8875 * math.sin(math.pi / 4), abs=1e-9)
     assert x > 3.0 - 0.05
     assert _out(base, sim, base.contact_count_output)[0] > 0
+
+
+@pytest.mark.parametrize("stop_on_contact", [True, False])
+def test_a_contact_stops_the_base_so_the_reverse_after_it_drives_clear(stop_on_contact):
+    """Driving at 45 deg into the wall at x = 3.0, then reversing as the follower's
+    bumper recovery does: with the stop on contact the base is at rest after the
+    contact and the reverse takes it straight out; without it the base carries its
+    0.5 m/s into the wall for the next tick too, a second contact."""
+    c45 = math.cos(math.pi / 4)
+    base = DiffDriveBase(DiffDriveBaseParams(stop_on_contact=stop_on_contact), schedule=SCHEDULE,
+                         collision_free=_wall_mask(), initial_pose=(2.5, 0.2, math.pi / 4))
+    sim = _sim(base, [0.5, 0.0])
+    # Four ticks (32 sub-steps) drive 0.1375 + 22 x 0.025 = 0.6875 m to x = 2.9861; the
+    # fifth tick's first sub-step would cross x = 3.0, so it slides (y only, 0.025 sin 45°).
+    sim.AdvanceTo(2.0)
+    x, y, _ = _out(base, sim, base.state_output)
+    assert _out(base, sim, base.contact_count_output)[0] == 1
+    if stop_on_contact:
+        assert x == pytest.approx(2.5 + 0.6875 * c45, abs=1e-12)
+        assert y == pytest.approx(0.2 + 0.7125 * c45, abs=1e-12)
+        np.testing.assert_array_equal(_out(base, sim, base.velocity_output), [0.0, 0.0])
+        assert _out(base, sim, base.odometry_output)[0] == pytest.approx(0.6875 + 0.025 * c45)
+    else:  # the whole fifth tick slides at 0.5 m/s
+        assert y == pytest.approx(0.2 + 0.8875 * c45, abs=1e-12)
+        np.testing.assert_allclose(_out(base, sim, base.velocity_output), [0.5, 0.0])
+    base.command_input.FixValue(base.GetMyContextFromRoot(sim.get_mutable_context()), [-0.2, 0.0])
+    sim.AdvanceTo(2.4)
+    x2, y2, _ = _out(base, sim, base.state_output)
+    if stop_on_contact:
+        # From rest: v = -0.05, -0.10, -0.15, then -0.2 for five sub-steps: 0.065 m back.
+        assert _out(base, sim, base.contact_count_output)[0] == 1
+        np.testing.assert_allclose([x2, y2], [x - 0.065 * c45, y - 0.065 * c45], atol=1e-12)
+    else:  # v slews 0.45, 0.40, ..., 0.10: still forward, into the wall
+        assert _out(base, sim, base.contact_count_output)[0] == 2
+        assert y2 > y
 
 
 def test_rejects_blocked_or_bad_poses():

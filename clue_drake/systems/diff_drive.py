@@ -17,9 +17,15 @@ Contact rule (SLIDE), for ``collision``:
   obstacle-free cells, not inflated); a turn that would hit is not made either.
 
 A sub-step whose motion is blocked is replaced by its x-only, else its y-only
-component, else no translation. A slide keeps the wheel speed v; a full stop stalls it
-to 0. A period with any blocked sub-step counts as one contact, as Habitat counts a
-collided step.
+component, else no translation. A period with any blocked sub-step counts as one
+contact, as Habitat counts a collided step. With ``stop_on_contact`` (the default) the
+contact then stops the base for the rest of the period, as a bumper stops a robot
+(v = ω = 0; the next command starts from rest): that stop is no navigation command,
+and the Jackal's own velocity controller brakes at up to 20 m/s², from 0.5 m/s within
+half a sub-step, so the gentle ``max_accel`` does not apply to it. Without it a slide
+keeps the wheel speed v and only a full stop stalls it to 0, so the base carried its
+speed into the obstacle for the next tick too while slewing to the recovery's reverse
+(docs/verification.md, "The bumper's stop").
 
 ``actions: discrete`` is Habitat's action space instead of (v, ω) per tick: each update
 makes one action, forward ``forward_step`` (0.25 m) or turn ``turn_step`` (30°) towards
@@ -56,6 +62,7 @@ class DiffDriveBaseParams:
     actions: str = "continuous"  # "continuous" (v, ω) per tick or "discrete" (Habitat's)
     forward_step: float = 0.25  # m, Habitat ObjectNav's MOVE_FORWARD
     turn_step: float = math.radians(30.0)  # rad, Habitat ObjectNav's TURN_LEFT/RIGHT
+    stop_on_contact: bool = True  # a contact stops the base at once (see above)
 
     def __post_init__(self):
         self.validate()
@@ -181,6 +188,9 @@ class DiffDriveBase(LeafSystem):
                     v = 0.0  # stalled against the obstacle; a slide keeps its wheel speed
             s.path_length += float(np.hypot(*(new[:2] - pose[:2])))
             pose = new
+            if blocked and p.stop_on_contact:
+                v = w = 0.0
+                break
         s.x, s.y, s.theta = pose
         s.v, s.omega = v, w
         s.contacts += blocked
