@@ -62,9 +62,8 @@ class PlanningParams:
     touching the inflated margin at every corner it turns round (the map's edges lie up
     to a cell short of the real ones, and the follower tracks to a few centimetres).
     Costs stay geodesic. 0 (the default), or not above r_a + margin: the shortest path.
-    Off in the closed loop too: on the hm3d tuning set 1100-1159 0.40 halved every
-    preset's contacts but cost vlfm 15 SR points (docs/verification.md, "Standing off
-    obstacles")."""
+    The closed loop's scenario sets 0.40 (``sim/scenario.py``; docs/verification.md,
+    "The bumper's stop and standing off")."""
 
     def __post_init__(self):
         self.validate()
