@@ -3,8 +3,8 @@ evaluation only, the agent never reads the house).
 
 Runs METHOD on the first N episodes of each episodes file and, at each tick whose
 contact count rose, classifies the contact: *first* (the follower was not already
-recovering from one) or *recovery* (the back-off after a bump, the base still braking
-from its forward speed); the plan the tick before drove (``""`` the normal one, else
+recovering from one) or *recovery* (during the back-off or turn after a bump; before the
+base's stop on contact, mostly the base still carrying its forward speed); the plan the tick before drove (``""`` the normal one, else
 the planner's relaxation); the command driven (``arc``, ``straight``, ``turn`` on the
 spot, ``reverse``); the robot's distance to its own map's nearest OCCUPIED cell; the
 ground-truth clearance at its centre; and whether the map holds the ground-truth

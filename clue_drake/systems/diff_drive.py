@@ -25,7 +25,7 @@ and the Jackal's own velocity controller brakes at up to 20 m/s², from 0.5 m/s 
 half a sub-step, so the gentle ``max_accel`` does not apply to it. Without it a slide
 keeps the wheel speed v and only a full stop stalls it to 0, so the base carried its
 speed into the obstacle for the next tick too while slewing to the recovery's reverse
-(docs/verification.md, "The bumper's stop").
+(docs/verification.md, "The bumper's stop and standing off").
 
 ``actions: discrete`` is Habitat's action space instead of (v, ω) per tick: each update
 makes one action, forward ``forward_step`` (0.25 m) or turn ``turn_step`` (30°) towards
