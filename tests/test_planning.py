@@ -284,6 +284,30 @@ def test_clearance_speed_is_clearance_over_the_reference():
         clearance_speed(geo, PlanningParams(), clearance=0.0)
 
 
+def test_clearance_speed_over_a_window_equals_the_whole_maps_crop():
+    # Random obstacles on a 60 x 90 map; windows inside it, at its edges and one cell
+    # wide. An occupied cell 0.40 m outside a window still lowers the speed inside it;
+    # 0.5 m outside, it would not.
+    rng = np.random.default_rng(3)
+    geo = free_map(60, 90)
+    geo.data[rng.random((60, 90)) < 0.03] = OCCUPIED
+    spec = geo.spec
+    for r0, c0, rows, cols in ((10, 20, 30, 40), (0, 0, 60, 90), (0, 70, 15, 20), (45, 0, 15, 1), (30, 30, 1, 1)):
+        window = GridSpec((spec.origin[0] + c0 * 0.05, spec.origin[1] + r0 * 0.05), 0.05, (rows, cols))
+        for clearance in (None, 0.40):
+            whole = clearance_speed(geo, PlanningParams(), clearance=clearance)
+            part = clearance_speed(geo, PlanningParams(), clearance=clearance, window=window)
+            # OpenCV's float32 transform may round the last bit differently on a crop.
+            np.testing.assert_allclose(part, whole[r0:r0 + rows, c0:c0 + cols], rtol=1e-6, atol=0)
+    geo.data[:] = FREE
+    geo.data[20, 30] = OCCUPIED  # 8 cells (0.40 m) west of the window below
+    window = GridSpec((spec.origin[0] + 38 * 0.05, spec.origin[1] + 20 * 0.05), 0.05, (1, 4))
+    part = clearance_speed(geo, PlanningParams(), clearance=0.5, window=window)
+    np.testing.assert_allclose(part[0], [0.40 / 0.5, 0.45 / 0.5, 0.50 / 0.5, 1.0])
+    with pytest.raises(ValueError, match="not inside the map"):
+        clearance_speed(geo, PlanningParams(), window=GridSpec((spec.origin[0] - 0.05, spec.origin[1]), 0.05, (2, 2)))
+
+
 def test_quickest_under_cuts_the_speed_map_to_the_fields_window():
     # A 40 x 80 map traversable only in rows 10-29, columns 30-69: the field's window
     # starts 10 rows and 30 columns in, and its speed is that crop of the whole map's.

@@ -177,8 +177,8 @@ class GoalPlanner:
         if self.relaxation == "" and pl.preferred_clearance > pl.agent_radius + pl.safety_margin:
             # A full-margin plan stands off obstacles where the map leaves room
             # (PlanningParams.preferred_clearance); the choice's costs stay geodesic.
-            distances = distances.quickest_under(clearance_speed(geo, pl, clearance=pl.preferred_clearance),
-                                                 geo.spec)
+            stand_off = clearance_speed(geo, pl, clearance=pl.preferred_clearance, window=distances.spec)
+            distances = distances.quickest_under(stand_off, distances.spec)
         path = PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             scores = frontier_scores(v_sem(), frontiers, radius=ex.score_radius, reduction=ex.score_reduction)

@@ -312,22 +312,40 @@ def _prune_by_clearance(cells: np.ndarray, traversable: np.ndarray, speed: np.nd
 
 
 def clearance_speed(geo: GridLayer, params: PlanningParams, floor: float = 0.1,
-                    clearance: float | None = None) -> np.ndarray:
+                    clearance: float | None = None, window: GridSpec | None = None) -> np.ndarray:
     """Speed map (rows, cols) for :func:`compute_distance_field`: clearance to the
     nearest occupied cell over ``clearance`` (default r_a + margin), clipped to
     [``floor``, 1]. Speed 1 where that clearance holds leaves those stretches to the
     geodesic path; below it the time a stretch costs grows as its clearance falls, so
     across a gap narrower than twice ``clearance`` the quickest way runs along its
     middle, the cells of greatest clearance. (The floor only keeps the speed positive:
-    cells closer than r_a are blocked anyway.)"""
+    cells closer than r_a are blocked anyway.)
+
+    ``window`` (a sub-grid of ``geo.spec``, e.g. a :class:`DistanceField`'s): the map over
+    that window only, the same values. Only occupied cells within ``clearance`` of a
+    cell can lower its speed, so the clearance is computed over the window grown by
+    that much, not over the whole map (equal to the whole map's crop up to float32
+    rounding: the transform is exact)."""
     codes = _check_geometric_map(geo)
     if not 0 < floor <= 1:
         raise ValueError(f"clearance_speed: floor must lie in (0, 1], got {floor}")
     reference = params.agent_radius + params.safety_margin if clearance is None else clearance
     if not reference > 0:
         raise ValueError(f"clearance_speed: clearance must be > 0, got {reference}")
+    rows, cols = slice(0, codes.shape[0]), slice(0, codes.shape[1])
+    if window is not None:
+        res = geo.spec.resolution
+        if not np.isclose(window.resolution, res):
+            raise ValueError(f"clearance_speed: window resolution {window.resolution} != the map's {res}")
+        r0, c0 = (int(round((window.origin[i] - geo.spec.origin[i]) / res)) for i in (1, 0))
+        if r0 < 0 or c0 < 0 or r0 + window.rows > codes.shape[0] or c0 + window.cols > codes.shape[1]:
+            raise ValueError(f"clearance_speed: window {window} is not inside the map {geo.spec}")
+        pad = int(np.ceil(reference / res)) + 1
+        g0, h0 = max(r0 - pad, 0), max(c0 - pad, 0)
+        codes = codes[g0:r0 + window.rows + pad, h0:c0 + window.cols + pad]
+        rows, cols = slice(r0 - g0, r0 - g0 + window.rows), slice(c0 - h0, c0 - h0 + window.cols)
     free = (codes != OCCUPIED).astype(np.uint8)
-    distance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) * geo.spec.resolution
+    distance = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[rows, cols] * geo.spec.resolution
     return np.clip(distance / reference, floor, 1.0)
 
 
