@@ -4,12 +4,13 @@ evaluation only, the agent never reads the house).
 Runs METHOD on the first N episodes of each episodes file and, at each tick whose
 contact count rose, classifies the contact: *first* (the follower was not already
 recovering from one) or *recovery* (during the back-off or turn after a bump; before the
-base's stop on contact, mostly the base still carrying its forward speed); the plan the tick before drove (``""`` the normal one, else
-the planner's relaxation); the command driven (``arc``, ``straight``, ``turn`` on the
-spot, ``reverse``); the robot's distance to its own map's nearest OCCUPIED cell; the
-ground-truth clearance at its centre; and whether the map holds the ground-truth
-obstacle cell nearest the robot (an OCCUPIED cell within ``--near`` of it) or has it
-as floor. Prints one JSON line per contact and per episode, then the totals.
+base's stop on contact, mostly the base still carrying its forward speed); the plan the
+tick before drove (``""`` the normal one, else the planner's relaxation); the command
+driven (``arc``, ``straight``, ``turn`` on the spot, ``reverse``); the robot's distance
+to its own map's nearest OCCUPIED cell; the ground-truth clearance at its centre; and
+whether the map holds the ground-truth obstacle cell nearest the robot (an OCCUPIED
+cell within ``--near`` of it) or has it as floor. Prints one JSON line per contact and
+per episode, then the totals.
 
     bash scripts/with-display.sh .venv/bin/python scripts/contact_log.py \\
         benchmarks/tuning_hm3d_60.json --count 12 --method clue
