@@ -146,6 +146,8 @@ def test_rejects_blocked_or_bad_poses():
         DiffDriveBase(schedule=TickSchedule(period=0.0))
     with pytest.raises(ValueError, match="max_speed"):
         DiffDriveBaseParams(max_speed=-1.0)
+    with pytest.raises(ValueError, match="stop_on_contact must be true or false, got 'yes'"):
+        DiffDriveBaseParams(stop_on_contact="yes")
     base = DiffDriveBase(collision_free=_wall_mask(), initial_pose=(1.0, 1.0, 0.0))
     context = base.CreateDefaultContext()
     with pytest.raises(ValueError, match="collision-free"):

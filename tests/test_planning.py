@@ -286,8 +286,7 @@ def test_clearance_speed_is_clearance_over_the_reference():
 
 def test_clearance_speed_over_a_window_equals_the_whole_maps_crop():
     # Random obstacles on a 60 x 90 map; windows inside it, at its edges and one cell
-    # wide. An occupied cell 0.40 m outside a window still lowers the speed inside it;
-    # 0.5 m outside, it would not.
+    # wide. An occupied cell 0.45 m outside a window still lowers the speed inside it.
     rng = np.random.default_rng(3)
     geo = free_map(60, 90)
     geo.data[rng.random((60, 90)) < 0.03] = OCCUPIED
@@ -300,12 +299,16 @@ def test_clearance_speed_over_a_window_equals_the_whole_maps_crop():
             # OpenCV's float32 transform may round the last bit differently on a crop.
             np.testing.assert_allclose(part, whole[r0:r0 + rows, c0:c0 + cols], rtol=1e-6, atol=0)
     geo.data[:] = FREE
-    geo.data[20, 30] = OCCUPIED  # 8 cells (0.40 m) west of the window below
+    geo.data[20, 29] = OCCUPIED  # 9 cells (0.45 m) west of the window below: a pad of 9 is needed
     window = GridSpec((spec.origin[0] + 38 * 0.05, spec.origin[1] + 20 * 0.05), 0.05, (1, 4))
     part = clearance_speed(geo, PlanningParams(), clearance=0.5, window=window)
-    np.testing.assert_allclose(part[0], [0.40 / 0.5, 0.45 / 0.5, 0.50 / 0.5, 1.0])
-    with pytest.raises(ValueError, match="not inside the map"):
-        clearance_speed(geo, PlanningParams(), window=GridSpec((spec.origin[0] - 0.05, spec.origin[1]), 0.05, (2, 2)))
+    np.testing.assert_allclose(part[0], [0.45 / 0.5, 1.0, 1.0, 1.0])
+    for outside in (GridSpec((spec.origin[0] - 0.05, spec.origin[1]), 0.05, (2, 2)),
+                    GridSpec((spec.origin[0], spec.origin[1] + 59 * 0.05), 0.05, (2, 2))):
+        with pytest.raises(ValueError, match="not inside the map"):
+            clearance_speed(geo, PlanningParams(), window=outside)
+    with pytest.raises(ValueError, match="resolution"):
+        clearance_speed(geo, PlanningParams(), window=GridSpec(spec.origin, 0.1, (2, 2)))
 
 
 def test_quickest_under_cuts_the_speed_map_to_the_fields_window():
@@ -319,6 +322,7 @@ def test_quickest_under_cuts_the_speed_map_to_the_fields_window():
     speed = 0.5 + np.arange(40 * 80).reshape(40, 80) / (2 * 40 * 80)  # every cell its own value
     quick = field_.quickest_under(speed, spec)
     assert np.array_equal(quick.speed, speed[10:30, 30:70]) and np.array_equal(quick.distance, field_.distance)
+    assert np.array_equal(field_.quickest_under(speed[10:30, 30:70]).speed, quick.speed)  # the window's own map
     with pytest.raises(ValueError, match="resolution"):
         field_.quickest_under(speed, GridSpec((0.0, 0.0), 0.1, (40, 80)))
     with pytest.raises(ValueError, match="does not cover"):

@@ -178,7 +178,7 @@ class GoalPlanner:
             # A full-margin plan stands off obstacles where the map leaves room
             # (PlanningParams.preferred_clearance); the choice's costs stay geodesic.
             stand_off = clearance_speed(geo, pl, clearance=pl.preferred_clearance, window=distances.spec)
-            distances = distances.quickest_under(stand_off, distances.spec)
+            distances = distances.quickest_under(stand_off)
         path = PlannedPath.empty()
         if goal.kind == GoalKind.FRONTIER:
             scores = frontier_scores(v_sem(), frontiers, radius=ex.score_radius, reduction=ex.score_reduction)

@@ -77,6 +77,19 @@ class GridSpec:
         y = self.origin[1] + (row + 0.5) * self.resolution
         return np.stack([x, y], axis=-1)
 
+    def window(self, rows: slice, cols: slice) -> GridSpec:
+        """The cells ``rows`` x ``cols`` (index slices, start < stop) as a grid of their own."""
+        return GridSpec((float(self.origin[0] + cols.start * self.resolution),
+                         float(self.origin[1] + rows.start * self.resolution)),
+                        self.resolution, (rows.stop - rows.start, cols.stop - cols.start))
+
+    def offset_in(self, parent: GridSpec) -> tuple[int, int]:
+        """(row, col) of this grid's first cell in ``parent``, a grid of the same
+        resolution it was cut from (windows are cut on cell boundaries)."""
+        if not np.isclose(self.resolution, parent.resolution):
+            raise ValueError(f"grid resolution {self.resolution} != {parent.resolution}")
+        return tuple(int(round((self.origin[i] - parent.origin[i]) / parent.resolution)) for i in (1, 0))
+
     def contains(self, row, col) -> np.ndarray:
         row = np.asarray(row)
         col = np.asarray(col)

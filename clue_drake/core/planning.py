@@ -154,9 +154,7 @@ def traversable_mask(geo: GridLayer, params: PlanningParams, *, agent_xy=None,
                           / spec.resolution)) + 2
         window = (slice(max(int(rows.min()) - pad, 0), min(int(rows.max()) + pad + 1, spec.rows)),
                   slice(max(int(cols.min()) - pad, 0), min(int(cols.max()) + pad + 1, spec.cols)))
-    sub = GridSpec((spec.origin[0] + window[1].start * spec.resolution,
-                    spec.origin[1] + window[0].start * spec.resolution), spec.resolution,
-                   (window[0].stop - window[0].start, window[1].stop - window[1].start))
+    sub = spec.window(*window)
     sub_codes = codes[window]
     obstacles = (sub_codes == OCCUPIED).astype(np.uint8)
     for p in virtual:
@@ -280,12 +278,11 @@ class DistanceField:
         length = float(np.linalg.norm(np.diff(waypoints, axis=0), axis=1).sum())
         return PlannedPath(waypoints, waypoints[-1].copy(), length, label)
 
-    def quickest_under(self, speed: np.ndarray, grid: GridSpec) -> "DistanceField":
+    def quickest_under(self, speed: np.ndarray, grid: GridSpec | None = None) -> "DistanceField":
         """This field, its paths the quickest under ``speed`` (a map over the whole grid
-        ``grid`` this field's window was cut from); reachability and costs unchanged."""
-        if not np.isclose(grid.resolution, self.spec.resolution):
-            raise ValueError(f"quickest_under: grid resolution {grid.resolution} != the field's {self.spec.resolution}")
-        r0, c0 = (int(round((self.spec.origin[i] - grid.origin[i]) / grid.resolution)) for i in (1, 0))
+        ``grid`` this field's window was cut from, or over the window itself when
+        ``grid`` is None); reachability and costs unchanged."""
+        r0, c0 = (0, 0) if grid is None else self.spec.offset_in(grid)
         window = np.asarray(speed, dtype=float)[r0:r0 + self.spec.rows, c0:c0 + self.spec.cols]
         if window.shape != tuple(self.spec.shape):
             raise ValueError(f"quickest_under: speed map {np.shape(speed)} does not cover the field's window")
@@ -334,13 +331,10 @@ def clearance_speed(geo: GridLayer, params: PlanningParams, floor: float = 0.1,
         raise ValueError(f"clearance_speed: clearance must be > 0, got {reference}")
     rows, cols = slice(0, codes.shape[0]), slice(0, codes.shape[1])
     if window is not None:
-        res = geo.spec.resolution
-        if not np.isclose(window.resolution, res):
-            raise ValueError(f"clearance_speed: window resolution {window.resolution} != the map's {res}")
-        r0, c0 = (int(round((window.origin[i] - geo.spec.origin[i]) / res)) for i in (1, 0))
+        r0, c0 = window.offset_in(geo.spec)
         if r0 < 0 or c0 < 0 or r0 + window.rows > codes.shape[0] or c0 + window.cols > codes.shape[1]:
             raise ValueError(f"clearance_speed: window {window} is not inside the map {geo.spec}")
-        pad = int(np.ceil(reference / res)) + 1
+        pad = int(np.ceil(reference / geo.spec.resolution)) + 1
         g0, h0 = max(r0 - pad, 0), max(c0 - pad, 0)
         codes = codes[g0:r0 + window.rows + pad, h0:c0 + window.cols + pad]
         rows, cols = slice(r0 - g0, r0 - g0 + window.rows), slice(c0 - h0, c0 - h0 + window.cols)
@@ -371,9 +365,7 @@ def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy,
     r0, r1 = min(rows[0], src_r), max(rows[-1], src_r) + 1
     c0, c1 = min(cols[0], src_c), max(cols[-1], src_c) + 1
     r0, r1, c0, c1 = int(r0), int(r1), int(c0), int(c1)
-    window = GridSpec((float(spec.origin[0] + c0 * spec.resolution),
-                       float(spec.origin[1] + r0 * spec.resolution)),
-                      spec.resolution, (r1 - r0, c1 - c0))
+    window = spec.window(slice(r0, r1), slice(c0, c1))
     trav = traversable[r0:r1, c0:c1].copy()
     src = (src_r - r0, src_c - c0)
     if not trav[src]:

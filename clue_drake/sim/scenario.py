@@ -118,9 +118,10 @@ class Scenario:
     one; 0.10 cut contacts per episode 2.4 -> 0.4 (clue), 1.3 -> 0.2 (vlfm), 1.3 -> 0
     (apexnav) on the tuning set. Its paths stand off obstacles by 0.40 m where the map
     leaves room (PlanningParams' own default: 0): with the base's stop on contact, on
-    the hm3d tuning set 1100-1159, contacts per episode 0.52 -> 0.18 (clue), 0.15 ->
-    0.02 (vlfm), 0.47 -> 0.12 (apexnav), at a cost to vlfm's SR (32 -> 25 of 60) from
-    earlier false-positive stops (docs/verification.md, "Contacts")."""
+    the hm3d tuning set 1100-1159, against the stop alone, contacts per episode 0.52 ->
+    0.18 (clue), 0.15 -> 0.02 (vlfm), 0.47 -> 0.12 (apexnav), at a cost to vlfm's SR (32
+    -> 25 of 60) from earlier false-positive stops (docs/verification.md, "The bumper's
+    stop and standing off")."""
     world: WorldConfig = field(default_factory=WorldConfig)
     """The world side: the simulator (default) or a robot over ROS (docs/hardware.md)."""
 

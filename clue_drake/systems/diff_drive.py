@@ -74,6 +74,8 @@ class DiffDriveBaseParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"DiffDriveBaseParams.{name} must be a positive number, got {value!r}")
+        if not isinstance(self.stop_on_contact, bool):
+            raise ValueError(f"DiffDriveBaseParams.stop_on_contact must be true or false, got {self.stop_on_contact!r}")
         for name, allowed in (("collision", ("disc", "box")), ("actions", ("continuous", "discrete"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"DiffDriveBaseParams.{name}: expected one of {', '.join(allowed)}, "
@@ -98,7 +100,8 @@ class DiffDriveBase(LeafSystem):
       depends on it directly (no algebraic loop through a controller).
     - ``robot_state`` (3): pose [x, y, θ] in the world (m, rad); feed this to
       ``AddJackalWithCamera``'s ``pose_input`` to move the robot's geometry.
-    - ``velocity`` (2): current [v, ω] after the speed, acceleration and stall limits.
+    - ``velocity`` (2): current [v, ω] after the speed, acceleration and stall limits
+      and the stop on contact.
     - ``odometry`` (1): path length driven so far (m), the L of SPL.
     - ``contact_count`` (1): number of update periods in which some sub-step was blocked.
 
@@ -185,7 +188,7 @@ class DiffDriveBase(LeafSystem):
                 blocked = True
                 new = self._slide(pose, new)
                 if np.array_equal(new[:2], pose[:2]):
-                    v = 0.0  # stalled against the obstacle; a slide keeps its wheel speed
+                    v = 0.0  # stalled against the obstacle; without the stop a slide keeps its wheel speed
             s.path_length += float(np.hypot(*(new[:2] - pose[:2])))
             pose = new
             if blocked and p.stop_on_contact:

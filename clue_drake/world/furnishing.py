@@ -27,7 +27,6 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 
-from clue_drake.core.grid import GridSpec
 from clue_drake.world import procthor_data as pt
 from clue_drake.world.categories import PROCTHOR_TO_CATEGORY
 from clue_drake.world.floor_plan import room_rect
@@ -290,9 +289,7 @@ class _RoomFurnisher:
         rows = slice(max(int(r0), 0), min(int(r1) + 1, spec.rows))
         cols = slice(max(int(c0), 0), min(int(c1) + 1, spec.cols))
         self.window = (rows, cols)
-        self.sub = GridSpec((spec.origin[0] + cols.start * spec.resolution,
-                             spec.origin[1] + rows.start * spec.resolution), spec.resolution,
-                            (rows.stop - rows.start, cols.stop - cols.start))
+        self.sub = spec.window(rows, cols)
         self.region = fill_polygons(np.zeros(self.sub.shape, np.uint8), self.sub,
                                     [room.polygon] + [z for z, _ in self.door_zones]).astype(bool)
         self.obstacles = house_f.walls[self.window].astype(np.uint8)
