@@ -206,8 +206,22 @@ def test_bad_map_codes_raise():
     geo.data[2, 2] = 7
     with pytest.raises(ValueError, match="cell codes"):
         traversable_mask(geo, PlanningParams())
-    with pytest.raises(ValueError, match="outside the map"):
-        compute_distance_field(np.ones((5, 5), bool), geo.spec, (3.0, 0.1))
+
+
+def test_a_source_off_the_map_plans_from_the_nearest_edge_cell():
+    # 5 x 5 cells of 0.05 m, free but for column 4 of rows 0-2 and cell (2, 3); the source
+    # (3.0, 0.1) lies far to the right of the map in row 2: clamped to the edge cell
+    # (2, 4), which is blocked, so the field starts from its nearest traversable cell
+    # (3, 4), one cell up ((1, 3) is a diagonal away, (2, 2) two cells).
+    traversable = np.ones((5, 5), bool)
+    traversable[0:3, 4] = False
+    traversable[2, 3] = False
+    field = compute_distance_field(traversable, GridSpec((0.0, 0.0), 0.05, (5, 5)), (3.0, 0.1))
+    assert field.source == (3, 4)
+    assert field.distance[3, 0] == pytest.approx(0.20, abs=0.01)  # four cells left along row 3
+    assert field.distance[4, 4] == pytest.approx(0.05, abs=0.005)
+    path = field.path_to(np.array([0.025, 0.175]), max_snap=0.0)  # cell (3, 0)
+    assert path.length == pytest.approx(0.20, abs=1e-9)
 
 
 def test_traversable_mask_does_not_depend_on_the_unexplored_rest_of_the_map():

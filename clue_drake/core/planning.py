@@ -346,7 +346,9 @@ def clearance_speed(geo: GridLayer, params: PlanningParams, floor: float = 0.1,
 def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy,
                            speed: np.ndarray | None = None) -> DistanceField:
     """Fast-marching distance field from ``source_xy`` over the ``traversable`` cells
-    of the grid ``spec``. A blocked source starts from its nearest traversable cell.
+    of the grid ``spec``. A blocked source starts from its nearest traversable cell,
+    and a source off the grid from its nearest cell on the grid's edge (and from there
+    the nearest traversable one).
     ``speed`` (the grid's shape, e.g. :func:`clearance_speed`): paths are the
     quickest under it (see :class:`DistanceField`)."""
     traversable = np.asarray(traversable, dtype=bool)
@@ -355,9 +357,10 @@ def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy,
     if speed is not None and np.shape(speed) != tuple(spec.shape):
         raise ValueError(f"speed map shape {np.shape(speed)} != grid {spec.shape}")
     src_r, src_c = (int(v) for v in spec.world_to_cell(np.asarray(source_xy, float)[:2]))
-    if not spec.contains(src_r, src_c):
-        raise ValueError(f"distance field source {tuple(np.asarray(source_xy)[:2])} lies "
-                         f"outside the map (extent {spec.extent})")
+    # The robot's map is a fixed square around its start (MappingParams.size_m); in a
+    # house larger than that it can drive or slide past the edge. Off the map is unknown
+    # to it, so it plans as from a blocked cell: back onto the map.
+    src_r, src_c = min(max(src_r, 0), spec.rows - 1), min(max(src_c, 0), spec.cols - 1)
     rows = np.flatnonzero(traversable.any(axis=1))
     cols = np.flatnonzero(traversable.any(axis=0))
     if rows.size == 0:
