@@ -208,6 +208,11 @@ def test_bad_map_codes_raise():
         traversable_mask(geo, PlanningParams())
 
 
+def test_grid_clamp_takes_indices_off_the_grid_to_its_nearest_edge_cells():
+    rows, cols = GridSpec((0.0, 0.0), 0.05, (5, 6)).clamp(np.array([-3, 2, 9]), np.array([7, -1, 4]))
+    assert rows.tolist() == [0, 2, 4] and cols.tolist() == [5, 0, 4]
+
+
 def test_a_source_off_the_map_plans_from_the_nearest_edge_cell():
     # 5 x 5 cells of 0.05 m, free but for column 4 of rows 0-2 and cell (2, 3); the source
     # (3.0, 0.1) lies far to the right of the map in row 2: clamped to the edge cell

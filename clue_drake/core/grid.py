@@ -95,6 +95,10 @@ class GridSpec:
         col = np.asarray(col)
         return (row >= 0) & (row < self.rows) & (col >= 0) & (col < self.cols)
 
+    def clamp(self, row, col) -> tuple[np.ndarray, np.ndarray]:
+        """The cells on the grid nearest to (row, col) indices that may fall outside it."""
+        return np.clip(row, 0, self.rows - 1), np.clip(col, 0, self.cols - 1)
+
     def cell_centers(self) -> tuple[np.ndarray, np.ndarray]:
         """World x and y of every cell centre, each of shape ``shape``."""
         x = self.origin[0] + (np.arange(self.cols) + 0.5) * self.resolution

@@ -229,9 +229,7 @@ class DistanceField:
         """For world points ``xy`` (N, 2): (rows, cols, ok) of the nearest reachable cell
         to each; ``ok`` is False where none lies within ``max_distance`` (m)."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        rows, cols = self.spec.world_to_cell(xy)
-        rows = np.clip(rows, 0, self.spec.rows - 1)
-        cols = np.clip(cols, 0, self.spec.cols - 1)
+        rows, cols = self.spec.clamp(*self.spec.world_to_cell(xy))
         if self._nearest is None and self.reachable[rows, cols].all():
             # A reachable cell is its own nearest (the transform's index there): no transform.
             nr, nc = rows, cols
@@ -356,11 +354,10 @@ def compute_distance_field(traversable: np.ndarray, spec: GridSpec, source_xy,
         raise ValueError(f"traversable mask shape {traversable.shape} != grid {spec.shape}")
     if speed is not None and np.shape(speed) != tuple(spec.shape):
         raise ValueError(f"speed map shape {np.shape(speed)} != grid {spec.shape}")
-    src_r, src_c = (int(v) for v in spec.world_to_cell(np.asarray(source_xy, float)[:2]))
     # The robot's map is a fixed square around its start (MappingParams.size_m); in a
     # house larger than that it can drive or slide past the edge. Off the map is unknown
     # to it, so it plans as from a blocked cell: back onto the map.
-    src_r, src_c = min(max(src_r, 0), spec.rows - 1), min(max(src_c, 0), spec.cols - 1)
+    src_r, src_c = (int(v) for v in spec.clamp(*spec.world_to_cell(np.asarray(source_xy, float)[:2])))
     rows = np.flatnonzero(traversable.any(axis=1))
     cols = np.flatnonzero(traversable.any(axis=0))
     if rows.size == 0:

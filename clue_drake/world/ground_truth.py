@@ -140,8 +140,7 @@ class GroundTruth:
         if not self.navigable.any():
             raise ValueError("GroundTruth: the house has no navigable cell")
         r, c, _ = self._cells(xy)
-        r = np.clip(r, 0, self.spec.rows - 1)
-        c = np.clip(c, 0, self.spec.cols - 1)
+        r, c = self.spec.clamp(r, c)
         if self._nearest_navigable is None:
             self._nearest_navigable = ndimage.distance_transform_edt(
                 ~self.navigable, return_distances=False, return_indices=True)
